@@ -1,0 +1,1 @@
+"""The planning service (FastAPI) and its web page; arrives with issue 5."""

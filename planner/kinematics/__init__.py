@@ -1,0 +1,1 @@
+"""Kinematics of the planarly actuated robot: inverse, forward, Jacobians, margins."""

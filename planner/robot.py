@@ -1,0 +1,228 @@
+"""The robot: immutable parameters plus the kinematic operations on them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.errors import ParameterError
+from planner.kinematics.geometry import geometry_of
+from planner.kinematics.inverse import (
+    InverseKinematicsSolution,
+    Mode,
+    check_mode,
+    solve_inverse_kinematics,
+)
+from planner.kinematics.jacobian import SingularityMeasures, motor_jacobian, singularity_measures
+from planner.params import JointOrder, RobotParams
+from planner.pose import Pose
+
+__all__ = ["Robot"]
+
+
+class Robot:
+    """A planarly actuated parallel robot.
+
+    Parameters
+    ----------
+    params : RobotParams, optional
+        Physical parameters; the paper's prototype when omitted.
+    mode : tuple of 3 int, optional
+        Default inverse-kinematics branch per link, +1 or -1 (see
+        :mod:`planner.kinematics.inverse`); ``(1, 1, 1)`` is the working mode of
+        the paper's robot.
+
+    Examples
+    --------
+    >>> robot = Robot.paper()
+    >>> motors = robot.inverse_kinematics(robot.home_pose())
+    >>> motors.shape
+    (3, 2)
+    """
+
+    def __init__(self, params: RobotParams | None = None, mode: Mode = (1, 1, 1)) -> None:
+        if params is None:
+            params = RobotParams()
+        if not isinstance(params, RobotParams):
+            raise ParameterError("params", f"must be a RobotParams, got {type(params).__name__}")
+        self._params = params
+        self._mode = check_mode(mode)
+        self._geom = geometry_of(params)
+
+    @classmethod
+    def paper(cls, variant: str | JointOrder = "revolute_at_motor", **overrides: object) -> Robot:
+        """The paper's prototype, in either joint order.
+
+        Parameters
+        ----------
+        variant : {"revolute_at_motor", "spherical_at_motor"}
+            Joint order: the built robot (revolute joint at the motor) or the
+            paper's second variant (spherical joint at the motor).
+        **overrides
+            Any :class:`RobotParams` field to change.
+        """
+        try:
+            order = JointOrder(variant)
+        except ValueError:
+            raise ParameterError(
+                "variant", f"must be one of {[o.value for o in JointOrder]}, got {variant!r}"
+            ) from None
+        return cls(RobotParams(joint_order=order, **overrides))  # type: ignore[arg-type]
+
+    @property
+    def params(self) -> RobotParams:
+        """The robot's immutable parameters."""
+        return self._params
+
+    @property
+    def mode(self) -> Mode:
+        """Default IK branch per link."""
+        return tuple(int(v) for v in self._mode)  # type: ignore[return-value]
+
+    def home_pose(self) -> Pose:
+        """Platform level, K* above the table centre, links at ``home_elevation``."""
+        return Pose(np.array([0.0, 0.0, self._params.home_height]), np.eye(3))
+
+    def __repr__(self) -> str:
+        return f"Robot({self._params.joint_order.value}, mode={self.mode})"
+
+    # Inverse kinematics ---------------------------------------------------
+
+    def solve_inverse(self, pose: Pose, mode: Mode | None = None) -> InverseKinematicsSolution:
+        """Inverse kinematics with every derived quantity and constraint margin.
+
+        Never raises for unreachable poses: inspect ``reachable`` and
+        ``failures()``.
+
+        Parameters
+        ----------
+        pose : Pose
+            Single or batched pose.
+        mode : tuple of 3 int, optional
+            IK branch per link; the robot's default mode when omitted.
+        """
+        m = self._mode if mode is None else check_mode(mode)
+        return solve_inverse_kinematics(self._geom, _as_pose(pose), m)
+
+    def inverse_kinematics(
+        self, pose: Pose, mode: Mode | None = None, check: bool = True
+    ) -> np.ndarray:
+        """Motor centres in the table plane for a pose, closed form (eqs. 1-6).
+
+        Parameters
+        ----------
+        pose : Pose
+            Single or batched pose.
+        mode : tuple of 3 int, optional
+            IK branch per link.
+        check : bool
+            Raise for poses outside the work volume (default). With ``False``,
+            rows of links whose height is unreachable are NaN and the other
+            constraints are not checked.
+
+        Returns
+        -------
+        ndarray, shape (3, 2) or (N, 3, 2)
+            Motor centres ``(x, y)`` in N, m.
+
+        Raises
+        ------
+        UnreachablePoseError
+            Naming, for every failed pose, the link, the constraint and the margin.
+        """
+        m = self._mode if mode is None else check_mode(mode)
+        sol = solve_inverse_kinematics(self._geom, _as_pose(pose), m)
+        if check and not sol.all_reachable:
+            sol.raise_if_unreachable()
+        return sol.motors
+
+    def link_elevations(self, pose: Pose, mode: Mode | None = None) -> np.ndarray:
+        """Link elevations (rad), shape (3,) or (N, 3); see ``InverseKinematicsSolution``."""
+        return self.solve_inverse(pose, mode).elevations
+
+    # Jacobians and singularities -----------------------------------------
+
+    def jacobian(self, pose: Pose, mode: Mode | None = None) -> np.ndarray:
+        """Motor-velocity Jacobian ``b_dot = J @ (v, omega)``, shape (6, 6) or (N, 6, 6).
+
+        Twist ``(v, omega)``: velocity of K* and angular velocity of K, in N.
+        Rows ``(b0x, b0y, b1x, b1y, b2x, b2y)``.
+        """
+        pose = _as_pose(pose)
+        return motor_jacobian(self._geom, pose, self.solve_inverse(pose, mode))
+
+    def motor_velocities(
+        self, pose: Pose, twist: np.ndarray, mode: Mode | None = None
+    ) -> np.ndarray:
+        """Motor velocities for a platform twist.
+
+        Parameters
+        ----------
+        pose : Pose
+        twist : ndarray, shape (6,) or (N, 6)
+            ``(v, omega)`` in N, m/s and rad/s.
+
+        Returns
+        -------
+        ndarray, shape (3, 2) or (N, 3, 2), m/s
+        """
+        jac = self.jacobian(pose, mode)
+        xi = np.asarray(twist, dtype=float)
+        out = np.einsum("...ij,...j->...i", jac, xi)
+        return out.reshape((*out.shape[:-1], 3, 2))
+
+    def singularity(self, pose: Pose, mode: Mode | None = None) -> SingularityMeasures:
+        """Inverse and direct singularity measures (see :mod:`planner.kinematics.jacobian`)."""
+        pose = _as_pose(pose)
+        return singularity_measures(
+            self._geom, pose, self.solve_inverse(pose, mode), self._params.platform_radius
+        )
+
+    # Forward kinematics ---------------------------------------------------
+
+    def forward_kinematics(self, motors: np.ndarray) -> list[Pose]:
+        """Every real assembly mode for given motor centres.
+
+        Parameters
+        ----------
+        motors : array_like, shape (3, 2)
+            Motor centres in N, m.
+
+        Returns
+        -------
+        list of Pose
+            Platform above the table first (by decreasing height of K*), then the
+            mirror solutions below it. Empty when the links cannot close.
+
+        Raises
+        ------
+        DegenerateMotorsError
+            Non-finite input, coincident motors, or a wrong shape.
+        """
+        from planner.kinematics import forward
+
+        return forward.all_assemblies(self._params, motors)
+
+    def track_forward_kinematics(self, motors: np.ndarray, previous: Pose) -> Pose:
+        """The assembly mode continuous with ``previous`` (Newton from it).
+
+        Parameters
+        ----------
+        motors : array_like, shape (3, 2)
+            Motor centres in N, m.
+        previous : Pose
+            Pose at the previous instant, close to the answer.
+
+        Raises
+        ------
+        ForwardKinematicsError
+            Newton did not converge (the motors jumped, or a singularity is near).
+        """
+        from planner.kinematics import forward
+
+        return forward.track(self._params, motors, previous)
+
+
+def _as_pose(pose: object) -> Pose:
+    if not isinstance(pose, Pose):
+        raise TypeError(f"expected a Pose, got {type(pose).__name__}")
+    return pose
