@@ -38,7 +38,7 @@ N_MARGINS = 7
 PAIRS = ((0, 1), (0, 2), (1, 2))
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, error_model="numpy")
 def inverse_kinematics(
     pos, rot, joints_k, yaw, variant, modes, link_length, motors, link_dir, joints_n, angles
 ):
@@ -167,28 +167,33 @@ def platform_revolute_angle(rot, joints_k, link_dir, out):
             out[k, i] = math.atan2(-un, ue)
 
 
-@njit(cache=True)
-def _segment_distance(p1, q1, p2, q2):
+@njit(cache=True, error_model="numpy")
+def _dot3(ax, ay, az, bx, by, bz):
+    return ax * bx + ay * by + az * bz
+
+
+@njit(cache=True, error_model="numpy")
+def _segment_distance(p1x, p1y, p1z, q1x, q1y, q1z, p2x, p2y, p2z, q2x, q2y, q2z):
     """Smallest distance between segments p1-q1 and p2-q2 (Ericson, RTCD 5.1.9)."""
-    d1 = q1 - p1
-    d2 = q2 - p2
-    r = p1 - p2
-    a = d1 @ d1
-    e = d2 @ d2
-    f = d2 @ r
+    d1x, d1y, d1z = q1x - p1x, q1y - p1y, q1z - p1z
+    d2x, d2y, d2z = q2x - p2x, q2y - p2y, q2z - p2z
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
+    a = _dot3(d1x, d1y, d1z, d1x, d1y, d1z)
+    e = _dot3(d2x, d2y, d2z, d2x, d2y, d2z)
+    f = _dot3(d2x, d2y, d2z, rx, ry, rz)
     eps = 1e-18
     if a <= eps and e <= eps:
-        return math.sqrt(r @ r)
+        return math.sqrt(_dot3(rx, ry, rz, rx, ry, rz))
     if a <= eps:
         s = 0.0
         t = min(1.0, max(0.0, f / e))
     else:
-        c = d1 @ r
+        c = _dot3(d1x, d1y, d1z, rx, ry, rz)
         if e <= eps:
             t = 0.0
             s = min(1.0, max(0.0, -c / a))
         else:
-            b = d1 @ d2
+            b = _dot3(d1x, d1y, d1z, d2x, d2y, d2z)
             denom = a * e - b * b
             s = min(1.0, max(0.0, (b * f - c * e) / denom)) if denom > eps else 0.0
             t = (b * s + f) / e
@@ -198,11 +203,13 @@ def _segment_distance(p1, q1, p2, q2):
             elif t > 1.0:
                 t = 1.0
                 s = min(1.0, max(0.0, (b - c) / a))
-    dv = p1 + d1 * s - (p2 + d2 * t)
-    return math.sqrt(dv @ dv)
+    dx = p1x + d1x * s - (p2x + d2x * t)
+    dy = p1y + d1y * s - (p2y + d2y * t)
+    dz = p1z + d1z * s - (p2z + d2z * t)
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def margins(
     rot,
     motors,
@@ -242,10 +249,6 @@ def margins(
         NaN where the link geometry is undefined (height unreachable).
     """
     n = rot.shape[0]
-    a_pt = np.empty(3)
-    b_pt = np.empty(3)
-    c_pt = np.empty(3)
-    d_pt = np.empty(3)
     for k in range(n):
         for i in range(3):
             out[k, M_HEIGHT, i] = angles[k, i, 2]
@@ -278,18 +281,15 @@ def margins(
             dx = abs(motors[k, i, 0] - motors[k, j, 0])
             dy = abs(motors[k, i, 1] - motors[k, j, 1])
             out[k, M_OVERLAP, m] = max(dx - footprint[0], dy - footprint[1])
-            for r in range(2):
-                a_pt[r] = motors[k, i, r]
-                c_pt[r] = motors[k, j, r]
-            a_pt[2] = 0.0
-            c_pt[2] = 0.0
-            for r in range(3):
-                b_pt[r] = joints_n[k, i, r]
-                d_pt[r] = joints_n[k, j, r]
-            if np.isnan(a_pt[0]) or np.isnan(c_pt[0]):
+            if np.isnan(motors[k, i, 0]) or np.isnan(motors[k, j, 0]):
                 out[k, M_INTERFERENCE, m] = np.nan
             else:
-                dist = _segment_distance(a_pt, b_pt, c_pt, d_pt)
+                dist = _segment_distance(
+                    motors[k, i, 0], motors[k, i, 1], 0.0,
+                    joints_n[k, i, 0], joints_n[k, i, 1], joints_n[k, i, 2],
+                    motors[k, j, 0], motors[k, j, 1], 0.0,
+                    joints_n[k, j, 0], joints_n[k, j, 1], joints_n[k, j, 2],
+                )  # fmt: skip
                 out[k, M_INTERFERENCE, m] = dist - 2.0 * link_radius - clearance
 
 
@@ -376,7 +376,7 @@ S_PLATFORM = 10  # 10, 11
 N_SCALARS = 12
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve(
     pos,
     rot,
