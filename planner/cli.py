@@ -1,0 +1,211 @@
+"""Command line ``planar-robot``.
+
+Each subcommand is a pair of functions: ``_add_<name>(subparsers)`` declares
+its options and registers ``_run_<name>(args) -> int`` as its handler; adding
+``plan``, ``compare`` or ``serve`` later is one more pair and one line in
+:data:`_SUBCOMMANDS`.
+
+Errors (bad options, invalid parameters, unreachable poses, files that cannot
+be written) are reported as one line on stderr with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from planner.errors import PlanarRobotError
+from planner.params import JointOrder
+from planner.pose import rotation_from_rpy
+from planner.robot import Robot
+
+__all__ = ["build_parser", "main"]
+
+PROG = "planar-robot"
+EXIT_USAGE = 2
+
+
+class CliError(Exception):
+    """A usage or run-time error reported as one line with exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser that raises :class:`CliError` instead of printing usage and exiting."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise CliError(message)
+
+
+# workspace --------------------------------------------------------------------
+
+
+def _add_workspace(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "workspace",
+        help="work volume, Fig. 11 cross-section and orientation ranges",
+        description=(
+            "Compute the reachable positions of the platform centre K* for a fixed "
+            "platform orientation (grid, volume, x-z cross-section at y = 0 as in the "
+            "paper's Fig. 11) and the orientation ranges at the home position; write "
+            "PNG figures and CSV tables to --out and print a summary."
+        ),
+    )
+    p.add_argument(
+        "--variant",
+        choices=[*(o.value for o in JointOrder), "both"],
+        default="both",
+        help="joint order (default: both)",
+    )
+    p.add_argument("--out", type=Path, default=Path("build/workspace"), help="output directory")
+    p.add_argument(
+        "--resolution", type=float, default=0.005, help="grid cell size, m (default 0.005)"
+    )
+    p.add_argument("--z-min", type=float, default=0.0, help="lowest height sampled, m")
+    p.add_argument(
+        "--z-max", type=float, default=None, help="highest height sampled, m (default l + r)"
+    )
+    p.add_argument(
+        "--rpy-deg",
+        type=float,
+        nargs=3,
+        default=(0.0, 0.0, 0.0),
+        metavar=("R", "P", "Y"),
+        help="platform orientation for the grid: rotations about N's x, y, z, deg "
+        "(R = Rz(Y) Ry(P) Rx(R); note the paper calls the z rotation 'roll')",
+    )
+    p.set_defaults(handler=_run_workspace)
+
+
+def _run_workspace(args: argparse.Namespace) -> int:
+    from planner.workspace import cross_section, orientation_ranges, reachable_grid
+    from planner.workspace_export import (
+        write_cross_section_csv,
+        write_orientation_csv,
+        write_volume_csv,
+    )
+    from planner.workspace_plot import plot_cross_sections, plot_top_views, top_view_heights
+
+    start = time.perf_counter()
+    if not (math.isfinite(args.resolution) and args.resolution > 0):
+        raise CliError(f"--resolution must be a positive length in m, got {args.resolution}")
+    if not all(math.isfinite(v) for v in args.rpy_deg):
+        raise CliError(f"--rpy-deg must be finite, got {args.rpy_deg}")
+    variants = [o.value for o in JointOrder] if args.variant == "both" else [args.variant]
+    robots = [Robot.paper(v) for v in variants]
+    params = robots[0].params
+    z_max = params.link_length + params.platform_radius if args.z_max is None else args.z_max
+    z_range = (args.z_min, z_max)
+    if not z_range[0] < z_range[1]:
+        raise CliError(f"--z-min ({args.z_min}) must be below --z-max ({z_max})")
+    rotation = rotation_from_rpy(np.radians(args.rpy_deg))
+
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create output directory {out}: {exc.strerror}") from None
+
+    grids = [
+        reachable_grid(r, rotation=rotation, z_range=z_range, resolution=args.resolution)
+        for r in robots
+    ]
+    sections = [
+        cross_section(r, rotation=rotation, z_range=z_range, resolution=args.resolution)
+        for r in robots
+    ]
+    ranges = [orientation_ranges(r) for r in robots]
+    try:
+        plot_cross_sections(sections, params, out / "cross_section.png")
+        plot_top_views(grids, top_view_heights(grids[0]), params, out / "top_view.png")
+        write_cross_section_csv(sections, out / "cross_section.csv")
+        write_volume_csv(grids, out / "volume.csv")
+        write_orientation_csv(ranges, out / "orientation_ranges.csv")
+    except OSError as exc:
+        raise CliError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    elapsed = time.perf_counter() - start
+
+    print(
+        f"work volume of K*, platform rpy {tuple(args.rpy_deg)} deg, "
+        f"{args.resolution * 1e3:g} mm grid"
+    )
+    for g, s in zip(grids, sections, strict=True):
+        e = g.extents
+        print(
+            f"  {g.variant:<20} volume {g.volume * 1e3:7.3f} dm^3 ({g.volume:.5f} m^3);"
+            f" x {_mm(e.x)}, y {_mm(e.y)}, z {_mm(e.z)} mm;"
+            f" section y=0: {s.area * 1e4:.0f} cm^2"
+        )
+    print("orientation ranges at the home position (deg; lower .. upper = span):")
+    for o in ranges:
+        print(f"  {o.variant}")
+        for ax in o.axes:
+            print(
+                f"    {ax.name:<17} reachable {_span(ax.reachable)};"
+                f" between singular points {_span(ax.between_singular)};"
+                f" reachable and non-singular {_span(ax.reachable_nonsingular)}"
+            )
+    print(f"wrote {out}/ in {elapsed:.2f} s")
+    return 0
+
+
+def _mm(pair: tuple[float, float]) -> str:
+    return f"[{pair[0] * 1e3:.0f}, {pair[1] * 1e3:.0f}]"
+
+
+def _span(r) -> str:
+    if r.full_turn:
+        return "full turn"
+    lo, hi = r.degrees()
+    return f"{lo:.1f} .. {hi:.1f} = {hi - lo:.1f} ({r.lower_cause}/{r.upper_cause})"
+
+
+# Command line -----------------------------------------------------------------
+
+_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_workspace,)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``planar-robot`` parser with every subcommand registered."""
+    parser = _Parser(prog=PROG, description="Planning for the planarly actuated parallel robot.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for add in _SUBCOMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments without the program name; ``sys.argv[1:]`` when omitted.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(None if argv is None else [str(a) for a in argv])
+        return int(args.handler(args))
+    except SystemExit as exc:  # --help, --version
+        return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_USAGE
+    except (CliError, PlanarRobotError) as exc:
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:
+        # The reader of our output went away (``| head``): not an error of ours.
+        sys.stderr = open(os.devnull, "w")
+        return 0
+
+
+def _one_line(exc: Exception) -> str:
+    return " ".join(str(exc).split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
