@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from planner.errors import ParameterError
@@ -15,6 +17,9 @@ from planner.kinematics.inverse import (
 from planner.kinematics.jacobian import SingularityMeasures, motor_jacobian, singularity_measures
 from planner.params import JointOrder, RobotParams
 from planner.pose import Pose
+
+if TYPE_CHECKING:
+    from planner.dynamics import DynamicTerms
 
 __all__ = ["Robot"]
 
@@ -176,6 +181,44 @@ class Robot:
         return singularity_measures(
             self._geom, pose, self.solve_inverse(pose, mode), self._params.platform_radius
         )
+
+    # Dynamics ------------------------------------------------------------
+
+    def inverse_dynamics(self, pose: Pose, twist: np.ndarray, accel: np.ndarray) -> np.ndarray:
+        """Motor forces for a platform motion (Kane's method, eqs. 19-61).
+
+        Parameters
+        ----------
+        pose : Pose
+            Single or batched pose.
+        twist : ndarray, shape (6,) or (N, 6)
+            ``(v, omega)``: velocity of K* and angular velocity of K, in N.
+        accel : ndarray, shape (6,) or (N, 6)
+            ``(a, alpha)``: acceleration of K* and angular acceleration of K, in N.
+
+        Returns
+        -------
+        ndarray, shape (3, 2) or (N, 3, 2)
+            Force on each motor along x and y of N, N (friction included).
+        """
+        from planner.dynamics import inverse_dynamics
+
+        return inverse_dynamics(self, pose, twist, accel)
+
+    def dynamic_terms(self, pose: Pose, twist: np.ndarray | None = None) -> DynamicTerms:
+        """Mass matrix, Coriolis and gravity terms and J, in platform-twist coordinates.
+
+        See :func:`planner.dynamics.dynamic_terms`: ``J^T f = M u_dot + c + g``.
+        """
+        from planner.dynamics import dynamic_terms
+
+        return dynamic_terms(self, pose, twist)
+
+    def mass_matrix(self, pose: Pose) -> np.ndarray:
+        """Mass matrix in platform-twist coordinates, shape (6, 6) or (N, 6, 6)."""
+        from planner.dynamics import mass_matrix
+
+        return mass_matrix(self, pose)
 
     # Forward kinematics ---------------------------------------------------
 

@@ -1,0 +1,80 @@
+"""Packing of a robot's parameters into the flat arrays the generated kernels take."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.dynamics import _kernels
+from planner.dynamics.layout import INERTIAL, LEG_GEOMETRY
+from planner.params import JointOrder
+from planner.robot import Robot
+
+__all__ = ["DynamicModel", "model_of"]
+
+
+@dataclass(frozen=True, eq=False)
+class DynamicModel:
+    """Contiguous float64 arrays of a robot's dynamic parameters.
+
+    Attributes
+    ----------
+    variant : int
+        ``_kernels.REVOLUTE_AT_MOTOR`` or ``_kernels.SPHERICAL_AT_MOTOR``.
+    legs : ndarray, shape (3, 7)
+        Per leg, in the order of ``layout.LEG_GEOMETRY``: platform joint in K (m),
+        revolute axis (in N for revolute at motor, in K otherwise), IK mode.
+    inertial : ndarray, shape (17,)
+        In the order of ``layout.INERTIAL`` (SI units).
+    friction : ndarray, shape (2,)
+        Viscous (N s/m) and Coulomb (N) friction per motor axis.
+    """
+
+    variant: int
+    legs: np.ndarray
+    inertial: np.ndarray
+    friction: np.ndarray
+
+
+def _inertia_entries(i: np.ndarray) -> list[float]:
+    return [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
+
+
+def model_of(robot: Robot) -> DynamicModel:
+    """Kernel arrays of ``robot`` (its parameters and default IK mode), cached."""
+    p = robot.params
+    key = ("dynamic_model", robot.mode)
+    cached = p._derived.get(key)
+    if cached is not None:
+        return cached
+    legs = np.empty((3, len(LEG_GEOMETRY)))
+    legs[:, 0:3] = p.joints_in_platform
+    legs[:, 3:6] = p.revolute_axes
+    legs[:, 6] = robot.mode
+    values = {
+        "link_length": p.link_length,
+        "mass_motor": p.mass_motor,
+        "mass_link": p.mass_link,
+        "mass_platform": p.mass_platform,
+        "gravity": p.gravity,
+    }
+    for prefix, inertia in (("link", p.inertia_link), ("platform", p.inertia_platform)):
+        for name, v in zip(
+            ("i11", "i22", "i33", "i12", "i13", "i23"), _inertia_entries(inertia), strict=True
+        ):
+            values[f"{prefix}_{name}"] = v
+    inertial = np.array([values[name] for name in INERTIAL], dtype=float)
+    variant = (
+        _kernels.REVOLUTE_AT_MOTOR
+        if p.joint_order is JointOrder.REVOLUTE_AT_MOTOR
+        else _kernels.SPHERICAL_AT_MOTOR
+    )
+    model = DynamicModel(
+        variant,
+        np.ascontiguousarray(legs),
+        inertial,
+        np.array([p.friction_viscous, p.friction_coulomb], dtype=float),
+    )
+    p._derived[key] = model
+    return model
