@@ -190,7 +190,8 @@ def main() -> int:
         other = Robot.paper(variant)
         m = other.inverse_kinematics(other.home_pose())
         med, _ = _per_call(lambda: other.forward_kinematics(m), n=300)  # noqa: B023
-        med_t, _ = _per_call(lambda: other.track_forward_kinematics(m, other.home_pose()))  # noqa: B023
+        home_other = other.home_pose()
+        med_t, _ = _per_call(lambda: other.track_forward_kinematics(m, home_other))  # noqa: B023
         print(f"{variant}: FK all modes median {med * 1e6:6.1f} us, tracking {med_t * 1e6:5.2f} us")
     return 0
 

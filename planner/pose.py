@@ -67,6 +67,16 @@ class Pose:
         object.__setattr__(self, "position", p)
         object.__setattr__(self, "rotation", r)
 
+    @classmethod
+    def _trusted(cls, position: np.ndarray, rotation: np.ndarray) -> Pose:
+        """A pose from arrays already known to be valid (kernel output); no checks."""
+        pose = object.__new__(cls)
+        position.setflags(write=False)
+        rotation.setflags(write=False)
+        object.__setattr__(pose, "position", position)
+        object.__setattr__(pose, "rotation", rotation)
+        return pose
+
     # Constructors -------------------------------------------------------
 
     @classmethod
