@@ -166,9 +166,86 @@ def _span(r) -> str:
     return f"{lo:.1f} .. {hi:.1f} = {hi - lo:.1f} ({r.lower_cause}/{r.upper_cause})"
 
 
+# compare ----------------------------------------------------------------------
+
+
+def _add_compare(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "compare",
+        help="actuator forces of the planar robots and the Stewart platforms (Fig. 8)",
+        description=(
+            "Run the paper's section 5.2 comparison: a 0.2 m translation along x at "
+            "0.2 m/s and an 80 deg rotation about z at 80 deg/s (cosine ramps at both "
+            "ends), for the planar robot in both joint orders and the 3-3 and 3-6 "
+            "Stewart platforms of the same size; write force-vs-time PNGs, a bar chart "
+            "and max_forces.csv to --out and print the table of maximum forces."
+        ),
+    )
+    p.add_argument("--out", type=Path, default=Path("build/compare"), help="output directory")
+    p.add_argument(
+        "--ramp", type=float, default=0.1, help="duration of each cosine ramp, s (default 0.1)"
+    )
+    p.add_argument(
+        "--leg-mass",
+        type=float,
+        default=0.0,
+        help="mass of each Stewart leg, kg, as two uniform rods of half the home leg "
+        "length (default 0: massless legs)",
+    )
+    p.set_defaults(handler=_run_compare)
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from planner.comparison import compare, plot_forces, plot_max_forces, write_max_forces_csv
+    from planner.dynamics.stewart import LegInertia
+
+    start = time.perf_counter()
+    if not (math.isfinite(args.ramp) and 0 < args.ramp <= 1.0):
+        raise CliError(f"--ramp must be a duration in (0, 1] s, got {args.ramp}")
+    if not (math.isfinite(args.leg_mass) and args.leg_mass >= 0):
+        raise CliError(f"--leg-mass must be a non-negative mass in kg, got {args.leg_mass}")
+    legs = None
+    if args.leg_mass > 0:
+        legs = LegInertia.rods(args.leg_mass, 0.5 * Robot.paper().params.link_length)
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create output directory {out}: {exc.strerror}") from None
+    result = compare(ramp=args.ramp, leg_inertia=legs)
+    rows = result.table()
+    try:
+        for traj in result.trajectories:
+            plot_forces(result, traj.name, out / f"forces_{traj.name}.png")
+        plot_max_forces(result, out / "max_forces.png")
+        write_max_forces_csv(rows, out / "max_forces.csv")
+    except OSError as exc:
+        raise CliError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    elapsed = time.perf_counter() - start
+
+    legs_text = "massless legs" if legs is None else f"legs of {args.leg_mass:g} kg"
+    print(f"maximum |actuator force|, N (cosine ramps {args.ramp:g} s; Stewart {legs_text})")
+    for traj in result.trajectories:
+        print(f"  {traj.description}")
+        for name in result.robots:
+            run = result.of(name, traj.name)
+            per = " ".join(f"{v:5.2f}" for v in run.max_abs)
+            line = f"    {name:<27} {per}   max {run.overall:5.2f}"
+            mags = run.max_motor_magnitude
+            if mags is not None:
+                line += f"   |f| per motor {' '.join(f'{v:5.2f}' for v in mags)}"
+            print(line)
+    print("  (planar: motor axes m0x m0y m1x m1y m2x m2y; Stewart: legs 0-5)")
+    print(f"wrote {out}/ in {elapsed:.2f} s")
+    return 0
+
+
 # Command line -----------------------------------------------------------------
 
-_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_workspace,)
+_SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_workspace,
+    _add_compare,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

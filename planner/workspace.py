@@ -33,6 +33,7 @@ from enum import StrEnum
 import numpy as np
 
 from planner.errors import Constraint, ParameterError
+from planner.kinematics import _kernels
 from planner.pose import Pose, rotation_about
 from planner.robot import Robot
 
@@ -53,7 +54,7 @@ __all__ = [
     "reachable_grid",
 ]
 
-CONSTRAINTS: tuple[Constraint, ...] = tuple(Constraint)
+CONSTRAINTS: tuple[Constraint, ...] = tuple(Constraint)[: _kernels.N_MARGINS]
 """The constraints in the order of the rows of ``InverseKinematicsSolution.margins``;
 ``binding`` arrays index into it (``-1``: reachable)."""
 
