@@ -5,7 +5,7 @@ Shoham and Djerassi.
 
 The public API is importable from here::
 
-    from planner import Robot, Pose
+    from planner import Robot, Pose, Limits, plan_path, validate
 """
 
 import logging
@@ -14,35 +14,60 @@ from planner.errors import (
     Constraint,
     DegenerateMotorsError,
     ForwardKinematicsError,
+    Infeasibility,
+    InfeasiblePlanError,
     ParameterError,
+    PathOutsideWorkVolumeError,
     PlanarRobotError,
+    PlanningError,
+    PlanRejectedError,
     PoseError,
     PoseFailure,
+    Rejection,
     UnreachablePoseError,
     Violation,
 )
 from planner.kinematics.inverse import InverseKinematicsSolution
 from planner.kinematics.jacobian import SingularityMeasures
+from planner.limits import Limits, LimitsError
 from planner.params import JointOrder, RobotParams
+from planner.path_planner import plan_path
+from planner.plan import Certificate, LimitRatio, Plan, PlanFormatError, PlanSample
 from planner.pose import Pose
 from planner.robot import Robot
+from planner.validate import validate
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 __all__ = [
+    "Certificate",
     "Constraint",
     "DegenerateMotorsError",
     "ForwardKinematicsError",
+    "Infeasibility",
+    "InfeasiblePlanError",
     "InverseKinematicsSolution",
     "JointOrder",
+    "LimitRatio",
+    "Limits",
+    "LimitsError",
     "ParameterError",
+    "PathOutsideWorkVolumeError",
+    "Plan",
+    "PlanFormatError",
+    "PlanRejectedError",
+    "PlanSample",
     "PlanarRobotError",
+    "PlanningError",
     "Pose",
     "PoseError",
     "PoseFailure",
+    "Rejection",
     "Robot",
     "RobotParams",
     "SingularityMeasures",
     "UnreachablePoseError",
     "Violation",
+    "plan_path",
+    "validate",
 ]

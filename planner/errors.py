@@ -15,10 +15,16 @@ __all__ = [
     "Constraint",
     "DegenerateMotorsError",
     "ForwardKinematicsError",
+    "Infeasibility",
+    "InfeasiblePlanError",
     "ParameterError",
+    "PathOutsideWorkVolumeError",
+    "PlanRejectedError",
     "PlanarRobotError",
+    "PlanningError",
     "PoseError",
     "PoseFailure",
+    "Rejection",
     "UnreachablePoseError",
     "Violation",
 ]
@@ -66,15 +72,26 @@ class Constraint(StrEnum):
     """Platform-side revolute joint outside its range (rad), second joint order only."""
     LINK_INTERFERENCE = "link_interference"
     """Two links closer than the clearance (m)."""
+    DIRECT_SINGULARITY = "direct_singularity"
+    """Direct-singularity measure below the planner's margin (dimensionless)."""
+    INVERSE_SINGULARITY = "inverse_singularity"
+    """A link closer to an inverse singularity than the planner's margin (rad)."""
 
     @property
     def unit(self) -> str:
-        """SI unit of the margin of this constraint."""
+        """SI unit of the margin of this constraint (``"1"``: dimensionless)."""
+        if self is Constraint.DIRECT_SINGULARITY:
+            return "1"
         return "rad" if self in _ANGULAR else "m"
 
 
 _MOTOR = {Constraint.TABLE, Constraint.MOTOR_OVERLAP}
-_ANGULAR = {Constraint.ELEVATION_LIMIT, Constraint.CONE_LIMIT, Constraint.PLATFORM_REVOLUTE_LIMIT}
+_ANGULAR = {
+    Constraint.ELEVATION_LIMIT,
+    Constraint.CONE_LIMIT,
+    Constraint.PLATFORM_REVOLUTE_LIMIT,
+    Constraint.INVERSE_SINGULARITY,
+}
 
 
 @dataclass(frozen=True)
@@ -99,14 +116,16 @@ class Violation:
     def describe(self) -> str:
         """Human-readable sentence naming the link, the constraint and the amount."""
         noun = "motor" if self.constraint in _MOTOR else "link"
-        who = (
-            f"{noun} {self.links[0]}"
-            if len(self.links) == 1
-            else f"{noun}s {self.links[0]} and {self.links[1]}"
-        )
-        amount = self.margin * 1e3 if self.constraint.unit == "m" else self.margin
-        unit = "mm" if self.constraint.unit == "m" else "rad"
-        return f"{who}: {self.constraint.value} violated by {-amount:.4g} {unit}"
+        if len(self.links) == 1:
+            who = f"{noun} {self.links[0]}"
+        elif len(self.links) == 2:
+            who = f"{noun}s {self.links[0]} and {self.links[1]}"
+        else:
+            who = "platform"
+        unit = self.constraint.unit
+        amount = self.margin * 1e3 if unit == "m" else self.margin
+        shown = {"m": " mm", "rad": " rad", "1": ""}[unit]
+        return f"{who}: {self.constraint.value} violated by {-amount:.4g}{shown}"
 
 
 @dataclass(frozen=True)
@@ -173,3 +192,137 @@ class DegenerateMotorsError(PlanarRobotError, ValueError):
 
 class ForwardKinematicsError(PlanarRobotError, RuntimeError):
     """Forward kinematics found no valid assembly, or tracking lost its branch."""
+
+
+class PlanningError(PlanarRobotError):
+    """Base class of the planner's failures to produce a plan."""
+
+
+class PathOutsideWorkVolumeError(PlanningError, ValueError):
+    """A geometric path leaves the work volume or comes too close to a singularity.
+
+    Attributes
+    ----------
+    s : float
+        Path parameter of the worst violation, m.
+    waypoint : int
+        Index of the waypoint nearest to it.
+    violation : Violation
+        The constraint, the links and the margin.
+    """
+
+    def __init__(self, s: float, waypoint: int, violation: Violation, length: float) -> None:
+        self.s = s
+        self.waypoint = waypoint
+        self.violation = violation
+        super().__init__(
+            f"path leaves the work volume at s = {s:.5g} m of {length:.5g} m "
+            f"(nearest waypoint {waypoint}): {violation.describe()}"
+        )
+
+
+@dataclass(frozen=True)
+class Infeasibility:
+    """Why no trajectory exists along a path within the limits.
+
+    Attributes
+    ----------
+    constraint : str
+        The binding limit: ``"force"``, ``"velocity"``, ``"boundary_speed"``, ...
+    s : float
+        Path parameter where it binds, m.
+    time : float or None
+        Time along the best partial profile, s, when known.
+    motor_axis : str
+        ``"motor 2 x"``, or ``""`` when not per axis.
+    required : float
+        What the motion needs there, in the limit's unit.
+    limit : float
+        The limit, same unit.
+    smallest_feasible : float or None
+        The smallest value of the limit that would make the request feasible,
+        when it can be computed (for example the static force along the path).
+    """
+
+    constraint: str
+    s: float
+    time: float | None
+    motor_axis: str
+    required: float
+    limit: float
+    smallest_feasible: float | None
+
+    def describe(self) -> str:
+        """Sentence naming the constraint, where, and by how much."""
+        where = f" ({self.motor_axis})" if self.motor_axis else ""
+        text = (
+            f"{self.constraint} limit binds at s = {self.s:.5g} m{where}: "
+            f"needs {self.required:.5g}, limit {self.limit:.5g}"
+        )
+        if self.smallest_feasible is not None:
+            text += f"; feasible from a limit of {self.smallest_feasible:.5g}"
+        return text
+
+
+class InfeasiblePlanError(PlanningError, ValueError):
+    """No trajectory along the path satisfies the limits.
+
+    Attributes
+    ----------
+    reason : Infeasibility
+        Which constraint binds, where, and by how much.
+    """
+
+    def __init__(self, reason: Infeasibility) -> None:
+        self.reason = reason
+        super().__init__(f"infeasible: {reason.describe()}")
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """One reason a plan fails validation.
+
+    Attributes
+    ----------
+    check : str
+        ``"finite"``, ``"time"``, ``"continuity"``, ``"consistency"``,
+        ``"force"``, ``"velocity"``, ``"acceleration"``, ``"work_volume"``,
+        ``"singularity"``, ``"robot"``, ``"platform_speed"``.
+    time : float or None
+        When, s.
+    sample : int or None
+        Index of the stored sample, when it is one.
+    detail : str
+        What is wrong there, with the values.
+    """
+
+    check: str
+    time: float | None
+    sample: int | None
+    detail: str
+
+    def describe(self) -> str:
+        """Sentence with the check, where and what."""
+        where = []
+        if self.sample is not None:
+            where.append(f"sample {self.sample}")
+        if self.time is not None:
+            where.append(f"t = {self.time:.6g} s")
+        loc = f" at {', '.join(where)}" if where else ""
+        return f"{self.check}{loc}: {self.detail}"
+
+
+class PlanRejectedError(PlanningError, ValueError):
+    """A plan failed :func:`planner.validate.validate`.
+
+    Attributes
+    ----------
+    rejections : tuple of Rejection
+        Every reason found (first ones first; at most one per check kind).
+    """
+
+    def __init__(self, rejections: tuple[Rejection, ...]) -> None:
+        self.rejections = rejections
+        shown = "; ".join(r.describe() for r in rejections[:4])
+        more = f" (and {len(rejections) - 4} more)" if len(rejections) > 4 else ""
+        super().__init__(f"plan rejected: {shown}{more}")

@@ -22,13 +22,13 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from planner import so3
-from planner.errors import PlanarRobotError
+from planner.errors import PlanningError
 from planner.pose import Pose
 
 __all__ = ["PathDerivatives", "PathError", "SE3Path", "SplinePath", "StraightPath", "make_path"]
 
 
-class PathError(PlanarRobotError, ValueError):
+class PathError(PlanningError, ValueError):
     """A path cannot be built from the given waypoints (too few, coincident, ...)."""
 
 

@@ -32,7 +32,7 @@ __all__ = ["InverseKinematicsSolution", "Mode", "check_mode", "solve_inverse_kin
 
 Mode = tuple[int, int, int]
 
-_CONSTRAINT_ROWS = tuple(Constraint)
+_CONSTRAINT_ROWS = tuple(Constraint)[: _kernels.N_MARGINS]  # the kernel's margin rows
 
 
 def check_mode(mode: object) -> np.ndarray:
