@@ -39,6 +39,21 @@ from planner.validate import validate
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
+_LAZY = {
+    # CasADi and the process pool load only when asked for.
+    "plan_time_optimal": ("planner.optimal", "plan_time_optimal"),
+    "plan_many": ("planner.batch", "plan_many"),
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'planner' has no attribute {name!r}")
+
 __all__ = [
     "Certificate",
     "Constraint",
@@ -68,6 +83,8 @@ __all__ = [
     "SingularityMeasures",
     "UnreachablePoseError",
     "Violation",
+    "plan_many",
     "plan_path",
+    "plan_time_optimal",
     "validate",
 ]

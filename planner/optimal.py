@@ -1,0 +1,379 @@
+"""Path-free minimum-time motion by direct optimal control (CasADi Opti + IPOPT).
+
+Decision variables: the final time ``T`` and, at ``N + 1`` nodes, the platform
+state ``x = (p, phi, p_dot, phi_dot)`` with the orientation as a rotation vector
+relative to the start (``R = exp(phi) R_0``); on each of the ``N`` intervals a
+constant ``u = (p_ddot, phi_ddot)``, so that the state follows exactly between
+nodes. At both ends of every interval:
+
+* the motor forces from the robot's inverse dynamics (the CasADi form of
+  :mod:`planner.dynamics`) within the force limit (tightened by 0.5 % to leave
+  room between nodes),
+* the motor velocities ``J xi`` within the velocity limit, and the optional
+  motor acceleration and platform speed limits,
+* the smooth work-volume constraints and the inverse-singularity margin
+  (:mod:`planner.casadi_kinematics`).
+
+The start and the goal are at rest. The problem is initialized from
+:func:`planner.path_planner.plan_path` along the straight (or via-point) path,
+so it starts from a feasible motion of that duration. The solution is sampled,
+built into a :class:`~planner.plan.Plan` and validated independently; if IPOPT
+fails, the validation rejects the solution, or it is not faster, the path plan
+is returned with ``method = "path (optimal failed)"`` and the reason in
+``stats``: never a silently infeasible result.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time as _time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from planner import so3
+from planner.casadi_kinematics import casadi_inverse_kinematics, smooth_constraints
+from planner.errors import PlanningError, PlanRejectedError
+from planner.limits import Limits
+from planner.path_planner import plan_path
+from planner.plan import Plan
+from planner.plan_builder import plan_from_states
+from planner.pose import Pose
+from planner.robot import Robot
+
+__all__ = ["DEFAULT_INTERVALS", "plan_time_optimal"]
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_INTERVALS = 40
+FORCE_TIGHTENING = 0.995
+_SMALL = 1e-8
+
+
+def _skew(v: ca.SX) -> ca.SX:
+    return ca.vertcat(
+        ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0)
+    )
+
+
+def _so3_coefficients(phi: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Coefficients ``sin t / t``, ``(1 - cos t) / t^2``, ``(t - sin t) / t^3`` and ``[phi]x``.
+
+    Taylor series near ``t = |phi| = 0``.
+    """
+    t2 = ca.dot(phi, phi)
+    small = t2 < _SMALL
+    t = ca.sqrt(ca.if_else(small, 1.0, t2))
+    a = ca.if_else(small, 1 - t2 / 6 + t2**2 / 120, ca.sin(t) / t)
+    b = ca.if_else(small, 0.5 - t2 / 24 + t2**2 / 720, (1 - ca.cos(t)) / t**2)
+    c = ca.if_else(small, 1 / 6 - t2 / 120 + t2**2 / 5040, (t - ca.sin(t)) / t**3)
+    return a, b, c, _skew(phi)
+
+
+def _node_function(robot: Robot, limits: Limits) -> tuple[ca.Function, np.ndarray, np.ndarray]:
+    """The per-node constraint function of the optimal-control problem.
+
+    ``node(x, u, r0, f) -> (dynamics residual, motor velocity, [motor
+    acceleration], speeds, smooth g)``.
+    ``r0`` is the start orientation, row-major (9,); ``f`` the six motor forces,
+    N, whose dynamics residual must vanish.
+    """
+    from planner.dynamics.casadi_model import casadi_dynamics
+
+    dyn = casadi_dynamics(robot)
+    x = ca.SX.sym("x", 12)
+    u = ca.SX.sym("u", 6)
+    r0_flat = ca.SX.sym("r0", 9)
+    r0 = ca.reshape(r0_flat, 3, 3).T  # row-major input
+    p, phi, dp, dphi = x[0:3], x[3:6], x[6:9], x[9:12]
+    a, b, c, k = _so3_coefficients(phi)
+    eye = ca.SX.eye(3)
+    rot = (eye + a * k + b * (k @ k)) @ r0
+    jl = eye + b * k + c * (k @ k)
+    omega = jl @ dphi
+    xdot = ca.vertcat(dp, dphi, u)
+    # omega depends on phi and phi_dot, so its time derivative along the
+    # motion is its directional derivative in x along x_dot.
+    alpha = ca.jtimes(omega, x, xdot)
+    twist = ca.vertcat(dp, omega)
+    accel = ca.vertcat(u[0:3], alpha)
+    forces = ca.SX.sym("forces", 6)
+    mass, coriolis, gravity, jac = dyn.terms(p, rot, twist)
+    motor_velocity = jac @ twist
+    params = robot.params
+    friction = params.friction_viscous * motor_velocity
+    if params.friction_coulomb:
+        # Smoothed sign for the solver; the validator applies the exact law.
+        friction = friction + params.friction_coulomb * ca.tanh(motor_velocity / 1e-4)
+    # Kane's equations with the motor forces as unknowns: J^T (f - friction) = M a + c + g.
+    residual = jac.T @ (forces - friction) - (mass @ accel + coriolis + gravity)
+    outputs = [residual, motor_velocity]
+    if limits.acceleration is not None:
+        outputs.append(ca.jtimes(motor_velocity, x, xdot))
+    outputs.append(ca.vertcat(ca.dot(dp, dp), ca.dot(omega, omega)))
+    legs = casadi_inverse_kinematics(robot.params, p, rot, robot.mode)
+    g, lo, hi = smooth_constraints(robot.params, legs, rot, limits)
+    outputs.append(g)
+    return ca.Function("node", [x, u, r0_flat, forces], outputs), lo, hi
+
+
+def _initial_guess(path_plan: Plan, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Nodes (12, n+1), controls (6, n), forces (6, 2n) from the path plan, uniform times."""
+    t = np.linspace(0.0, path_plan.duration, n + 1)
+    smp = path_plan.sample(t)
+    r0 = path_plan.rotations[0]
+    phi = so3.log(np.einsum("nij,kj->nik", smp.pose.rotation, r0))
+    dphi = np.einsum("nij,nj->ni", np.linalg.inv(so3.left_jacobian(phi)), smp.twist[:, 3:])
+    x = np.concatenate([smp.pose.position, phi, smp.twist[:, :3], dphi], axis=1).T
+    h = path_plan.duration / n
+    u = np.diff(x[6:12], axis=1) / h
+    f = smp.motor_force.reshape(n + 1, 6).T
+    return x, u, np.concatenate([f[:, :-1], f[:, 1:]], axis=1), path_plan.duration
+
+
+def _trajectory(
+    x: np.ndarray, u: np.ndarray, duration: float, r0: np.ndarray, rate_hz: float
+) -> tuple[np.ndarray, Pose, np.ndarray, np.ndarray]:
+    """Sample the optimal motion (constant u per interval) at ``rate_hz`` and the nodes."""
+    n = u.shape[1]
+    h = duration / n
+    nodes = np.arange(n + 1) * h
+    uniform = np.arange(0.0, duration, 1.0 / rate_hz)
+    times = np.union1d(uniform, nodes)
+    times = times[np.concatenate([[True], np.diff(times) > 1e-9])]
+    times[-1] = duration
+    k = np.clip(np.searchsorted(nodes, times, side="right") - 1, 0, n - 1)
+    tau = (times - nodes[k])[:, None]
+    xs, us = x[:, k].T, u[:, k].T
+    pos = xs[:, 0:3] + xs[:, 6:9] * tau + 0.5 * us[:, 0:3] * tau**2
+    vel = xs[:, 6:9] + us[:, 0:3] * tau
+    phi = xs[:, 3:6] + xs[:, 9:12] * tau + 0.5 * us[:, 3:6] * tau**2
+    dphi = xs[:, 9:12] + us[:, 3:6] * tau
+    jl = so3.left_jacobian(phi)
+    omega = np.einsum("nij,nj->ni", jl, dphi)
+    step = 1e-6
+    djl = (so3.left_jacobian(phi + step * dphi) - so3.left_jacobian(phi - step * dphi)) / (2 * step)
+    alpha = np.einsum("nij,nj->ni", jl, us[:, 3:6]) + np.einsum("nij,nj->ni", djl, dphi)
+    rot = so3.exp(phi) @ r0
+    twist = np.concatenate([vel, omega], axis=1)
+    accel = np.concatenate([us[:, 0:3], alpha], axis=1)
+    return times, Pose(pos, rot), twist, accel
+
+
+@dataclass(eq=False)
+class _Problem:
+    """An Opti problem with the start, goal, via points and start orientation as parameters."""
+
+    opti: ca.Opti
+    x: ca.MX
+    u: ca.MX
+    duration: ca.MX
+    r0: ca.MX
+    start: ca.MX
+    goal: ca.MX
+    via: list[ca.MX]
+    via_index: list[ca.MX]
+    t_ref: ca.MX
+    forces: ca.MX
+
+
+def _problem(robot: Robot, limits: Limits, n: int, n_via: int, max_cpu_time: float) -> _Problem:
+    """The optimal-control problem of a robot and limits, built once and cached."""
+    cache = robot.params._derived.setdefault("optimal_problems", {})
+    key = (tuple(sorted(limits.to_dict().items())), robot.mode, n, n_via, max_cpu_time)
+    if key in cache:
+        return cache[key]
+    node, g_lo, g_hi = _node_function(robot, limits)
+    opti = ca.Opti()
+    big_t = opti.variable()
+    x = opti.variable(12, n + 1)
+    u = opti.variable(6, n)
+    r0 = opti.parameter(9)
+    start = opti.parameter(12)
+    goal = opti.parameter(12)
+    t_ref = opti.parameter()
+    h = big_t / n
+    # Exact integration of constant u over each interval.
+    opti.subject_to(x[0:6, 1:] == x[0:6, :-1] + h * x[6:12, :-1] + 0.5 * h**2 * u)
+    opti.subject_to(x[6:12, 1:] == x[6:12, :-1] + h * u)
+    opti.subject_to(x[:, 0] == start)
+    opti.subject_to(x[:, n] == goal)
+    via, via_index = [], []
+    for _ in range(n_via):
+        pv = opti.parameter(6)
+        kv = opti.parameter()
+        # The via node is chosen by a parameter: select it with a one-hot weight.
+        weights = ca.vertcat(*[ca.if_else(kv == k, 1.0, 0.0) for k in range(n + 1)])
+        opti.subject_to(x[0:6, :] @ weights == pv)
+        via.append(pv)
+        via_index.append(kv)
+    forces = opti.variable(6, 2 * n)
+    mapped = node.map(2 * n)
+    outs = mapped(
+        ca.horzcat(x[:, :-1], x[:, 1:]), ca.horzcat(u, u), ca.repmat(r0, 1, 2 * n), forces
+    )
+    force_limit = limits.force * FORCE_TIGHTENING
+    # Constraints scaled to O(1) for IPOPT.
+    opti.subject_to(outs[0] / force_limit == 0)
+    opti.subject_to(opti.bounded(-1.0, forces / force_limit, 1.0))
+    opti.subject_to(opti.bounded(-1.0, outs[1] / limits.velocity, 1.0))
+    idx = 2
+    if limits.acceleration is not None:
+        opti.subject_to(opti.bounded(-1.0, outs[2] / limits.acceleration, 1.0))
+        idx = 3
+    speeds = outs[idx]
+    if limits.platform_speed is not None:
+        opti.subject_to(speeds[0, :] / limits.platform_speed**2 <= 1.0)
+    if limits.platform_angular_speed is not None:
+        opti.subject_to(speeds[1, :] / limits.platform_angular_speed**2 <= 1.0)
+    g = outs[idx + 1]
+    lo = np.tile(g_lo[:, None], (1, 2 * n))
+    hi = np.tile(g_hi[:, None], (1, 2 * n))
+    opti.subject_to(opti.bounded(lo, g, hi))
+    opti.subject_to(opti.bounded(0.05 * t_ref, big_t, 2.0 * t_ref))
+    smooth = ca.sumsqr(u[:, 1:] - u[:, :-1]) * 1e-7 * t_ref / n
+    opti.minimize(big_t / t_ref + smooth / t_ref)
+    opti.solver(
+        "ipopt",
+        {"expand": True, "print_time": False},
+        {
+            "print_level": 0,
+            "sb": "yes",
+            "max_iter": 500,
+            "tol": 1e-8,
+            "acceptable_tol": 1e-6,
+            "max_cpu_time": max_cpu_time,
+            "hessian_approximation": "limited-memory",
+        },
+    )
+    problem = _Problem(opti, x, u, big_t, r0, start, goal, via, via_index, t_ref, forces)
+    cache[key] = problem
+    return problem
+
+
+def plan_time_optimal(
+    robot: Robot,
+    start: Pose,
+    goal: Pose,
+    limits: Limits | None = None,
+    via: Sequence[Pose] = (),
+    *,
+    intervals: int = DEFAULT_INTERVALS,
+    rate_hz: float = 1000.0,
+    max_cpu_time: float = 10.0,
+) -> Plan:
+    """Minimum-time motion from ``start`` to ``goal`` at rest, not bound to a path.
+
+    Parameters
+    ----------
+    robot : Robot
+    start, goal : Pose
+        Single poses.
+    limits : Limits, optional
+        ``Limits()`` by default.
+    via : sequence of Pose
+        Poses the motion must pass through, in order (at free times).
+    intervals : int
+        Number of control intervals ``N``.
+    rate_hz : float
+        Sample rate of the plan, Hz.
+    max_cpu_time : float
+        IPOPT's time budget, s.
+
+    Returns
+    -------
+    Plan
+        ``method`` is ``"optimal"``, or ``"path (optimal failed)"`` with
+        ``stats["optimal_failure"]`` saying why. ``stats`` holds the solver
+        status, iterations and times (``ipopt_s``, ``model_s``).
+
+    Raises
+    ------
+    PathOutsideWorkVolumeError, InfeasiblePlanError
+        From the initializing path plan: without a feasible path plan there
+        is nothing to start from.
+    """
+    limits = Limits() if limits is None else limits
+    if start.is_batch or goal.is_batch:
+        raise PlanningError("start and goal must be single poses")
+    if intervals < 4:
+        raise PlanningError(f"intervals must be at least 4, got {intervals}")
+    started = _time.perf_counter()
+    path_plan = plan_path(robot, [start, *via, goal], limits, rate_hz=rate_hz)
+    t_path = _time.perf_counter() - started
+    r0 = start.rotation
+    n = intervals
+    x0, u0, f0, t0 = _initial_guess(path_plan, n)
+
+    problem = _problem(robot, limits, n, len(via), float(max_cpu_time))
+    opti = problem.opti
+    x, u, big_t = problem.x, problem.u, problem.duration
+    phi_goal = so3.log(goal.rotation @ r0.T)
+    opti.set_value(problem.r0, r0.ravel())
+    opti.set_value(problem.start, np.concatenate([start.position, np.zeros(9)]))
+    opti.set_value(problem.goal, np.concatenate([goal.position, phi_goal, np.zeros(6)]))
+    for j, v in enumerate(via):
+        tv = path_plan.times[np.argmin(np.linalg.norm(path_plan.positions - v.position, axis=1))]
+        kv = int(np.clip(round(n * tv / t0), 1, n - 1))
+        opti.set_value(problem.via_index[j], kv)
+        opti.set_value(problem.via[j], np.concatenate([v.position, so3.log(v.rotation @ r0.T)]))
+    opti.set_value(problem.t_ref, t0)
+    opti.set_initial(big_t, t0)
+    opti.set_initial(x, x0)
+    opti.set_initial(u, u0)
+    opti.set_initial(problem.forces, f0)
+    t1 = _time.perf_counter()
+    failure = None
+    try:
+        sol = opti.solve()
+        stats = sol.stats()
+        xs, us, duration = sol.value(x), sol.value(u), float(sol.value(big_t))
+    except RuntimeError as exc:
+        stats = opti.stats()
+        failure = f"IPOPT: {stats.get('return_status', exc)}"
+        xs = us = None
+        duration = float("nan")
+    ipopt_s = _time.perf_counter() - t1
+    model_s = sum(
+        float(stats.get(key, 0.0))
+        for key in ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g",
+                    "t_wall_nlp_hess_l")
+    )  # fmt: skip
+    solver = {
+        "solver_status": str(stats.get("return_status", "unknown")),
+        "iterations": int(stats.get("iter_count", -1)),
+        "ipopt_s": ipopt_s,
+        "model_s": model_s,
+        "intervals": n,
+        "path_duration": path_plan.duration,
+        "path_planning_s": t_path,
+    }
+    plan = None
+    if failure is None:
+        times, pose, twist, accel = _trajectory(xs, us, duration, r0, rate_hz)
+        try:
+            plan = plan_from_states(robot, limits, "optimal", times, pose, twist, accel, solver)
+            from planner.validate import validate
+
+            plan = plan.with_certificate(validate(plan, robot, limits, rate_hz=max(rate_hz, 1e3)))
+        except PlanRejectedError as exc:
+            failure = f"solution rejected by validation: {exc}"
+            plan = None
+        except Exception as exc:  # any failure of the solution falls back, loudly
+            failure = f"solution unusable: {type(exc).__name__}: {exc}"
+            plan = None
+        if plan is not None and plan.duration > path_plan.duration * (1 + 1e-9):
+            failure = (
+                f"optimal duration {plan.duration:.6g} s is not below the path plan's "
+                f"{path_plan.duration:.6g} s"
+            )
+            plan = None
+    total = _time.perf_counter() - started
+    if plan is None:
+        logger.warning("optimal planning failed (%s); returning the path plan", failure)
+        fallback = dataclasses.replace(path_plan, method="path (optimal failed)")
+        return fallback.with_stats(**solver, optimal_failure=failure, planning_s=total)
+    return plan.with_stats(planning_s=total)
