@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: setup
-	$(BIN)/planar-robot workspace --out build/workspace
+	$(BIN)/planar-robot serve --database-url sqlite:///build/planar-robot.sqlite3
 
 lint: setup
 	$(BIN)/ruff check .

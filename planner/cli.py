@@ -240,11 +240,67 @@ def _run_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+# serve ------------------------------------------------------------------------
+
+
+def _add_serve(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "serve",
+        help="run the planning service (HTTP API, plan store, planning workers)",
+        description=(
+            "Serve the planning API with uvicorn: apply the store's migrations, start "
+            "the planning worker processes and listen (loopback by default). Settings "
+            "come from PLANAR_* environment variables and --settings; without a "
+            "configured token one is generated and printed in the log."
+        ),
+    )
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
+    p.add_argument("--workers", type=int, default=1, help="uvicorn worker processes (default 1)")
+    p.add_argument(
+        "--database-url",
+        default=None,
+        help="plan store, sqlite:///FILE or postgresql+psycopg://... "
+        "(default PLANAR_DATABASE_URL or sqlite:///planar-robot.sqlite3)",
+    )
+    p.add_argument(
+        "--settings", type=Path, default=None, help="settings file, TOML or JSON (PLANAR_* names)"
+    )
+    p.add_argument(
+        "--log-level",
+        choices=["critical", "error", "warning", "info", "debug"],
+        default="info",
+        help="log level (default info)",
+    )
+    p.set_defaults(handler=_run_serve)
+
+
+def _run_serve(args: argparse.Namespace) -> int:
+    if not 0 < args.port < 65536:
+        raise CliError(f"--port must be in 1..65535, got {args.port}")
+    if args.workers < 1:
+        raise CliError(f"--workers must be at least 1, got {args.workers}")
+    if args.settings is not None and not args.settings.is_file():
+        raise CliError(f"settings file {args.settings} does not exist")
+    from api.serve import serve
+
+    serve(
+        host=args.host,
+        port=args.port,
+        workers=args.workers,
+        database_url=args.database_url,
+        settings_file=args.settings,
+        log_level=args.log_level,
+    )
+    return 0
+
+
 # Command line -----------------------------------------------------------------
 
 _SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_workspace,
     _add_compare,
+    _add_serve,
 )
 
 

@@ -1,0 +1,234 @@
+"""A small typed client of the planning API for cell software (httpx).
+
+::
+
+    from api.client import PlanningClient
+
+    with PlanningClient("http://127.0.0.1:8000", token) as api:
+        plan = api.create_plan([{"position": [0, 0, 0.13]},
+                                {"position": [0.05, 0, 0.13], "rpy_deg": [0, 0, 10]}])
+        plan = api.wait_for_plan(plan.id)          # raises PlanFailedError if it failed
+        samples = api.trajectory(plan.id, rate_hz=1000)   # structured array: samples["t"], ...
+
+Responses are the service's own models (:mod:`api.schemas`); errors raise
+:class:`ApiError` carrying the RFC 9457 problem.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+import uuid
+from collections.abc import Sequence
+from typing import Any
+
+import httpx
+import numpy as np
+
+from api.schemas import (
+    ForwardResponse,
+    PlanList,
+    PlanResource,
+    PoseOut,
+    RobotInfo,
+    ValidateResponse,
+)
+
+__all__ = ["ApiError", "PlanFailedError", "PlanningClient"]
+
+
+class ApiError(Exception):
+    """The service answered with an error.
+
+    Attributes
+    ----------
+    status : int
+        HTTP status.
+    problem : dict
+        The problem details (``type``, ``title``, ``detail``, extensions).
+    """
+
+    def __init__(self, status: int, problem: dict[str, Any]) -> None:
+        self.status = status
+        self.problem = problem
+        super().__init__(f"{status} {problem.get('title', '')}: {problem.get('detail', '')}")
+
+
+class PlanFailedError(Exception):
+    """A plan ended in ``failed``; ``plan.error`` holds the planner's explanation."""
+
+    def __init__(self, plan: PlanResource) -> None:
+        self.plan = plan
+        detail = plan.error.detail if plan.error is not None else "unknown reason"
+        super().__init__(f"plan {plan.id} failed: {detail}")
+
+
+class PlanningClient:
+    """Client of one planning service.
+
+    Parameters
+    ----------
+    base_url : str
+        ``http://127.0.0.1:8000``.
+    token : str
+        API token (scopes ``read``, and ``plan`` to create plans).
+    timeout : float
+        Per-request timeout, s.
+    transport : httpx.BaseTransport, optional
+        For tests (e.g. ``httpx.ASGITransport`` is async-only; use a mounted
+        TestClient's transport or a real server).
+    """
+
+    def __init__(
+        self,
+        base_url: str,
+        token: str,
+        *,
+        timeout: float = 30.0,
+        transport: httpx.BaseTransport | None = None,
+    ) -> None:
+        self._http = httpx.Client(
+            base_url=base_url,
+            headers={"Authorization": f"Bearer {token}"},
+            timeout=timeout,
+            transport=transport,
+        )
+
+    def close(self) -> None:
+        """Close the connections."""
+        self._http.close()
+
+    def __enter__(self) -> PlanningClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _request(self, method: str, url: str, **kw: Any) -> httpx.Response:
+        r = self._http.request(method, url, **kw)
+        if r.status_code >= 400:
+            try:
+                problem = r.json()
+            except ValueError:
+                problem = {"title": r.reason_phrase, "detail": r.text[:500]}
+            raise ApiError(r.status_code, problem)
+        return r
+
+    # robot and kinematics ------------------------------------------------------
+
+    def robot(self) -> RobotInfo:
+        """Robot parameters and default limits."""
+        return RobotInfo.model_validate(self._request("GET", "/v1/robot").json())
+
+    def inverse_kinematics(self, poses: Sequence[dict[str, Any]]) -> np.ndarray:
+        """Motor centres for poses (``{"position": ..., "quaternion"|"rpy_deg": ...}``).
+
+        Returns
+        -------
+        ndarray, shape (N, 3, 2)
+            Motor centres in N, m.
+        """
+        r = self._request("POST", "/v1/kinematics/inverse", json={"poses": list(poses)})
+        return np.asarray(r.json()["motors"], dtype=float)
+
+    def forward_kinematics(self, motors: np.ndarray | Sequence[Sequence[float]]) -> list[PoseOut]:
+        """Every assembly mode for motor centres, shape (3, 2), m."""
+        body = {"motors": np.asarray(motors, dtype=float).tolist()}
+        r = self._request("POST", "/v1/kinematics/forward", json=body)
+        return ForwardResponse.model_validate(r.json()).poses
+
+    # plans ---------------------------------------------------------------------
+
+    def create_plan(
+        self,
+        waypoints: Sequence[dict[str, Any]],
+        *,
+        method: str = "path",
+        limits: dict[str, Any] | None = None,
+        name: str | None = None,
+        idempotency_key: str | None = None,
+        retry_for_s: float = 30.0,
+    ) -> PlanResource:
+        """Queue a plan; a full queue (429) is retried after ``Retry-After`` for ``retry_for_s``.
+
+        The same idempotency key is sent with every retry (a random one when
+        none is given), so a retry never makes a second plan.
+        """
+        body: dict[str, Any] = {"method": method, "waypoints": list(waypoints)}
+        if limits is not None:
+            body["limits"] = limits
+        if name is not None:
+            body["name"] = name
+        key = idempotency_key or str(uuid.uuid4())
+        end = time.monotonic() + retry_for_s
+        while True:
+            try:
+                r = self._request("POST", "/v1/plans", json=body, headers={"Idempotency-Key": key})
+                return PlanResource.model_validate(r.json())
+            except ApiError as exc:
+                if exc.status != 429 or time.monotonic() > end:
+                    raise
+                time.sleep(float(exc.problem.get("retry_after", 0) or 0.5))
+            except httpx.TransportError:
+                if time.monotonic() > end:
+                    raise
+                time.sleep(0.5)
+
+    def get_plan(self, plan_id: str) -> PlanResource:
+        """A plan's status and summary."""
+        return PlanResource.model_validate(self._request("GET", f"/v1/plans/{plan_id}").json())
+
+    def list_plans(self, **filters: Any) -> PlanList:
+        """A page of plans (``status``, ``method``, ``name``, ``limit``, ``offset``)."""
+        params = {k: v for k, v in filters.items() if v is not None}
+        return PlanList.model_validate(self._request("GET", "/v1/plans", params=params).json())
+
+    def wait_for_plan(
+        self, plan_id: str, *, timeout: float = 60.0, poll_s: float = 0.02
+    ) -> PlanResource:
+        """Poll until the plan is done; raises :class:`PlanFailedError` or ``TimeoutError``."""
+        end = time.monotonic() + timeout
+        while True:
+            plan = self.get_plan(plan_id)
+            if plan.status.value == "done":
+                return plan
+            if plan.status.value == "failed":
+                raise PlanFailedError(plan)
+            if time.monotonic() > end:
+                raise TimeoutError(f"plan {plan_id} still {plan.status.value} after {timeout} s")
+            time.sleep(poll_s)
+
+    def trajectory(self, plan_id: str, rate_hz: float | None = None) -> np.ndarray:
+        """A done plan's samples as a structured array (fields ``t``, ``x``, ..., ``m2y_f``).
+
+        Returns
+        -------
+        ndarray, shape (T,)
+            Structured, one float64 field per column (see :mod:`api.trajectory`).
+        """
+        params = {} if rate_hz is None else {"rate_hz": rate_hz}
+        r = self._request(
+            "GET",
+            f"/v1/plans/{plan_id}/trajectory",
+            params=params,
+            headers={"Accept": "application/x-npy"},
+        )
+        return np.load(io.BytesIO(r.content), allow_pickle=False)
+
+    def delete_plan(self, plan_id: str) -> None:
+        """Remove a plan (cancelling it if queued or running)."""
+        self._request("DELETE", f"/v1/plans/{plan_id}")
+
+    def validate(
+        self,
+        plan: dict[str, Any],
+        *,
+        limits: dict[str, Any] | None = None,
+        rate_hz: float = 1000.0,
+    ) -> ValidateResponse:
+        """Check a plan document (``Plan.to_dict()``) independently."""
+        body: dict[str, Any] = {"plan": plan, "rate_hz": rate_hz}
+        if limits is not None:
+            body["limits"] = limits
+        r = self._request("POST", "/v1/plans/validate", json=body)
+        return ValidateResponse.model_validate(r.json())

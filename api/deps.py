@@ -1,0 +1,136 @@
+"""Dependencies of the routes, as ``Annotated`` aliases.
+
+They are ``async`` because they only look things up: FastAPI runs a plain
+``def`` dependency in a worker thread, a hop per dependency per request.
+
+Everything a route needs comes from the app's :class:`Services` (in
+``app.state.services``, built by :func:`api.main.create_app` for that app
+alone); tests replace any of it with ``app.dependency_overrides``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, Request, Security
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from api.auth import Principal, TokenRegistry
+from api.metrics import Metrics
+from api.problems import ProblemError
+from api.service import PlanningService
+from api.settings import Scope, Settings
+from api.store import PlanStore
+from planner.robot import Robot
+
+__all__ = [
+    "MetricsDep",
+    "PlanAccess",
+    "ReadAccess",
+    "RobotDep",
+    "ServiceDep",
+    "Services",
+    "SettingsDep",
+    "StoreDep",
+    "get_services",
+    "get_settings",
+]
+
+
+@dataclass
+class Services:
+    """What one app instance runs on."""
+
+    settings: Settings
+    robot: Robot
+    tokens: TokenRegistry
+    metrics: Metrics
+    store: PlanStore | None = None
+    planning: PlanningService | None = None
+
+
+async def get_services(request: Request) -> Services:
+    """The app's services."""
+    return request.app.state.services
+
+
+async def get_settings(services: Annotated[Services, Depends(get_services)]) -> Settings:
+    """The app's settings (built once, in :func:`api.main.create_app`)."""
+    return services.settings
+
+
+async def get_store(services: Annotated[Services, Depends(get_services)]) -> PlanStore:
+    """The plan store (503 before the app has started)."""
+    if services.store is None:
+        raise ProblemError(503, "not-ready", "the plan store is not open yet")
+    return services.store
+
+
+async def get_planning(services: Annotated[Services, Depends(get_services)]) -> PlanningService:
+    """The planning service (503 before the app has started)."""
+    if services.planning is None:
+        raise ProblemError(503, "not-ready", "the planning service has not started yet")
+    return services.planning
+
+
+async def get_robot(services: Annotated[Services, Depends(get_services)]) -> Robot:
+    """The robot the service plans for."""
+    return services.robot
+
+
+async def get_metrics(services: Annotated[Services, Depends(get_services)]) -> Metrics:
+    """The app's metrics."""
+    return services.metrics
+
+
+_bearer = HTTPBearer(
+    auto_error=False,
+    description="An API token: Authorization: Bearer <token>. Scopes: read, plan, execute.",
+)
+
+
+async def get_principal(
+    services: Annotated[Services, Depends(get_services)],
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)],
+) -> Principal:
+    """Who sent the request (401 without a valid token)."""
+    challenge = {"WWW-Authenticate": 'Bearer realm="planar-robot"'}
+    if credentials is None:
+        raise ProblemError(
+            401,
+            "unauthorized",
+            "send an API token as Authorization: Bearer <token>",
+            headers=challenge,
+        )
+    principal = services.tokens.authenticate(credentials.credentials)
+    if principal is None:
+        raise ProblemError(401, "unauthorized", "the API token is not valid", headers=challenge)
+    return principal
+
+
+def require(scope: Scope) -> Callable[[Principal], Awaitable[Principal]]:
+    """A dependency admitting holders of ``scope`` (403 for the others)."""
+
+    async def _check(principal: Annotated[Principal, Depends(get_principal)]) -> Principal:
+        if scope not in principal.scopes:
+            raise ProblemError(
+                403,
+                "forbidden",
+                f"this token lacks the {scope.value!r} scope",
+                required_scope=scope.value,
+            )
+        return principal
+
+    _check.__name__ = f"require_{scope.value}"
+    return _check
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[PlanStore, Depends(get_store)]
+ServiceDep = Annotated[PlanningService, Depends(get_planning)]
+RobotDep = Annotated[Robot, Depends(get_robot)]
+MetricsDep = Annotated[Metrics, Depends(get_metrics)]
+ReadAccess = Annotated[Principal, Depends(require(Scope.READ))]
+PlanAccess = Annotated[Principal, Depends(require(Scope.PLAN))]

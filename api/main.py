@@ -1,0 +1,116 @@
+"""The app factory.
+
+``create_app(settings)`` builds one app with its own services (store, worker
+pool, tokens, metrics); nothing is built at import time. For uvicorn::
+
+    uvicorn --factory api.main:create_app      # what `planar-robot serve` runs
+    uvicorn api.main:app                       # the same, built on first access
+
+``api.main:app`` is resolved lazily by the module's ``__getattr__``: the
+settings are read from the environment when uvicorn asks for it, not when
+the module is imported.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from functools import cache
+
+from fastapi import FastAPI
+
+from api.auth import TokenRegistry
+from api.body_limit import BodyLimitMiddleware
+from api.deps import Services
+from api.metrics import Metrics, MetricsMiddleware
+from api.problems import install_problem_handlers
+from api.routes import health, kinematics, plans, robot
+from api.service import PlanningService
+from api.settings import Settings, load_settings
+from api.store import PlanStore, make_engine, run_migrations
+from planner.robot import Robot
+
+__all__ = ["API_VERSION", "create_app"]
+
+logger = logging.getLogger(__name__)
+
+API_VERSION = "1.0.0"
+
+DESCRIPTION = """\
+Trajectory planning for the planarly actuated parallel robot (Ben-Horin, Shoham,
+Djerassi). SI units throughout (m, s, N, rad; angles in degrees only where a
+field says `_deg`). Errors are RFC 9457 problem details
+(`application/problem+json`). Every route but `/healthz` and `/readyz` needs
+`Authorization: Bearer <token>`.
+"""
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """A new app.
+
+    Parameters
+    ----------
+    settings : Settings, optional
+        By default :func:`api.settings.load_settings` (environment and
+        ``PLANAR_SETTINGS_FILE``), read now.
+    """
+    settings = load_settings() if settings is None else settings
+    tokens, generated = TokenRegistry.from_settings(settings)
+    services = Services(
+        settings=settings,
+        robot=Robot.paper(settings.robot_variant),
+        tokens=tokens,
+        metrics=Metrics(),
+    )
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if generated is not None:
+            logger.warning(
+                "no API token configured (PLANAR_API_TOKEN or tokens); generated one "
+                "with every scope for this run: %s",
+                generated,
+            )
+        engine = make_engine(settings.database_url)
+        if settings.run_migrations:
+            run_migrations(engine)
+        services.store = PlanStore(engine)
+        services.planning = PlanningService(settings, services.store, services.metrics)
+        services.planning.start()
+        logger.info(
+            "planning service up: %d worker processes, queue %d, store %s",
+            settings.planning_processes,
+            settings.queue_size,
+            engine.url.render_as_string(hide_password=True),
+        )
+        try:
+            yield
+        finally:
+            services.planning.stop()
+            engine.dispose()
+
+    app = FastAPI(
+        title="planar-robot planning service",
+        version=API_VERSION,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.services = services
+    install_problem_handlers(app)
+    for module in (health, robot, kinematics, plans):
+        app.include_router(module.router)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(MetricsMiddleware, metrics=services.metrics)
+    return app
+
+
+@cache
+def _default_app() -> FastAPI:
+    return create_app()
+
+
+def __getattr__(name: str) -> FastAPI:
+    if name == "app":
+        return _default_app()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,1 @@
+"""Alembic migrations of the plan store (run at start by ``api.store.run_migrations``)."""

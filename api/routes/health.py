@@ -1,0 +1,69 @@
+"""Liveness, readiness and metrics."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, Response
+from fastapi.responses import JSONResponse
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+
+from api.deps import MetricsDep, ReadAccess, Services
+from api.problems import problem_response
+from api.routes import problems
+from api.schemas import Health
+
+__all__ = ["router"]
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/healthz", operation_id="get_health", summary="The process answers (open).")
+async def healthz() -> Health:
+    """Always ``ok`` while the server answers; no token needed."""
+    return Health(status="ok")
+
+
+@router.get(
+    "/readyz",
+    operation_id="get_readiness",
+    summary="The store and the planning workers are up (open).",
+    response_model=Health,
+    responses=problems(503),
+)
+def readyz(request: Request) -> Response:
+    """``ok`` when the plan store answers and at least one planning worker has started."""
+    services: Services = request.app.state.services
+    checks: dict[str, str] = {}
+    try:
+        if services.store is None:
+            raise RuntimeError("not open")
+        services.store.ping()
+        checks["store"] = "ok"
+    except Exception as exc:
+        checks["store"] = f"unavailable: {type(exc).__name__}"
+    planning = services.planning
+    ready = 0 if planning is None else planning.pool.ready_workers
+    checks["workers"] = f"{ready} ready" if ready else "none ready"
+    if checks["store"] != "ok" or not ready:
+        problem = {
+            "type": "urn:planar-robot:problem:not-ready",
+            "title": "Service unavailable",
+            "detail": "; ".join(f"{k}: {v}" for k, v in checks.items()),
+            "checks": checks,
+        }
+        return problem_response(request, 503, problem, {"Retry-After": "1"})
+    return JSONResponse(Health(status="ok", checks=checks).model_dump())
+
+
+@router.get(
+    "/metrics",
+    operation_id="get_metrics",
+    summary="Prometheus metrics (read scope).",
+    response_class=Response,
+    responses={
+        200: {"content": {"text/plain": {"schema": {"type": "string"}}}, "description": "Metrics"},
+        **problems(401, 403),
+    },
+)
+def metrics(_: ReadAccess, m: MetricsDep) -> Response:
+    """The Prometheus text exposition of this process's metrics."""
+    return Response(generate_latest(m.registry), media_type=CONTENT_TYPE_LATEST)

@@ -1,0 +1,326 @@
+"""Plans: create (queued for the workers), list, get, trajectory, delete, validate."""
+
+from __future__ import annotations
+
+import json
+import math
+from datetime import UTC, datetime
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Header, Path, Query, Request, Response
+from fastapi.responses import JSONResponse, PlainTextResponse
+
+from api.deps import PlanAccess, ReadAccess, RobotDep, ServiceDep, SettingsDep, StoreDep
+from api.jobs import optimal_available
+from api.negotiation import choose
+from api.problems import ProblemError
+from api.routes import AUTH, problems
+from api.routes.kinematics import to_poses
+from api.schemas import (
+    CertificateModel,
+    LimitsModel,
+    Links,
+    PlanCreate,
+    PlanList,
+    PlanResource,
+    PlanStatus,
+    Problem,
+    RejectionModel,
+    Trajectory,
+    ValidateRequest,
+    ValidateResponse,
+)
+from api.service import IdempotencyConflictError, QueueFullError
+from api.store import PlanRow
+from api.trajectory import resample, stored
+from planner.errors import PlanarRobotError, PlanRejectedError, UnreachablePoseError
+from planner.limits import Limits
+from planner.plan import Plan
+from planner.plan_builder import robot_from_plan
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/v1/plans", tags=["plans"])
+
+Method = Literal["path", "optimal"]
+PlanId = Annotated[str, Path(description="Plan id.", max_length=64)]
+TRAJECTORY_TYPES = ["application/json", "text/csv", "application/x-npy", "application/octet-stream"]
+
+
+def _aware(t: datetime | None) -> datetime | None:
+    return None if t is None else t.replace(tzinfo=UTC)
+
+
+def resource(row: PlanRow) -> PlanResource:
+    """The API form of a stored plan."""
+    return PlanResource(
+        id=row.id,
+        name=row.name,
+        method=row.method,
+        status=row.status,
+        created_at=_aware(row.created_at),  # type: ignore[arg-type]
+        updated_at=_aware(row.updated_at),  # type: ignore[arg-type]
+        started_at=_aware(row.started_at),
+        finished_at=_aware(row.finished_at),
+        waypoints=row.waypoint_count,
+        limits=LimitsModel(**row.limits),
+        duration=row.duration,
+        samples=row.samples,
+        planning_time=row.planning_time,
+        certificate=None if row.certificate is None else CertificateModel(**row.certificate),
+        error=None if row.error is None else Problem(**row.error),
+        links=Links(self=f"/v1/plans/{row.id}", trajectory=f"/v1/plans/{row.id}/trajectory"),
+    )
+
+
+def _not_found(plan_id: str) -> ProblemError:
+    return ProblemError(404, "not-found", f"there is no plan {plan_id!r}")
+
+
+@router.post(
+    "",
+    status_code=202,
+    operation_id="create_plan",
+    summary="Queue a plan through poses.",
+    responses={
+        **problems(*AUTH, 409, 413, 429, 501),
+        202: {"description": "Queued; Location names the plan.", "model": PlanResource},
+    },
+)
+def create_plan(
+    body: PlanCreate,
+    response: Response,
+    _: PlanAccess,
+    service: ServiceDep,
+    settings: SettingsDep,
+    robot: RobotDep,
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            min_length=1,
+            max_length=200,
+            description="Send the same key with a retry to get the same plan back.",
+        ),
+    ] = None,
+) -> PlanResource:
+    """Queue a plan from the first waypoint (start) to the last (goal); 202 with the plan.
+
+    The waypoints are checked against the work volume at once (422 naming the
+    pose, link and constraint); the planning itself runs in a worker process:
+    poll ``GET /v1/plans/{plan_id}`` until ``status`` is ``done`` or ``failed``
+    (then ``error`` holds the planner's explanation). A full queue is a 429
+    with ``Retry-After``.
+    """
+    if len(body.waypoints) > settings.max_waypoints:
+        raise ProblemError(
+            422,
+            "validation",
+            f"at most {settings.max_waypoints} waypoints",
+            errors=[{"pointer": "/waypoints", "detail": "too many waypoints"}],
+        )
+    if body.method == "optimal" and not optimal_available():
+        raise ProblemError(501, "method-unavailable", "the optimal planner is not installed")
+    if body.limits is not None:
+        body.limits.to_limits()  # LimitsError: 422 pointing at the limit
+    batch = to_poses(body.waypoints, "/waypoints")
+    try:
+        robot.inverse_kinematics(batch)
+    except UnreachablePoseError as exc:
+        raise ProblemError.from_planner(exc, "/waypoints") from None
+    try:
+        row, created = service.create(body, idempotency_key)
+    except QueueFullError:
+        retry = str(service.settings.retry_after_s)
+        raise ProblemError(
+            429,
+            "queue-full",
+            "every planning worker is busy and the queue is full",
+            headers={"Retry-After": retry},
+        ) from None
+    except IdempotencyConflictError as exc:
+        raise ProblemError(
+            409,
+            "idempotency-conflict",
+            "this Idempotency-Key was used for a different request",
+            plan_id=exc.existing.id,
+        ) from None
+    response.headers["Location"] = f"/v1/plans/{row.id}"
+    if not created:
+        response.headers["Idempotency-Replayed"] = "true"
+    return resource(row)
+
+
+@router.get(
+    "",
+    operation_id="list_plans",
+    summary="Plans, newest first, with filters and paging.",
+    responses=problems(*AUTH),
+)
+def list_plans(
+    _: ReadAccess,
+    store: StoreDep,
+    status: Annotated[PlanStatus | None, Query(description="Only plans in this state.")] = None,
+    method: Annotated[Method | None, Query(description="Only this method.")] = None,
+    name: Annotated[str | None, Query(max_length=200, description="Only this name.")] = None,
+    limit: Annotated[int, Query(ge=1, le=200, description="Page size.")] = 50,
+    offset: Annotated[int, Query(ge=0, le=1_000_000_000, description="Plans to skip.")] = 0,
+) -> PlanList:
+    """A page of plans, newest first."""
+    rows, total = store.list(status=status, method=method, name=name, limit=limit, offset=offset)
+    return PlanList(items=[resource(r) for r in rows], total=total, limit=limit, offset=offset)
+
+
+@router.post(
+    "/validate",
+    operation_id="validate_plan",
+    summary="Check an uploaded plan independently.",
+    responses=problems(*AUTH, 413),
+)
+def validate_plan(body: ValidateRequest, _: ReadAccess, settings: SettingsDep) -> ValidateResponse:
+    """Re-check a plan (the JSON form of ``Plan.to_dict``) against its robot and the limits.
+
+    ``valid`` is false with ``rejections`` (check, time, sample, detail) when it
+    fails; a document that is not a plan is a 422.
+    """
+    from planner.validate import validate
+
+    def invalid(detail: str, pointer: str = "/plan") -> ProblemError:
+        return ProblemError(
+            422, "validation", detail, errors=[{"pointer": pointer, "detail": detail}]
+        )
+
+    try:
+        json.dumps(body.plan, allow_nan=False)
+    except ValueError:
+        raise invalid("the plan holds NaN or infinity") from None
+    try:
+        plan = Plan.from_dict(body.plan)
+        robot = robot_from_plan(plan)
+        limits = body.limits.to_limits() if body.limits else Limits.from_dict(plan.limits)
+    except (PlanarRobotError, TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise invalid(f"not a valid plan: {' '.join(str(exc).split())}") from None
+    samples = plan.duration * body.rate_hz
+    if not math.isfinite(samples) or samples > settings.max_trajectory_samples:
+        raise invalid("duration times rate_hz exceeds the sample limit", "/rate_hz")
+    try:
+        certificate = validate(plan, robot, limits, rate_hz=body.rate_hz)
+    except PlanRejectedError as exc:
+        rejections = [
+            RejectionModel(check=r.check, time=r.time, sample=r.sample, detail=r.detail)
+            for r in exc.rejections
+        ]
+        return ValidateResponse(valid=False, certificate=None, rejections=rejections)
+    except PlanarRobotError as exc:
+        raise invalid(f"the plan cannot be checked: {exc}") from None
+    from api.explain import json_finite
+
+    return ValidateResponse(
+        valid=True,
+        certificate=CertificateModel(**json_finite(certificate.to_dict())),
+        rejections=[],
+    )
+
+
+@router.get(
+    "/{plan_id}",
+    operation_id="get_plan",
+    summary="A plan's status and summary.",
+    responses=problems(*AUTH, 404),
+)
+def get_plan(plan_id: PlanId, _: ReadAccess, store: StoreDep) -> PlanResource:
+    """Status; once done the duration and the validation certificate; once failed the reason."""
+    row = store.get(plan_id)
+    if row is None:
+        raise _not_found(plan_id)
+    return resource(row)
+
+
+@router.get(
+    "/{plan_id}/trajectory",
+    operation_id="get_trajectory",
+    summary="A done plan's samples as JSON, CSV or NumPy.",
+    response_model=Trajectory,
+    responses={
+        200: {
+            "description": "The samples, by the Accept header.",
+            "content": {
+                "text/csv": {"schema": {"type": "string"}},
+                "application/x-npy": {"schema": {"type": "string", "format": "binary"}},
+                "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+            },
+        },
+        **problems(*AUTH, 404, 406, 409),
+    },
+)
+def get_trajectory(
+    plan_id: PlanId,
+    request: Request,
+    _: ReadAccess,
+    store: StoreDep,
+    settings: SettingsDep,
+    rate_hz: Annotated[
+        float | None,
+        Query(
+            gt=0.0,
+            le=20_000.0,
+            allow_inf_nan=False,
+            description="Resample at this rate, Hz; the stored samples when omitted.",
+        ),
+    ] = None,
+) -> Response:
+    """The samples, encoded by the ``Accept`` header.
+
+    ``application/json`` (default), ``text/csv``, or ``application/x-npy`` and
+    ``application/octet-stream`` (both NumPy ``.npy`` of a structured array).
+    With ``rate_hz``, poses are interpolated and the motor quantities recomputed
+    from the robot model; without, the planner's own samples are returned.
+    """
+    media = choose(request.headers.get("accept"), TRAJECTORY_TYPES)
+    if media is None:
+        raise ProblemError(
+            406, "not-acceptable", f"the trajectory is available as {', '.join(TRAJECTORY_TYPES)}"
+        )
+    row = store.get(plan_id)
+    if row is None:
+        raise _not_found(plan_id)
+    if row.status is not PlanStatus.DONE:
+        raise ProblemError(
+            409,
+            "plan-not-done",
+            f"the plan is {row.status.value}; its trajectory exists once done",
+            status_of_plan=row.status.value,
+        )
+    blob = store.get_blob(plan_id)
+    if blob is None:
+        raise _not_found(plan_id)
+    plan = Plan.from_bytes(blob)
+    if rate_hz is not None:
+        if plan.duration * rate_hz + 1 > settings.max_trajectory_samples:
+            raise ProblemError(
+                422,
+                "validation",
+                f"more than {settings.max_trajectory_samples} samples",
+                errors=[{"parameter": "rate_hz", "in": "query", "detail": "too many samples"}],
+            )
+        table = resample(plan, rate_hz)
+    else:
+        table = stored(plan)
+    if media == "text/csv":
+        return PlainTextResponse(table.to_csv(), media_type="text/csv")
+    if media in ("application/x-npy", "application/octet-stream"):
+        return Response(table.to_npy(), media_type=media)
+    return JSONResponse(table.to_json())
+
+
+@router.delete(
+    "/{plan_id}",
+    status_code=204,
+    operation_id="delete_plan",
+    summary="Remove a plan; a queued or running one is cancelled.",
+    responses=problems(*AUTH, 404),
+)
+def delete_plan(plan_id: PlanId, _: PlanAccess, service: ServiceDep) -> Response:
+    """Remove the plan in any state; if it is queued or running, its work stops."""
+    if service.delete(plan_id) is None:
+        raise _not_found(plan_id)
+    return Response(status_code=204)

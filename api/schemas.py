@@ -1,0 +1,317 @@
+"""Request and response bodies of the JSON API (SI units throughout).
+
+Every float is finite: NaN and infinity (which Python's JSON parser accepts)
+are refused with 422 by ``allow_inf_nan=False``.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from enum import StrEnum
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from planner.limits import Limits
+from planner.pose import Pose
+
+__all__ = [
+    "CertificateModel",
+    "ForwardRequest",
+    "ForwardResponse",
+    "Health",
+    "InverseRequest",
+    "InverseResponse",
+    "LimitRatioModel",
+    "LimitsModel",
+    "PlanCreate",
+    "PlanList",
+    "PlanResource",
+    "PlanStatus",
+    "PoseModel",
+    "PoseOut",
+    "Problem",
+    "RejectionModel",
+    "RobotInfo",
+    "Trajectory",
+    "ValidateRequest",
+    "ValidateResponse",
+]
+
+MAX_WAYPOINTS = 10_000
+"""Most poses in one request (waypoints of a plan, poses of an IK batch)."""
+
+
+class ApiModel(BaseModel):
+    """Base of the bodies: unknown members and non-finite numbers are refused."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+Coordinate = Annotated[float, Field(ge=-100.0, le=100.0)]
+Vec3 = Annotated[list[Coordinate], Field(min_length=3, max_length=3)]
+QuatComponent = Annotated[float, Field(ge=-1e6, le=1e6)]
+Angle = Annotated[float, Field(ge=-3600.0, le=3600.0)]
+
+
+class PoseModel(ApiModel):
+    """A platform pose: K* in the table frame N and the orientation of K.
+
+    Give the orientation as a scalar-last unit quaternion ``[x, y, z, w]``
+    (normalized here) or as roll, pitch, yaw in degrees about N's x, y, z
+    (``R = Rz(yaw) Ry(pitch) Rx(roll)``); with neither, the platform is level.
+    """
+
+    position: Vec3 = Field(description="Position of K* in N, m.", examples=[[0.0, 0.0, 0.13]])
+    quaternion: Annotated[list[QuatComponent], Field(min_length=4, max_length=4)] | None = Field(
+        None, description="Scalar-last quaternion [x, y, z, w]; not zero."
+    )
+    rpy_deg: Annotated[list[Angle], Field(min_length=3, max_length=3)] | None = Field(
+        None, description="Roll, pitch, yaw about N's x, y, z, degrees."
+    )
+
+    @model_validator(mode="after")
+    def _one_orientation(self) -> PoseModel:
+        if self.quaternion is not None and self.rpy_deg is not None:
+            raise ValueError("give either quaternion or rpy_deg, not both")
+        if self.quaternion is not None and float(np.linalg.norm(self.quaternion)) < 1e-9:
+            raise ValueError("quaternion must not be zero")
+        return self
+
+    def to_pose(self) -> Pose:
+        """The planner's :class:`~planner.pose.Pose`."""
+        if self.quaternion is not None:
+            return Pose.from_quaternion(self.position, self.quaternion)
+        rpy = [0.0, 0.0, 0.0] if self.rpy_deg is None else self.rpy_deg
+        return Pose.from_rpy(self.position, np.radians(rpy))
+
+
+class PoseOut(BaseModel):
+    """A pose in both orientation forms."""
+
+    position: list[float] = Field(description="K* in N, m.")
+    quaternion: list[float] = Field(description="Scalar-last unit quaternion [x, y, z, w].")
+    rpy_deg: list[float] = Field(description="Roll, pitch, yaw about N's x, y, z, degrees.")
+
+    @classmethod
+    def of(cls, pose: Pose) -> PoseOut:
+        """From a single :class:`~planner.pose.Pose`."""
+        return cls(
+            position=pose.position.tolist(),
+            quaternion=pose.quaternion.tolist(),
+            rpy_deg=np.degrees(pose.rpy).tolist(),
+        )
+
+
+PositiveLimit = Annotated[float, Field(gt=0.0, le=1e6)]
+
+
+class LimitsModel(ApiModel):
+    """Limits per motor axis and of the platform; omitted members take the defaults."""
+
+    force: PositiveLimit = Field(13.0, description="Largest force per motor axis, N.")
+    velocity: PositiveLimit = Field(1.0, description="Largest speed per motor axis, m/s.")
+    acceleration: PositiveLimit | None = Field(
+        None, description="Largest acceleration per motor axis, m/s^2; none when null."
+    )
+    jerk: PositiveLimit | None = Field(None, description="Largest jerk per motor axis, m/s^3.")
+    platform_speed: PositiveLimit | None = Field(None, description="Largest speed of K*, m/s.")
+    platform_angular_speed: PositiveLimit | None = Field(
+        None, description="Largest angular speed of the platform, rad/s."
+    )
+    table_margin: float = Field(
+        0.0, ge=0.0, le=1.0, description="Extra distance of the motors from the table edge, m."
+    )
+    singularity_margin: float = Field(
+        0.02, ge=0.0, lt=1.0, description="Smallest direct-singularity measure (1) and angle (rad)."
+    )
+
+    def to_limits(self) -> Limits:
+        """The planner's :class:`~planner.limits.Limits` (raises ``LimitsError``)."""
+        return Limits(**self.model_dump())
+
+    @classmethod
+    def of(cls, limits: Limits) -> LimitsModel:
+        """From planner limits."""
+        return cls(**limits.to_dict())
+
+
+class PlanStatus(StrEnum):
+    """Where a plan is in its life; see :data:`api.states.TRANSITIONS`."""
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+
+
+class PlanCreate(ApiModel):
+    """A request for a plan through poses, from the first (start) to the last (goal)."""
+
+    method: Literal["path", "optimal"] = Field(
+        "path",
+        description='"path": time-optimal along the path through the waypoints (toppra); '
+        '"optimal": time-optimal between start and goal through the intermediate '
+        "waypoints as via points (CasADi/IPOPT).",
+    )
+    waypoints: list[PoseModel] = Field(
+        min_length=2, max_length=MAX_WAYPOINTS, description="Start, intermediate poses, goal."
+    )
+    limits: LimitsModel | None = Field(None, description="Limits; the defaults when omitted.")
+    name: str | None = Field(None, max_length=200, description="A label to find the plan by.")
+    time_budget_s: float | None = Field(
+        None, gt=0.0, le=3600.0, description="Longest planning may take, s (capped by the server)."
+    )
+
+
+class LimitRatioModel(BaseModel):
+    """The largest use of one limit over a plan."""
+
+    name: str = Field(description='"force", "velocity", ...')
+    ratio: float | None = Field(description="Largest |value| / limit (1 is at the limit).")
+    time: float | None = Field(description="When, s.")
+    axis: str = Field(description='"motor 1 y" or "platform".')
+
+
+class CertificateModel(BaseModel):
+    """What the independent check of a plan found."""
+
+    rate_hz: float = Field(description="Rate of the dense resample checked, Hz.")
+    ratios: list[LimitRatioModel]
+    min_work_volume_margin: float | None = Field(description="Smallest length margin, m.")
+    min_joint_margin: float | None = Field(description="Smallest joint-angle margin, rad.")
+    min_direct_singularity: float | None = Field(description="Smallest direct measure (1).")
+    min_inverse_singularity: float | None = Field(description="Smallest inverse angle, rad.")
+    binding: str = Field(description="The constraint closest to its limit, and where.")
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details; extension members depend on ``type``."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = Field("about:blank", description="URI of the kind of problem.")
+    title: str = Field(description="Short summary of the kind of problem.")
+    status: int | None = Field(None, description="HTTP status code.")
+    detail: str | None = Field(None, description="What went wrong this time.")
+    instance: str | None = Field(None, description="The request path it happened at.")
+
+
+class Links(BaseModel):
+    """Related resources."""
+
+    self: str
+    trajectory: str
+
+
+class PlanResource(BaseModel):
+    """A plan: its request, status, and once done its summary and certificate."""
+
+    id: str = Field(description="Plan id.")
+    name: str | None
+    method: str = Field(description='"path" or "optimal".')
+    status: PlanStatus
+    created_at: datetime
+    updated_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    waypoints: int = Field(description="Number of waypoints requested.")
+    limits: LimitsModel
+    duration: float | None = Field(description="Duration of the trajectory, s, once done.")
+    samples: int | None = Field(description="Stored samples, once done.")
+    planning_time: float | None = Field(description="Wall time of the planner, s, once finished.")
+    certificate: CertificateModel | None = Field(description="Validation result, once done.")
+    error: Problem | None = Field(description="Why the plan failed (the planner's explanation).")
+    links: Links
+
+
+class PlanList(BaseModel):
+    """A page of plans, newest first."""
+
+    items: list[PlanResource]
+    total: int = Field(description="Plans matching the filters.")
+    limit: int
+    offset: int
+
+
+class RobotInfo(BaseModel):
+    """The robot the service plans for."""
+
+    variant: str = Field(description="Joint order.")
+    params: dict[str, Any] = Field(description="Robot parameters, SI units.")
+    home_pose: PoseOut
+    default_limits: LimitsModel
+
+
+class InverseRequest(ApiModel):
+    """Poses to place the motors for."""
+
+    poses: list[PoseModel] = Field(min_length=1, max_length=MAX_WAYPOINTS)
+
+
+class InverseResponse(BaseModel):
+    """Motor centres per pose."""
+
+    motors: list[list[list[float]]] = Field(description="Shape (N, 3, 2): motor (x, y) in N, m.")
+
+
+class ForwardRequest(ApiModel):
+    """Motor centres."""
+
+    motors: Annotated[
+        list[Annotated[list[Coordinate], Field(min_length=2, max_length=2)]],
+        Field(min_length=3, max_length=3),
+    ] = Field(description="Shape (3, 2): motor centres (x, y) in N, m.")
+
+
+class ForwardResponse(BaseModel):
+    """Every real assembly mode, platform above the table first."""
+
+    poses: list[PoseOut]
+
+
+class ValidateRequest(ApiModel):
+    """A plan (the versioned JSON form of ``Plan.to_dict``) to check independently."""
+
+    plan: dict[str, Any] = Field(description='The plan, {"format": "planar-robot/plan", ...}.')
+    limits: LimitsModel | None = Field(None, description="Limits; the plan's own when omitted.")
+    rate_hz: float = Field(1000.0, gt=0.0, le=20_000.0, description="Check rate, Hz.")
+
+
+class RejectionModel(BaseModel):
+    """One reason a plan fails validation."""
+
+    check: str
+    time: float | None
+    sample: int | None
+    detail: str
+
+
+class ValidateResponse(BaseModel):
+    """The validation result."""
+
+    valid: bool
+    certificate: CertificateModel | None
+    rejections: list[RejectionModel]
+
+
+class Trajectory(BaseModel):
+    """Trajectory samples, column-oriented (see ``api.trajectory`` for the CSV/NumPy columns)."""
+
+    times: list[float] = Field(description="Shape (T,), s.")
+    positions: list[list[float]] = Field(description="Shape (T, 3): K* in N, m.")
+    quaternions: list[list[float]] = Field(description="Shape (T, 4): [x, y, z, w].")
+    twists: list[list[float]] = Field(description="Shape (T, 6): (v, omega), m/s and rad/s.")
+    accels: list[list[float]] = Field(description="Shape (T, 6): m/s^2 and rad/s^2.")
+    motors: list[list[list[float]]] = Field(description="Shape (T, 3, 2): motor centres, m.")
+    motor_velocity: list[list[list[float]]] = Field(description="Shape (T, 3, 2), m/s.")
+    motor_acceleration: list[list[list[float]]] = Field(description="Shape (T, 3, 2), m/s^2.")
+    motor_force: list[list[list[float]]] = Field(description="Shape (T, 3, 2), N.")
+
+
+class Health(BaseModel):
+    """Liveness or readiness."""
+
+    status: Literal["ok"]
+    checks: dict[str, str] = Field(default_factory=dict)

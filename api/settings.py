@@ -1,0 +1,141 @@
+"""Service settings (pydantic-settings, environment variables prefixed ``PLANAR_``).
+
+Settings are never built at import time: :func:`load_settings` builds them when
+the app is created (``create_app()`` without arguments), and tests pass their
+own :class:`Settings` to :func:`api.main.create_app`.
+
+Precedence, highest first: keyword arguments, environment variables
+(``PLANAR_DATABASE_URL``, ``PLANAR_API_TOKEN``, ``PLANAR_TOKENS`` as JSON, ...),
+then the settings file named by ``PLANAR_SETTINGS_FILE`` (TOML or JSON).
+"""
+
+from __future__ import annotations
+
+import os
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, Field, SecretStr, field_validator
+from pydantic_settings import (
+    BaseSettings,
+    JsonConfigSettingsSource,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+    TomlConfigSettingsSource,
+)
+
+__all__ = ["Scope", "Settings", "TokenConfig", "load_settings"]
+
+MIB = 1024 * 1024
+
+
+class Scope(StrEnum):
+    """What a token may do."""
+
+    READ = "read"
+    """Read the robot, plans and trajectories; kinematics; validate uploaded plans."""
+    PLAN = "plan"
+    """Create and delete plans."""
+    EXECUTE = "execute"
+    """Send plans to the controller (the hardware adapter, issue 6)."""
+
+
+class TokenConfig(BaseModel):
+    """One API token and what it may do."""
+
+    name: str = Field(description="Who holds the token (appears in logs, never the token).")
+    token: SecretStr = Field(description="The bearer token; at least 16 characters.")
+    scopes: list[Scope] = Field(default_factory=lambda: [Scope.READ])
+
+    @field_validator("token")
+    @classmethod
+    def _long_enough(cls, v: SecretStr) -> SecretStr:
+        if len(v.get_secret_value()) < 16:
+            raise ValueError("a token needs at least 16 characters")
+        return v
+
+
+class Settings(BaseSettings):
+    """Everything the service can be told; every field is ``PLANAR_<NAME>`` in the environment."""
+
+    model_config = SettingsConfigDict(env_prefix="PLANAR_", extra="forbid")
+
+    database_url: str = Field(
+        "sqlite:///planar-robot.sqlite3",
+        description="SQLAlchemy URL of the plan store: sqlite:///FILE or "
+        "postgresql+psycopg://user:password@host/db.",
+    )
+    run_migrations: bool = Field(True, description="Apply Alembic migrations at start.")
+    api_token: SecretStr | None = Field(
+        None, description="One token with every scope (PLANAR_API_TOKEN)."
+    )
+    tokens: list[TokenConfig] = Field(
+        default_factory=list, description="Scoped tokens (PLANAR_TOKENS as a JSON list)."
+    )
+    planning_processes: int = Field(2, ge=1, le=64, description="Worker processes that plan.")
+    queue_size: int = Field(
+        16, ge=0, le=10_000, description="Plans that may wait for a worker; beyond: 429."
+    )
+    plan_time_budget_s: float = Field(
+        30.0, gt=0, le=3600, description="Longest a plan may take before it fails, s."
+    )
+    retry_after_s: int = Field(2, ge=1, le=3600, description="Retry-After sent with a 429, s.")
+    lease_s: float = Field(
+        15.0,
+        gt=0,
+        description="A queued or running plan whose instance has not renewed its lease "
+        "for this long (the instance died) is taken over by another instance, s.",
+    )
+    max_body_bytes: int = Field(MIB, ge=1024, description="Largest request body, bytes.")
+    max_waypoints: int = Field(10_000, ge=2, description="Most waypoints in one plan request.")
+    max_trajectory_samples: int = Field(
+        2_000_000, ge=2, description="Most samples one trajectory response may hold."
+    )
+    robot_variant: str = Field("revolute_at_motor", description="Joint order of the robot.")
+    planner: str = Field(
+        "api.jobs:run_plan",
+        description="Import path module:function of the planning job run in the workers "
+        "(tests substitute a fast fake).",
+    )
+    start_method: str = Field(
+        "spawn", pattern="^(spawn|forkserver|fork)$", description="multiprocessing start method."
+    )
+
+
+def load_settings(path: str | os.PathLike[str] | None = None, **overrides: Any) -> Settings:
+    """Settings from keyword overrides, the environment, and a TOML or JSON file.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        Settings file; ``PLANAR_SETTINGS_FILE`` when omitted; none when neither is set.
+    **overrides
+        Values that win over everything else.
+    """
+    path = path or os.environ.get("PLANAR_SETTINGS_FILE") or None
+    if path is None:
+        return Settings(**overrides)
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"settings file {file} does not exist")
+
+    class _FromFile(Settings):
+        @classmethod
+        def settings_customise_sources(
+            cls,
+            settings_cls: type[BaseSettings],
+            init_settings: PydanticBaseSettingsSource,
+            env_settings: PydanticBaseSettingsSource,
+            dotenv_settings: PydanticBaseSettingsSource,
+            file_secret_settings: PydanticBaseSettingsSource,
+        ) -> tuple[PydanticBaseSettingsSource, ...]:
+            source: PydanticBaseSettingsSource
+            if file.suffix == ".json":
+                source = JsonConfigSettingsSource(settings_cls, json_file=file)
+            else:
+                source = TomlConfigSettingsSource(settings_cls, toml_file=file)
+            return (init_settings, env_settings, source)
+
+    loaded = _FromFile(**overrides)
+    return Settings.model_construct(**{k: getattr(loaded, k) for k in Settings.model_fields})

@@ -1,0 +1,12 @@
+"""The durable plan store: SQLAlchemy 2 Core over SQLite (default) or PostgreSQL."""
+
+from api.store.engine import make_engine, run_migrations
+from api.store.plans import DuplicateIdempotencyKeyError, PlanRow, PlanStore
+
+__all__ = [
+    "DuplicateIdempotencyKeyError",
+    "PlanRow",
+    "PlanStore",
+    "make_engine",
+    "run_migrations",
+]

@@ -1,0 +1,1543 @@
+components:
+  schemas:
+    CertificateModel:
+      description: What the independent check of a plan found.
+      properties:
+        binding:
+          description: The constraint closest to its limit, and where.
+          title: Binding
+          type: string
+        min_direct_singularity:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Smallest direct measure (1).
+          title: Min Direct Singularity
+        min_inverse_singularity:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Smallest inverse angle, rad.
+          title: Min Inverse Singularity
+        min_joint_margin:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Smallest joint-angle margin, rad.
+          title: Min Joint Margin
+        min_work_volume_margin:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Smallest length margin, m.
+          title: Min Work Volume Margin
+        rate_hz:
+          description: Rate of the dense resample checked, Hz.
+          title: Rate Hz
+          type: number
+        ratios:
+          items:
+            $ref: '#/components/schemas/LimitRatioModel'
+          title: Ratios
+          type: array
+      required:
+      - rate_hz
+      - ratios
+      - min_work_volume_margin
+      - min_joint_margin
+      - min_direct_singularity
+      - min_inverse_singularity
+      - binding
+      title: CertificateModel
+      type: object
+    ForwardRequest:
+      additionalProperties: false
+      description: Motor centres.
+      properties:
+        motors:
+          description: 'Shape (3, 2): motor centres (x, y) in N, m.'
+          items:
+            items:
+              maximum: 100.0
+              minimum: -100.0
+              type: number
+            maxItems: 2
+            minItems: 2
+            type: array
+          maxItems: 3
+          minItems: 3
+          title: Motors
+          type: array
+      required:
+      - motors
+      title: ForwardRequest
+      type: object
+    ForwardResponse:
+      description: Every real assembly mode, platform above the table first.
+      properties:
+        poses:
+          items:
+            $ref: '#/components/schemas/PoseOut'
+          title: Poses
+          type: array
+      required:
+      - poses
+      title: ForwardResponse
+      type: object
+    Health:
+      description: Liveness or readiness.
+      properties:
+        checks:
+          additionalProperties:
+            type: string
+          title: Checks
+          type: object
+        status:
+          const: ok
+          title: Status
+          type: string
+      required:
+      - status
+      title: Health
+      type: object
+    InverseRequest:
+      additionalProperties: false
+      description: Poses to place the motors for.
+      properties:
+        poses:
+          items:
+            $ref: '#/components/schemas/PoseModel'
+          maxItems: 10000
+          minItems: 1
+          title: Poses
+          type: array
+      required:
+      - poses
+      title: InverseRequest
+      type: object
+    InverseResponse:
+      description: Motor centres per pose.
+      properties:
+        motors:
+          description: 'Shape (N, 3, 2): motor (x, y) in N, m.'
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          title: Motors
+          type: array
+      required:
+      - motors
+      title: InverseResponse
+      type: object
+    LimitRatioModel:
+      description: The largest use of one limit over a plan.
+      properties:
+        axis:
+          description: '"motor 1 y" or "platform".'
+          title: Axis
+          type: string
+        name:
+          description: '"force", "velocity", ...'
+          title: Name
+          type: string
+        ratio:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Largest |value| / limit (1 is at the limit).
+          title: Ratio
+        time:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: When, s.
+          title: Time
+      required:
+      - name
+      - ratio
+      - time
+      - axis
+      title: LimitRatioModel
+      type: object
+    LimitsModel:
+      additionalProperties: false
+      description: Limits per motor axis and of the platform; omitted members take the defaults.
+      properties:
+        acceleration:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000000.0
+            type: number
+          - type: 'null'
+          description: Largest acceleration per motor axis, m/s^2; none when null.
+          title: Acceleration
+        force:
+          default: 13.0
+          description: Largest force per motor axis, N.
+          exclusiveMinimum: 0.0
+          maximum: 1000000.0
+          title: Force
+          type: number
+        jerk:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000000.0
+            type: number
+          - type: 'null'
+          description: Largest jerk per motor axis, m/s^3.
+          title: Jerk
+        platform_angular_speed:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000000.0
+            type: number
+          - type: 'null'
+          description: Largest angular speed of the platform, rad/s.
+          title: Platform Angular Speed
+        platform_speed:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000000.0
+            type: number
+          - type: 'null'
+          description: Largest speed of K*, m/s.
+          title: Platform Speed
+        singularity_margin:
+          default: 0.02
+          description: Smallest direct-singularity measure (1) and angle (rad).
+          exclusiveMaximum: 1.0
+          minimum: 0.0
+          title: Singularity Margin
+          type: number
+        table_margin:
+          default: 0.0
+          description: Extra distance of the motors from the table edge, m.
+          maximum: 1.0
+          minimum: 0.0
+          title: Table Margin
+          type: number
+        velocity:
+          default: 1.0
+          description: Largest speed per motor axis, m/s.
+          exclusiveMinimum: 0.0
+          maximum: 1000000.0
+          title: Velocity
+          type: number
+      title: LimitsModel
+      type: object
+    Links:
+      description: Related resources.
+      properties:
+        self:
+          title: Self
+          type: string
+        trajectory:
+          title: Trajectory
+          type: string
+      required:
+      - self
+      - trajectory
+      title: Links
+      type: object
+    PlanCreate:
+      additionalProperties: false
+      description: A request for a plan through poses, from the first (start) to the last (goal).
+      properties:
+        limits:
+          anyOf:
+          - $ref: '#/components/schemas/LimitsModel'
+          - type: 'null'
+          description: Limits; the defaults when omitted.
+        method:
+          default: path
+          description: '"path": time-optimal along the path through the waypoints (toppra); "optimal":
+            time-optimal between start and goal through the intermediate waypoints as via points (CasADi/IPOPT).'
+          enum:
+          - path
+          - optimal
+          title: Method
+          type: string
+        name:
+          anyOf:
+          - maxLength: 200
+            type: string
+          - type: 'null'
+          description: A label to find the plan by.
+          title: Name
+        time_budget_s:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 3600.0
+            type: number
+          - type: 'null'
+          description: Longest planning may take, s (capped by the server).
+          title: Time Budget S
+        waypoints:
+          description: Start, intermediate poses, goal.
+          items:
+            $ref: '#/components/schemas/PoseModel'
+          maxItems: 10000
+          minItems: 2
+          title: Waypoints
+          type: array
+      required:
+      - waypoints
+      title: PlanCreate
+      type: object
+    PlanList:
+      description: A page of plans, newest first.
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/PlanResource'
+          title: Items
+          type: array
+        limit:
+          title: Limit
+          type: integer
+        offset:
+          title: Offset
+          type: integer
+        total:
+          description: Plans matching the filters.
+          title: Total
+          type: integer
+      required:
+      - items
+      - total
+      - limit
+      - offset
+      title: PlanList
+      type: object
+    PlanResource:
+      description: 'A plan: its request, status, and once done its summary and certificate.'
+      properties:
+        certificate:
+          anyOf:
+          - $ref: '#/components/schemas/CertificateModel'
+          - type: 'null'
+          description: Validation result, once done.
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        duration:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Duration of the trajectory, s, once done.
+          title: Duration
+        error:
+          anyOf:
+          - $ref: '#/components/schemas/Problem'
+          - type: 'null'
+          description: Why the plan failed (the planner's explanation).
+        finished_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Finished At
+        id:
+          description: Plan id.
+          title: Id
+          type: string
+        limits:
+          $ref: '#/components/schemas/LimitsModel'
+        links:
+          $ref: '#/components/schemas/Links'
+        method:
+          description: '"path" or "optimal".'
+          title: Method
+          type: string
+        name:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Name
+        planning_time:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Wall time of the planner, s, once finished.
+          title: Planning Time
+        samples:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          description: Stored samples, once done.
+          title: Samples
+        started_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Started At
+        status:
+          $ref: '#/components/schemas/PlanStatus'
+        updated_at:
+          format: date-time
+          title: Updated At
+          type: string
+        waypoints:
+          description: Number of waypoints requested.
+          title: Waypoints
+          type: integer
+      required:
+      - id
+      - name
+      - method
+      - status
+      - created_at
+      - updated_at
+      - started_at
+      - finished_at
+      - waypoints
+      - limits
+      - duration
+      - samples
+      - planning_time
+      - certificate
+      - error
+      - links
+      title: PlanResource
+      type: object
+    PlanStatus:
+      description: Where a plan is in its life; see :data:`api.states.TRANSITIONS`.
+      enum:
+      - queued
+      - running
+      - done
+      - failed
+      title: PlanStatus
+      type: string
+    PoseModel:
+      additionalProperties: false
+      description: 'A platform pose: K* in the table frame N and the orientation of K.
+
+
+        Give the orientation as a scalar-last unit quaternion ``[x, y, z, w]``
+
+        (normalized here) or as roll, pitch, yaw in degrees about N''s x, y, z
+
+        (``R = Rz(yaw) Ry(pitch) Rx(roll)``); with neither, the platform is level.'
+      properties:
+        position:
+          description: Position of K* in N, m.
+          examples:
+          - - 0.0
+            - 0.0
+            - 0.13
+          items:
+            maximum: 100.0
+            minimum: -100.0
+            type: number
+          maxItems: 3
+          minItems: 3
+          title: Position
+          type: array
+        quaternion:
+          anyOf:
+          - items:
+              maximum: 1000000.0
+              minimum: -1000000.0
+              type: number
+            maxItems: 4
+            minItems: 4
+            type: array
+          - type: 'null'
+          description: Scalar-last quaternion [x, y, z, w]; not zero.
+          title: Quaternion
+        rpy_deg:
+          anyOf:
+          - items:
+              maximum: 3600.0
+              minimum: -3600.0
+              type: number
+            maxItems: 3
+            minItems: 3
+            type: array
+          - type: 'null'
+          description: Roll, pitch, yaw about N's x, y, z, degrees.
+          title: Rpy Deg
+      required:
+      - position
+      title: PoseModel
+      type: object
+    PoseOut:
+      description: A pose in both orientation forms.
+      properties:
+        position:
+          description: K* in N, m.
+          items:
+            type: number
+          title: Position
+          type: array
+        quaternion:
+          description: Scalar-last unit quaternion [x, y, z, w].
+          items:
+            type: number
+          title: Quaternion
+          type: array
+        rpy_deg:
+          description: Roll, pitch, yaw about N's x, y, z, degrees.
+          items:
+            type: number
+          title: Rpy Deg
+          type: array
+      required:
+      - position
+      - quaternion
+      - rpy_deg
+      title: PoseOut
+      type: object
+    Problem:
+      additionalProperties: true
+      description: RFC 9457 problem details; extension members depend on ``type``.
+      properties:
+        detail:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: What went wrong this time.
+          title: Detail
+        instance:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: The request path it happened at.
+          title: Instance
+        status:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          description: HTTP status code.
+          title: Status
+        title:
+          description: Short summary of the kind of problem.
+          title: Title
+          type: string
+        type:
+          default: about:blank
+          description: URI of the kind of problem.
+          title: Type
+          type: string
+      required:
+      - title
+      title: Problem
+      type: object
+    RejectionModel:
+      description: One reason a plan fails validation.
+      properties:
+        check:
+          title: Check
+          type: string
+        detail:
+          title: Detail
+          type: string
+        sample:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: Sample
+        time:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Time
+      required:
+      - check
+      - time
+      - sample
+      - detail
+      title: RejectionModel
+      type: object
+    RobotInfo:
+      description: The robot the service plans for.
+      properties:
+        default_limits:
+          $ref: '#/components/schemas/LimitsModel'
+        home_pose:
+          $ref: '#/components/schemas/PoseOut'
+        params:
+          additionalProperties: true
+          description: Robot parameters, SI units.
+          title: Params
+          type: object
+        variant:
+          description: Joint order.
+          title: Variant
+          type: string
+      required:
+      - variant
+      - params
+      - home_pose
+      - default_limits
+      title: RobotInfo
+      type: object
+    Trajectory:
+      description: Trajectory samples, column-oriented (see ``api.trajectory`` for the CSV/NumPy columns).
+      properties:
+        accels:
+          description: 'Shape (T, 6): m/s^2 and rad/s^2.'
+          items:
+            items:
+              type: number
+            type: array
+          title: Accels
+          type: array
+        motor_acceleration:
+          description: Shape (T, 3, 2), m/s^2.
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          title: Motor Acceleration
+          type: array
+        motor_force:
+          description: Shape (T, 3, 2), N.
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          title: Motor Force
+          type: array
+        motor_velocity:
+          description: Shape (T, 3, 2), m/s.
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          title: Motor Velocity
+          type: array
+        motors:
+          description: 'Shape (T, 3, 2): motor centres, m.'
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          title: Motors
+          type: array
+        positions:
+          description: 'Shape (T, 3): K* in N, m.'
+          items:
+            items:
+              type: number
+            type: array
+          title: Positions
+          type: array
+        quaternions:
+          description: 'Shape (T, 4): [x, y, z, w].'
+          items:
+            items:
+              type: number
+            type: array
+          title: Quaternions
+          type: array
+        times:
+          description: Shape (T,), s.
+          items:
+            type: number
+          title: Times
+          type: array
+        twists:
+          description: 'Shape (T, 6): (v, omega), m/s and rad/s.'
+          items:
+            items:
+              type: number
+            type: array
+          title: Twists
+          type: array
+      required:
+      - times
+      - positions
+      - quaternions
+      - twists
+      - accels
+      - motors
+      - motor_velocity
+      - motor_acceleration
+      - motor_force
+      title: Trajectory
+      type: object
+    ValidateRequest:
+      additionalProperties: false
+      description: A plan (the versioned JSON form of ``Plan.to_dict``) to check independently.
+      properties:
+        limits:
+          anyOf:
+          - $ref: '#/components/schemas/LimitsModel'
+          - type: 'null'
+          description: Limits; the plan's own when omitted.
+        plan:
+          additionalProperties: true
+          description: 'The plan, {"format": "planar-robot/plan", ...}.'
+          title: Plan
+          type: object
+        rate_hz:
+          default: 1000.0
+          description: Check rate, Hz.
+          exclusiveMinimum: 0.0
+          maximum: 20000.0
+          title: Rate Hz
+          type: number
+      required:
+      - plan
+      title: ValidateRequest
+      type: object
+    ValidateResponse:
+      description: The validation result.
+      properties:
+        certificate:
+          anyOf:
+          - $ref: '#/components/schemas/CertificateModel'
+          - type: 'null'
+        rejections:
+          items:
+            $ref: '#/components/schemas/RejectionModel'
+          title: Rejections
+          type: array
+        valid:
+          title: Valid
+          type: boolean
+      required:
+      - valid
+      - certificate
+      - rejections
+      title: ValidateResponse
+      type: object
+  securitySchemes:
+    HTTPBearer:
+      description: 'An API token: Authorization: Bearer <token>. Scopes: read, plan, execute.'
+      scheme: bearer
+      type: http
+info:
+  description: 'Trajectory planning for the planarly actuated parallel robot (Ben-Horin, Shoham,
+
+    Djerassi). SI units throughout (m, s, N, rad; angles in degrees only where a
+
+    field says `_deg`). Errors are RFC 9457 problem details
+
+    (`application/problem+json`). Every route but `/healthz` and `/readyz` needs
+
+    `Authorization: Bearer <token>`.
+
+    '
+  title: planar-robot planning service
+  version: 1.0.0
+openapi: 3.1.0
+paths:
+  /healthz:
+    get:
+      description: Always ``ok`` while the server answers; no token needed.
+      operationId: get_health
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+          description: Successful Response
+      summary: The process answers (open).
+      tags:
+      - health
+  /metrics:
+    get:
+      description: The Prometheus text exposition of this process's metrics.
+      operationId: get_metrics
+      responses:
+        '200':
+          content:
+            text/plain:
+              schema:
+                type: string
+          description: Metrics
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+      security:
+      - HTTPBearer: []
+      summary: Prometheus metrics (read scope).
+      tags:
+      - health
+  /readyz:
+    get:
+      description: '``ok`` when the plan store answers and at least one planning worker has started.'
+      operationId: get_readiness
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+          description: Successful Response
+        '503':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not ready.
+      summary: The store and the planning workers are up (open).
+      tags:
+      - health
+  /v1/kinematics/forward:
+    post:
+      description: 'Every real assembly mode for the motor centres, the platform above the table first.
+
+
+        An empty list means the links cannot close for these motors.'
+      operationId: forward_kinematics
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ForwardRequest'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ForwardResponse'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body over the size limit.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Platform poses for motor centres.
+      tags:
+      - kinematics
+  /v1/kinematics/inverse:
+    post:
+      description: 'Motor centres on the table for each pose (closed form, eqs. 1-6 of the paper).
+
+
+        A pose outside the work volume is a 422 whose ``unreachable`` member names,
+
+        for each such pose, the violated constraints, the links and the margins.'
+      operationId: inverse_kinematics
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/InverseRequest'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/InverseResponse'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body over the size limit.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Motor centres for platform poses.
+      tags:
+      - kinematics
+  /v1/plans:
+    get:
+      description: A page of plans, newest first.
+      operationId: list_plans
+      parameters:
+      - description: Only plans in this state.
+        in: query
+        name: status
+        required: false
+        schema:
+          anyOf:
+          - $ref: '#/components/schemas/PlanStatus'
+          - type: 'null'
+          description: Only plans in this state.
+          title: Status
+      - description: Only this method.
+        in: query
+        name: method
+        required: false
+        schema:
+          anyOf:
+          - enum:
+            - path
+            - optimal
+            type: string
+          - type: 'null'
+          description: Only this method.
+          title: Method
+      - description: Only this name.
+        in: query
+        name: name
+        required: false
+        schema:
+          anyOf:
+          - maxLength: 200
+            type: string
+          - type: 'null'
+          description: Only this name.
+          title: Name
+      - description: Page size.
+        in: query
+        name: limit
+        required: false
+        schema:
+          default: 50
+          description: Page size.
+          maximum: 200
+          minimum: 1
+          title: Limit
+          type: integer
+      - description: Plans to skip.
+        in: query
+        name: offset
+        required: false
+        schema:
+          default: 0
+          description: Plans to skip.
+          maximum: 1000000000
+          minimum: 0
+          title: Offset
+          type: integer
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PlanList'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Plans, newest first, with filters and paging.
+      tags:
+      - plans
+    post:
+      description: 'Queue a plan from the first waypoint (start) to the last (goal); 202 with the plan.
+
+
+        The waypoints are checked against the work volume at once (422 naming the
+
+        pose, link and constraint); the planning itself runs in a worker process:
+
+        poll ``GET /v1/plans/{plan_id}`` until ``status`` is ``done`` or ``failed``
+
+        (then ``error`` holds the planner''s explanation). A full queue is a 429
+
+        with ``Retry-After``.'
+      operationId: create_plan
+      parameters:
+      - description: Send the same key with a retry to get the same plan back.
+        in: header
+        name: idempotency-key
+        required: false
+        schema:
+          anyOf:
+          - maxLength: 200
+            minLength: 1
+            type: string
+          - type: 'null'
+          description: Send the same key with a retry to get the same plan back.
+          title: Idempotency-Key
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/PlanCreate'
+        required: true
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PlanResource'
+          description: Queued; Location names the plan.
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The resource is not in a state that allows this.
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body over the size limit.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+        '429':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The planning queue is full; retry after Retry-After seconds.
+        '501':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not available in this installation.
+      security:
+      - HTTPBearer: []
+      summary: Queue a plan through poses.
+      tags:
+      - plans
+  /v1/plans/validate:
+    post:
+      description: 'Re-check a plan (the JSON form of ``Plan.to_dict``) against its robot and the limits.
+
+
+        ``valid`` is false with ``rejections`` (check, time, sample, detail) when it
+
+        fails; a document that is not a plan is a 422.'
+      operationId: validate_plan
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ValidateRequest'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ValidateResponse'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body over the size limit.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Check an uploaded plan independently.
+      tags:
+      - plans
+  /v1/plans/{plan_id}:
+    delete:
+      description: Remove the plan in any state; if it is queued or running, its work stops.
+      operationId: delete_plan
+      parameters:
+      - description: Plan id.
+        in: path
+        name: plan_id
+        required: true
+        schema:
+          description: Plan id.
+          maxLength: 64
+          title: Plan Id
+          type: string
+      responses:
+        '204':
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No such resource.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Remove a plan; a queued or running one is cancelled.
+      tags:
+      - plans
+    get:
+      description: Status; once done the duration and the validation certificate; once failed the reason.
+      operationId: get_plan
+      parameters:
+      - description: Plan id.
+        in: path
+        name: plan_id
+        required: true
+        schema:
+          description: Plan id.
+          maxLength: 64
+          title: Plan Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/PlanResource'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No such resource.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: A plan's status and summary.
+      tags:
+      - plans
+  /v1/plans/{plan_id}/trajectory:
+    get:
+      description: 'The samples, encoded by the ``Accept`` header.
+
+
+        ``application/json`` (default), ``text/csv``, or ``application/x-npy`` and
+
+        ``application/octet-stream`` (both NumPy ``.npy`` of a structured array).
+
+        With ``rate_hz``, poses are interpolated and the motor quantities recomputed
+
+        from the robot model; without, the planner''s own samples are returned.'
+      operationId: get_trajectory
+      parameters:
+      - description: Plan id.
+        in: path
+        name: plan_id
+        required: true
+        schema:
+          description: Plan id.
+          maxLength: 64
+          title: Plan Id
+          type: string
+      - description: Resample at this rate, Hz; the stored samples when omitted.
+        in: query
+        name: rate_hz
+        required: false
+        schema:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 20000.0
+            type: number
+          - type: 'null'
+          description: Resample at this rate, Hz; the stored samples when omitted.
+          title: Rate Hz
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Trajectory'
+            application/octet-stream:
+              schema:
+                format: binary
+                type: string
+            application/x-npy:
+              schema:
+                format: binary
+                type: string
+            text/csv:
+              schema:
+                type: string
+          description: The samples, by the Accept header.
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No such resource.
+        '406':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: None of the accepted media types can be produced.
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The resource is not in a state that allows this.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: A done plan's samples as JSON, CSV or NumPy.
+      tags:
+      - plans
+  /v1/robot:
+    get:
+      description: The robot's parameters (SI units), its home pose, and the default limits.
+      operationId: get_robot
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RobotInfo'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+      security:
+      - HTTPBearer: []
+      summary: Robot parameters and default limits.
+      tags:
+      - robot

@@ -1,0 +1,146 @@
+"""The plan store on SQLite and PostgreSQL: migrations, transitions, leases, durability settings.
+
+PostgreSQL tests use ``PLANAR_TEST_POSTGRES_URL``; they skip without it,
+except in CI (``CI=true``) where a missing PostgreSQL is a failure.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from sqlalchemy import inspect
+
+from api.schemas import PlanStatus
+from api.store import DuplicateIdempotencyKeyError, PlanStore, make_engine, run_migrations
+from tests.api_support import (
+    GOAL,
+    HOME,
+    auth,
+    postgres_url,
+    reset_postgres,
+    running_client,
+    settings_for,
+    sqlite_url,
+    wait_plan,
+)
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path):
+    if request.param == "sqlite":
+        return sqlite_url(tmp_path / "store.sqlite3")
+    url = postgres_url()
+    reset_postgres(url)
+    return url
+
+
+@pytest.fixture
+def store(database_url):
+    engine = make_engine(database_url)
+    run_migrations(engine)
+    yield PlanStore(engine)
+    engine.dispose()
+
+
+def _create(store, plan_id="p1", key=None, owner="me", lease_s=30.0, digest="h"):
+    return store.create(
+        plan_id=plan_id,
+        name="n",
+        method="path",
+        request={"waypoints": [HOME, GOAL]},
+        waypoint_count=2,
+        limits={"force": 13.0},
+        idempotency_key=key,
+        request_hash=digest,
+        owner=owner,
+        lease_s=lease_s,
+    )
+
+
+def test_migrations_create_the_schema_and_are_idempotent(database_url):
+    engine = make_engine(database_url)
+    run_migrations(engine)
+    run_migrations(engine)
+    insp = inspect(engine)
+    assert "plans" in insp.get_table_names()
+    columns = {c["name"] for c in insp.get_columns("plans")}
+    assert {"id", "status", "plan", "certificate", "error", "idempotency_key"} <= columns
+    engine.dispose()
+
+
+def test_transitions_follow_the_table(store):
+    row = _create(store)
+    assert row.status is PlanStatus.QUEUED
+    assert not store.mark_done(
+        "p1", blob=b"x", duration=1, samples=2, certificate=None, planning_time=0
+    )
+    assert store.mark_running("p1")
+    assert not store.mark_running("p1")
+    assert store.mark_done(
+        "p1", blob=b"plan", duration=1.5, samples=3, certificate={"a": 1}, planning_time=0.1
+    )
+    assert not store.mark_failed("p1", error={"title": "x"}, planning_time=None)
+    done = store.get("p1")
+    assert done.status is PlanStatus.DONE and done.duration == 1.5 and done.certificate == {"a": 1}
+    assert store.get_blob("p1") == b"plan"
+    assert store.delete("p1") is not None
+    assert store.get("p1") is None and store.delete("p1") is None
+    assert not store.mark_running("p1")
+
+
+def test_idempotency_key_is_unique(store):
+    _create(store, "a", key="k")
+    with pytest.raises(DuplicateIdempotencyKeyError) as info:
+        _create(store, "b", key="k")
+    assert info.value.existing.id == "a"
+    assert store.find_by_key("k").id == "a"
+
+
+def test_list_paging_and_filters(store):
+    for i in range(5):
+        _create(store, f"p{i}")
+    store.mark_running("p1")
+    store.mark_failed("p1", error={"title": "t"}, planning_time=0.0)
+    rows, total = store.list(limit=2)
+    assert total == 5 and [r.id for r in rows] == ["p4", "p3"]
+    rows, total = store.list(status=PlanStatus.FAILED)
+    assert total == 1 and rows[0].error == {"title": "t"}
+    assert store.list(name="nobody")[1] == 0
+
+
+def test_orphans_are_claimed_once_their_lease_runs_out(store):
+    _create(store, "mine", owner="alive", lease_s=60)
+    _create(store, "orphan", owner="dead", lease_s=0.2)
+    store.mark_running("orphan")
+    assert store.claim_orphans("new", lease_s=60, limit=10) == []
+    time.sleep(0.3)
+    claimed = store.claim_orphans("new", lease_s=60, limit=10)
+    assert [r.id for r in claimed] == ["orphan"]
+    assert claimed[0].status is PlanStatus.QUEUED and claimed[0].owner == "new"
+    assert store.claim_orphans("other", lease_s=60, limit=10) == []
+    assert store.renew_leases("new", ["orphan"], 60) == 1
+
+
+def test_sqlite_durability_settings(tmp_path):
+    engine = make_engine(sqlite_url(tmp_path / "d.sqlite3"))
+    with engine.connect() as conn:
+        assert conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+        assert conn.exec_driver_sql("PRAGMA synchronous").scalar() == 2  # FULL
+        assert conn.exec_driver_sql("PRAGMA busy_timeout").scalar() >= 1000
+    run_migrations(engine)
+    assert PlanStore(engine).integrity_ok()
+    engine.dispose()
+
+
+def test_service_on_postgresql():
+    url = postgres_url()
+    reset_postgres(url)
+    with running_client(settings_for(url)) as (_, client):
+        r = client.post("/v1/plans", json={"waypoints": [HOME, GOAL]}, headers=auth())
+        assert r.status_code == 202
+        done = wait_plan(client, r.json()["id"])
+        assert done["status"] == "done"
+        traj = client.get(f"/v1/plans/{done['id']}/trajectory", headers=auth())
+        assert len(traj.json()["times"]) == 41
+        assert client.get("/readyz").status_code == 200
