@@ -54,6 +54,7 @@ def __getattr__(name: str) -> object:
         return getattr(importlib.import_module(module), attr)
     raise AttributeError(f"module 'planner' has no attribute {name!r}")
 
+
 __all__ = [
     "Certificate",
     "Constraint",

@@ -297,7 +297,109 @@ def _run_serve(args: argparse.Namespace) -> int:
 
 # Command line -----------------------------------------------------------------
 
+# plan -------------------------------------------------------------------------
+
+
+def _add_plan(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "plan",
+        help="plan a time-optimal motion and write its JSON and a PNG",
+        description=(
+            "Plan the fastest motion from one pose to another (or through the poses of "
+            "a waypoint file) within the motor limits; write plan.json and plan.png "
+            "(motor paths on the table, forces and velocities against their limits)."
+        ),
+    )
+    pose = {"nargs": 6, "type": float, "metavar": ("X", "Y", "Z", "R", "P", "YAW")}
+    p.add_argument("--from", dest="start", help="start: position m, rpy deg", **pose)
+    p.add_argument("--to", dest="goal", help="goal: position m, rpy deg", **pose)
+    p.add_argument(
+        "--waypoints",
+        type=Path,
+        help='JSON list of poses {"position": [x, y, z], "rpy_deg": [r, p, y]} '
+        'or {"position": ..., "quaternion": [x, y, z, w]}',
+    )
+    p.add_argument("--method", choices=("path", "optimal"), default="path")
+    p.add_argument("--variant", choices=[o.value for o in JointOrder], default="revolute_at_motor")
+    p.add_argument("--force", type=float, default=13.0, help="force limit per axis, N")
+    p.add_argument("--velocity", type=float, default=1.0, help="velocity limit per axis, m/s")
+    p.add_argument("--acceleration", type=float, help="acceleration limit per axis, m/s^2")
+    p.add_argument("--jerk", type=float, help="jerk limit per axis, m/s^3")
+    p.add_argument("--out", type=Path, default=Path("build/plan"), help="output directory")
+    p.set_defaults(handler=_run_plan)
+
+
+def _waypoints_from_file(path: Path) -> list:
+    import json
+
+    from planner.pose import Pose
+
+    try:
+        items = json.loads(path.read_text())
+    except OSError as exc:
+        raise CliError(f"cannot read {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise CliError(f"{path} is not JSON: {exc}") from None
+    if not isinstance(items, list) or len(items) < 2:
+        raise CliError(f"{path} must hold a list of at least two poses")
+    poses = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict) or "position" not in item:
+            raise CliError(f"{path}: pose {i} needs a position")
+        if "quaternion" in item:
+            poses.append(Pose.from_quaternion(item["position"], item["quaternion"]))
+        elif "rpy_deg" in item:
+            poses.append(Pose.from_rpy(item["position"], np.radians(item["rpy_deg"])))
+        else:
+            raise CliError(f"{path}: pose {i} needs a quaternion or rpy_deg")
+    return poses
+
+
+def _run_plan(args: argparse.Namespace) -> int:
+    from planner.limits import Limits
+    from planner.plan_plot import plot_plan
+    from planner.pose import Pose
+
+    if args.waypoints is not None:
+        waypoints = _waypoints_from_file(args.waypoints)
+    elif args.start is not None and args.goal is not None:
+        waypoints = [
+            Pose.from_rpy(np.array(v[:3]), np.radians(v[3:])) for v in (args.start, args.goal)
+        ]
+    else:
+        raise CliError("give --from and --to, or --waypoints")
+    limits = Limits(
+        force=args.force, velocity=args.velocity, acceleration=args.acceleration, jerk=args.jerk
+    )
+    robot = Robot.paper(args.variant)
+    if args.method == "optimal":
+        from planner.optimal import plan_time_optimal
+
+        plan = plan_time_optimal(robot, waypoints[0], waypoints[-1], limits, via=waypoints[1:-1])
+    else:
+        from planner.path_planner import plan_path
+
+        plan = plan_path(robot, waypoints, limits)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "plan.json").write_text(plan.to_json())
+        plot_plan(plan, args.out / "plan.png", limits)
+    except OSError as exc:
+        raise CliError(f"cannot write to {args.out}: {exc.strerror or exc}") from None
+    cert = plan.certificate
+    print(f"{plan.method} plan: {plan.duration:.4f} s, {len(plan.times)} samples")
+    if cert is not None:
+        print(f"  binding: {cert.binding}")
+        for r in cert.ratios:
+            print(f"  {r.name:<20} {r.ratio * 100:7.2f} % at t = {r.time:.4f} s ({r.axis})")
+    if "optimal_failure" in plan.stats:
+        print(f"  optimal planner failed: {plan.stats['optimal_failure']}")
+    print(f"wrote {args.out}/plan.json and plan.png")
+    return 0
+
+
 _SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_plan,
     _add_workspace,
     _add_compare,
     _add_serve,

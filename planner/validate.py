@@ -226,10 +226,6 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
     ]
     if limits.acceleration is not None:
         ratios.append(_ratio("acceleration", acc, limits.acceleration, dense))
-    else:
-        accel_ratio = _ratio("acceleration", acc, 1.0, dense)
-        ratios.append(LimitRatio("acceleration_m_s2", accel_ratio.ratio, accel_ratio.time,
-                                 accel_ratio.axis))  # fmt: skip
     if limits.platform_speed is not None:
         sp = np.linalg.norm(twist[:, :3], axis=1)
         k = int(np.argmax(sp))
