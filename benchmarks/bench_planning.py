@@ -1,0 +1,169 @@
+"""Planning and dynamics figures of issues 3 and 4, printed (no assertions).
+
+* inverse dynamics: batched per sample and single call;
+* the CasADi optimal-control problem at 100 intervals: share of IPOPT's wall
+  time spent evaluating the model (functions, gradients, Jacobians);
+* plan_path for two-pose moves: wall time, and durations as ratios to the exact
+  bang-bang optimum on translations;
+* plan_time_optimal: wall time and duration ratio to plan_path on a
+  translation, a rotation and a combined move;
+* batch throughput: plans per second with plan_many against the same plans
+  made one after another in this process.
+
+Run: ``.venv/bin/python benchmarks/bench_planning.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from planner import Limits, Pose, Robot, plan_path
+from planner.batch import PlanRequest, plan_many
+from planner.optimal import plan_time_optimal
+from planner.pose import rotation_about, rotation_from_rpy
+from tests.test_plan_path import bang_bang_duration
+
+
+def _median_time(fn, n: int) -> float:
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def dynamics(robot: Robot) -> None:
+    rng = np.random.default_rng(0)
+    n = 20_000
+    pos = np.column_stack([rng.uniform(-0.1, 0.1, (n, 2)), rng.uniform(0.1, 0.17, n)])
+    poses = Pose(pos, rotation_from_rpy(rng.uniform(-0.2, 0.2, (n, 3))))
+    twist, accel = rng.normal(size=(n, 6)), rng.normal(size=(n, 6)) * 5
+    robot.inverse_dynamics(poses[:2], twist[:2], accel[:2])
+    batch = min(_time(lambda: robot.inverse_dynamics(poses, twist, accel)) for _ in range(7))
+    one = poses[0]
+    single = _median_time(lambda: robot.inverse_dynamics(one, twist[0], accel[0]), 5000)
+    print(f"inverse dynamics: batched {batch / n * 1e6:.2f} us/sample (< 2, goal 0.5); "
+          f"single call {single * 1e6:.1f} us (< 50)")  # fmt: skip
+
+
+def _time(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def ocp_model_share(robot: Robot) -> None:
+    a = Pose(np.array([0.0, 0.0, 0.1414]), rotation_about([0, 0, 1.0], -0.5))
+    b = Pose(np.array([0.0, 0.0, 0.1414]), rotation_about([0, 0, 1.0], 0.5))
+    plan_time_optimal(robot, a, b, intervals=100)  # builds and caches the problem
+    plan = plan_time_optimal(robot, a, b, intervals=100)
+    s = plan.stats
+    share = s["model_s"] / s["ipopt_s"]
+    print(f"OCP, 100 intervals: IPOPT {s['ipopt_s']:.2f} s, {s['iterations']} iterations, "
+          f"model evaluation {s['model_s']:.2f} s = {share * 100:.0f} % (target < 33 %); "
+          f"method {plan.method}")  # fmt: skip
+
+
+TRANSLATIONS = [
+    ([-0.1, 0.0, 0.1414], [0.1, 0.0, 0.1414]),
+    ([-0.15, -0.05, 0.12], [0.12, 0.08, 0.12]),
+    ([0.0, -0.1, 0.16], [0.0, 0.1, 0.16]),
+    ([-0.02, 0.0, 0.13], [0.02, 0.0, 0.13]),
+]
+
+
+def path_plans(robot: Robot) -> None:
+    limits = Limits()
+    for a_pos, b_pos in TRANSLATIONS:
+        a, b = Pose(np.array(a_pos), np.eye(3)), Pose(np.array(b_pos), np.eye(3))
+        plan_path(robot, [a, b])
+        wall = _median_time(lambda a=a, b=b: plan_path(robot, [a, b]), 15)
+        plan = plan_path(robot, [a, b])
+        exact = bang_bang_duration(robot, a, b, limits)
+        print(f"plan_path translation {np.linalg.norm(np.subtract(b_pos, a_pos)):.3f} m: "
+              f"{wall * 1e3:5.1f} ms (< 50, goal 10); duration {plan.duration:.5f} s, "
+              f"ratio to exact bang-bang {plan.duration / exact:.6f}")  # fmt: skip
+
+
+MOVES = {
+    "translation 0.2 m": (
+        Pose(np.array([-0.1, 0.0, 0.1414]), np.eye(3)),
+        Pose(np.array([0.1, 0.0, 0.1414]), np.eye(3)),
+    ),
+    "rotation 57 deg about z": (
+        Pose(np.array([0.0, 0.0, 0.1414]), rotation_about([0, 0, 1.0], -0.5)),
+        Pose(np.array([0.0, 0.0, 0.1414]), rotation_about([0, 0, 1.0], 0.5)),
+    ),
+    "combined": (
+        Pose(np.array([-0.08, -0.04, 0.13]), np.eye(3)),
+        Pose(np.array([0.08, 0.05, 0.15]), rotation_about([0, 0, 1.0], 0.6)),
+    ),
+}
+
+
+def optimal_plans(robot: Robot) -> None:
+    limits = Limits()
+    for name, (a, b) in MOVES.items():
+        plan_time_optimal(robot, a, b)  # build the cached problem
+        walls = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            plan = plan_time_optimal(robot, a, b)
+            walls.append(time.perf_counter() - t0)
+        path = plan_path(robot, [a, b])
+        extra = ""
+        if name.startswith("translation"):
+            exact = bang_bang_duration(robot, a, b, limits)
+            extra = f", ratio to straight bang-bang {plan.duration / exact:.4f}"
+        print(f"plan_time_optimal {name}: {statistics.median(walls):.2f} s (< 1, goal 0.2), "
+              f"{plan.method}, duration {plan.duration:.4f} s, "
+              f"ratio to plan_path {plan.duration / path.duration:.4f}{extra}")  # fmt: skip
+
+
+def throughput(robot: Robot) -> None:
+    rng = np.random.default_rng(1)
+    requests = []
+    while len(requests) < 40:
+        p = np.column_stack([rng.uniform(-0.1, 0.1, (2, 2)), rng.uniform(0.11, 0.16, 2)])
+        poses = [Pose(p[i], rotation_about([0, 0, 1.0], rng.uniform(-0.4, 0.4))) for i in range(2)]
+        if all(robot.solve_inverse(q).reachable for q in poses):
+            requests.append(PlanRequest(poses))
+    t0 = time.perf_counter()
+    for r in requests:
+        try:
+            plan_path(robot, list(r.waypoints))
+        except Exception:
+            continue
+    serial = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = plan_many(requests, robot, progress=False)
+    parallel = time.perf_counter() - t0
+    ok = sum(o.ok for o in out)
+    print(f"batch: {len(requests)} two-pose path plans ({ok} feasible): serial "
+          f"{len(requests) / serial:.1f} plans/s, plan_many {len(requests) / parallel:.1f} plans/s "
+          f"(ratio {serial / parallel:.2f}; {math.floor(parallel * 1e3)} ms including "
+          "the workers' start)")  # fmt: skip
+
+
+def main() -> int:
+    robot = Robot.paper()
+    print("# planning benchmarks (2-core shared machine; medians of repeated runs)")
+    dynamics(robot)
+    path_plans(robot)
+    optimal_plans(robot)
+    ocp_model_share(robot)
+    throughput(robot)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
