@@ -105,7 +105,9 @@ def settings_for(database_url: str, **overrides: Any) -> Settings:
         "planner": FAKE_PLANNER,
         "planning_processes": 2,
         "queue_size": 4,
-        "plan_time_budget_s": 5.0,
+        # Generous: a loaded CI machine with cold numba caches is slow; the
+        # budget itself is tested with an explicit time_budget_s.
+        "plan_time_budget_s": 120.0,
         "lease_s": 2.0,
     }
     values.update(overrides)
