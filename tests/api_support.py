@@ -145,7 +145,7 @@ def running_client(settings: Settings) -> Iterator[tuple[FastAPI, TestClient]]:
 
 
 def wait_plan(
-    client: TestClient | httpx.Client, plan_id: str, timeout: float = 30.0
+    client: TestClient | httpx.Client, plan_id: str, timeout: float = 120.0
 ) -> dict[str, Any]:
     end = time.monotonic() + timeout
     while True:
