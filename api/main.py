@@ -29,6 +29,7 @@ from api.routes import health, kinematics, plans, robot
 from api.service import PlanningService
 from api.settings import Settings, load_settings
 from api.store import PlanStore, make_engine, run_migrations
+from api.ui import router as ui_router
 from planner.robot import Robot
 
 __all__ = ["API_VERSION", "create_app"]
@@ -100,6 +101,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_problem_handlers(app)
     for module in (health, robot, kinematics, plans):
         app.include_router(module.router)
+    app.include_router(ui_router)  # the web page under /ui/ (static, not in the schema)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=services.metrics)
     return app
