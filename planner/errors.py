@@ -294,12 +294,15 @@ class Rejection:
         Index of the stored sample, when it is one.
     detail : str
         What is wrong there, with the values.
+    ratio : float or None
+        For a limit check, the largest value over the limit (1.0 = at the limit).
     """
 
     check: str
     time: float | None
     sample: int | None
     detail: str
+    ratio: float | None = None
 
     def describe(self) -> str:
         """Sentence with the check, where and what."""

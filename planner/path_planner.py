@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time as _time
 from collections.abc import Sequence
@@ -171,6 +172,7 @@ def plan_path(
     end_speed: float = 0.0,
     rate_hz: float = 1000.0,
     grid_points: int | None = None,
+    blend_radius: float | None = None,
 ) -> Plan:
     """The fastest motion along the path through ``waypoints`` within ``limits``.
 
@@ -188,6 +190,9 @@ def plan_path(
         Sample rate of the plan, Hz.
     grid_points : int, optional
         toppra grid size (see :func:`time_path`).
+    blend_radius : float, optional
+        With three or more waypoints: straight segments with the corners rounded
+        within this distance (m) instead of a spline through the waypoints.
 
     Returns
     -------
@@ -208,13 +213,18 @@ def plan_path(
     if not (np.isfinite(rate_hz) and rate_hz > 0):
         raise PlanningError(f"rate_hz must be positive, got {rate_hz}")
     started = _time.perf_counter()
-    path = make_path(_as_waypoints(waypoints), rotation_scale=robot.params.platform_radius)
+    path = make_path(
+        _as_waypoints(waypoints),
+        rotation_scale=robot.params.platform_radius,
+        blend_radius=blend_radius,
+    )
     check = check_path(robot, path, limits)
     n = grid_points
+    effective = limits  # tightened where the dense re-check finds a limit exceeded
     last_error: PlanRejectedError | None = None
     for attempt in range(MAX_REFINEMENTS + 1):
         law, _, stats = time_path(
-            robot, path, limits, start_speed=start_speed, end_speed=end_speed, grid_points=n
+            robot, path, effective, start_speed=start_speed, end_speed=end_speed, grid_points=n
         )
         # The uniform samples, and every grid time: between two samples the
         # path acceleration is then constant, so interpolating the plan at
@@ -246,8 +256,15 @@ def plan_path(
             if not all(r.check in ("force", "velocity", "acceleration") for r in exc.rejections):
                 raise
             last_error = exc
+            # Between grid points a limit was exceeded beyond the tolerance:
+            # refine the grid and tighten that limit by the excess.
             n = min(MAX_GRID * 4, 2 * stats["grid_points"])
-            logger.info("plan over a limit between grid points; refining to %d points", n)
+            changes = {
+                r.check: getattr(effective, r.check) / max(r.ratio or 1.0, 1.0) * 0.999
+                for r in exc.rejections
+            }
+            effective = dataclasses.replace(effective, **changes)
+            logger.info("plan over a limit between grid points: %d points, %s", n, changes)
             continue
         return plan.with_certificate(certificate).with_stats(
             planning_s=_time.perf_counter() - started

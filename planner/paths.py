@@ -19,13 +19,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PPoly
 
 from planner import so3
 from planner.errors import PlanningError
 from planner.pose import Pose
 
-__all__ = ["PathDerivatives", "PathError", "SE3Path", "SplinePath", "StraightPath", "make_path"]
+__all__ = [
+    "BlendedPath",
+    "PathDerivatives",
+    "PathError",
+    "SE3Path",
+    "SplinePath",
+    "StraightPath",
+    "make_path",
+]
 
 
 class PathError(PlanningError, ValueError):
@@ -131,7 +139,38 @@ class StraightPath(SE3Path):
         return PathDerivatives(s, Pose(position, rotation), first, np.zeros((n, 6)))
 
 
-class SplinePath(SE3Path):
+class _RotationVectorPath(SE3Path):
+    """A path given by piecewise polynomials ``p(s)`` and ``phi(s)``, ``R = exp(phi) R_0``.
+
+    Subclasses set ``_p`` and ``_phi`` (callables ``f(s, nu)`` returning the
+    ``nu``-th derivative, as scipy's ``PPoly``) and ``_r0``.
+    """
+
+    _p: PPoly
+    _phi: PPoly
+    _r0: np.ndarray
+
+    def evaluate(self, s: np.ndarray) -> PathDerivatives:
+        """Pose and s-derivatives at ``s`` (shape (N,), m)."""
+        s = self._check_s(s)
+        phi = self._phi(s)
+        dphi = self._phi(s, 1)
+        ddphi = self._phi(s, 2)
+        jl = so3.left_jacobian(phi)
+        omega = np.einsum("nij,nj->ni", jl, dphi)
+        # d/ds J_l(phi(s)) along the path by a central difference in phi
+        # (J_l is analytic; the step keeps the error near 1e-10).
+        h = 1e-5
+        djl = (so3.left_jacobian(phi + h * dphi) - so3.left_jacobian(phi - h * dphi)) / (2 * h)
+        domega = np.einsum("nij,nj->ni", jl, ddphi) + np.einsum("nij,nj->ni", djl, dphi)
+        rotation = so3.exp(phi) @ self._r0
+        pose = Pose(self._p(s), rotation)
+        first = np.concatenate([self._p(s, 1), omega], axis=1)
+        second = np.concatenate([self._p(s, 2), domega], axis=1)
+        return PathDerivatives(s, pose, first, second)
+
+
+class SplinePath(_RotationVectorPath):
     """C2 cubic spline through waypoints, in position and in rotation vectors.
 
     Orientation: ``R(s) = exp(phi(s)) R_0`` with ``phi`` a cubic spline through
@@ -176,25 +215,6 @@ class SplinePath(SE3Path):
         self._p = CubicSpline(knots, p, bc_type="natural")
         self._phi = CubicSpline(knots, phi, bc_type="natural")
 
-    def evaluate(self, s: np.ndarray) -> PathDerivatives:
-        """Pose and s-derivatives at ``s`` (shape (N,), m)."""
-        s = self._check_s(s)
-        phi = self._phi(s)
-        dphi = self._phi(s, 1)
-        ddphi = self._phi(s, 2)
-        jl = so3.left_jacobian(phi)
-        omega = np.einsum("nij,nj->ni", jl, dphi)
-        # d/ds J_l(phi(s)) along the path by a central difference in phi
-        # (J_l is analytic; the step keeps the error near 1e-10).
-        h = 1e-5
-        djl = (so3.left_jacobian(phi + h * dphi) - so3.left_jacobian(phi - h * dphi)) / (2 * h)
-        domega = np.einsum("nij,nj->ni", jl, ddphi) + np.einsum("nij,nj->ni", djl, dphi)
-        rotation = so3.exp(phi) @ self._r0
-        pose = Pose(self._p(s), rotation)
-        first = np.concatenate([self._p(s, 1), omega], axis=1)
-        second = np.concatenate([self._p(s, 2), domega], axis=1)
-        return PathDerivatives(s, pose, first, second)
-
 
 def _unwrap_rotation_vectors(phi: np.ndarray) -> np.ndarray:
     """Choose, for each rotation vector, the equivalent one closest to its predecessor."""
@@ -209,10 +229,126 @@ def _unwrap_rotation_vectors(phi: np.ndarray) -> np.ndarray:
     return out
 
 
-def make_path(waypoints: Pose, rotation_scale: float = 0.06) -> SE3Path:
-    """Straight path for two waypoints, C2 spline for more."""
+def _waypoint_coordinates(waypoints: Pose, rotation_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and unwrapped rotation vectors relative to the first waypoint."""
+    r = waypoints.rotation
+    phi = _unwrap_rotation_vectors(so3.log(r @ r[0].T))
+    return waypoints.position, phi
+
+
+class BlendedPath(_RotationVectorPath):
+    """Straight segments between waypoints, corners rounded within a blend radius.
+
+    In the six coordinates ``X = (p, rotation_scale * phi)`` (``phi`` the rotation
+    vector relative to the first waypoint), the path runs straight from waypoint
+    to waypoint except within ``blend_radius`` of each interior waypoint, where a
+    quintic blend joins the two segments with matched position, direction and
+    zero curvature at both ends: the path is C2. It passes within about
+    ``blend_radius / 4`` of the interior waypoints, not through them.
+
+    Parameters
+    ----------
+    waypoints : Pose
+        Batch of at least three poses.
+    blend_radius : float
+        Distance from each interior waypoint, along both of its segments, over
+        which the corner is rounded, m (in the path-parameter metric). At most half
+        of each adjacent segment.
+    rotation_scale : float
+        Length per radian used in the path parameter, m/rad.
+    """
+
+    def __init__(self, waypoints: Pose, blend_radius: float, rotation_scale: float = 0.06) -> None:
+        if not waypoints.is_batch or len(waypoints) < 3:
+            raise PathError("a blended path needs at least three waypoints")
+        if not (np.isfinite(blend_radius) and blend_radius > 0):
+            raise PathError(f"blend_radius must be a positive length, got {blend_radius}")
+        p, phi = _waypoint_coordinates(waypoints, rotation_scale)
+        x = np.concatenate([p, rotation_scale * phi], axis=1)
+        seg = np.diff(x, axis=0)
+        length = np.linalg.norm(seg, axis=1)
+        tiny = np.flatnonzero(length < 1e-9)
+        if tiny.size:
+            i = int(tiny[0])
+            raise PathError(f"waypoints {i} and {i + 1} coincide")
+        for i in range(1, len(x) - 1):
+            room = 0.5 * min(length[i - 1], length[i])
+            if blend_radius > room:
+                raise PathError(
+                    f"blend_radius {blend_radius:.4g} m is too large at waypoint {i}: its "
+                    f"segments allow at most {room:.4g} m"
+                )
+        unit = seg / length[:, None]
+        breaks = [0.0]
+        coeffs = []  # per piece, (6, 6) coefficients of (s - s_k)^j, highest power first
+        start = x[0]
+        waypoint_s = [0.0]
+        for i in range(1, len(x) - 1):
+            a = x[i] - blend_radius * unit[i - 1]
+            b = x[i] + blend_radius * unit[i]
+            line = float(np.linalg.norm(a - start))
+            if line > 1e-12:
+                coeffs.append(_line(start, unit[i - 1]))
+                breaks.append(breaks[-1] + line)
+            span = 2.0 * blend_radius
+            coeffs.append(_quintic(a, unit[i - 1], b, unit[i], span))
+            breaks.append(breaks[-1] + span)
+            waypoint_s.append(breaks[-1] - blend_radius)
+            start = b
+        coeffs.append(_line(start, unit[-1]))
+        breaks.append(breaks[-1] + float(np.linalg.norm(x[-1] - start)))
+        waypoint_s.append(breaks[-1])
+        c = np.stack(coeffs, axis=1)  # (6 powers, pieces, 6 coordinates)
+        bp = np.asarray(breaks)
+        self.waypoints = waypoints
+        self.waypoint_s = np.asarray(waypoint_s)
+        self.blend_radius = float(blend_radius)
+        self._r0 = waypoints.rotation[0]
+        self._p = PPoly(c[:, :, :3], bp)
+        self._phi = PPoly(c[:, :, 3:] / rotation_scale, bp)
+
+    @property
+    def length(self) -> float:
+        """Path parameter at the end, m."""
+        return float(self._p.x[-1])
+
+
+def _line(start: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Coefficients (6 powers, 6 coordinates) of ``start + direction * u``, highest first."""
+    c = np.zeros((6, 6))
+    c[4] = direction
+    c[5] = start
+    return c
+
+
+def _quintic(
+    a: np.ndarray, da: np.ndarray, b: np.ndarray, db: np.ndarray, span: float
+) -> np.ndarray:
+    """Quintic from ``a`` to ``b`` over ``span`` with slopes ``da``, ``db``, zero curvature."""
+    va, vb = da * span, db * span
+    d = b - a - va
+    e = vb - va
+    c3 = 10 * d - 4 * e
+    c4 = -15 * d + 7 * e
+    c5 = 6 * d - 3 * e
+    unit = np.stack([c5, c4, c3, np.zeros(6), va, a])  # in tau = u / span
+    powers = np.arange(5, -1, -1)[:, None]
+    return unit / span**powers
+
+
+def make_path(
+    waypoints: Pose, rotation_scale: float = 0.06, blend_radius: float | None = None
+) -> SE3Path:
+    """The path of a list of waypoints.
+
+    Two waypoints give a straight path; more, a C2 spline through them, or
+    straight segments with their corners blended within ``blend_radius`` (m)
+    when it is given.
+    """
     if not waypoints.is_batch:
         raise PathError("waypoints must be a batch of poses")
     if len(waypoints) == 2:
         return StraightPath(waypoints[0], waypoints[1], rotation_scale)
+    if blend_radius is not None:
+        return BlendedPath(waypoints, blend_radius, rotation_scale)
     return SplinePath(waypoints, rotation_scale)

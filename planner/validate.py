@@ -253,6 +253,7 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
                     None,
                     f"{r.axis} at {r.ratio * 100:.2f} % of its {r.name} limit "
                     f"(tolerance {tolerance[r.name] * 100:g} %)",
+                    r.ratio,
                 )
             )
     sing = robot.singularity(pose)

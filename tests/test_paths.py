@@ -12,15 +12,15 @@ from planner.paths import PathError, SplinePath, StraightPath, make_path
 from planner.pose import rotation_from_rpy
 
 
-def _fd_check(path, s: np.ndarray) -> None:
+def _fd_check(path, s: np.ndarray, tol: float = 1e-8) -> None:
     d = path.evaluate(s)
     h = 1e-5
     plus, minus = path.evaluate(s + h), path.evaluate(s - h)
     dp = (plus.pose.position - minus.pose.position) / (2 * h)
-    np.testing.assert_allclose(d.first[:, :3], dp, atol=1e-8)
+    np.testing.assert_allclose(d.first[:, :3], dp, atol=tol)
     # omega_s from dR/ds R^T = [omega_s]x
     omega = so3.log(np.einsum("nij,nkj->nik", plus.pose.rotation, minus.pose.rotation)) / (2 * h)
-    np.testing.assert_allclose(d.first[:, 3:], omega, atol=1e-7)
+    np.testing.assert_allclose(d.first[:, 3:], omega, atol=10 * tol)
     np.testing.assert_allclose(d.second, (plus.first - minus.first) / (2 * h), atol=1e-5)
 
 
@@ -91,3 +91,46 @@ def test_so3_maps() -> None:
     np.testing.assert_allclose(
         np.einsum("nij,nj->ni", so3.left_jacobian(phi), dphi), omega, atol=1e-6
     )
+
+
+def test_blended_path_is_straight_then_blended_c2() -> None:
+    from planner.paths import BlendedPath
+
+    pts = np.array([[-0.1, 0.0, 0.13], [0.0, 0.0, 0.13], [0.0, 0.1, 0.13], [0.1, 0.1, 0.14]])
+    rot = rotation_from_rpy(np.array([[0, 0, 0], [0, 0, 0.2], [0, 0.1, 0.2], [0, 0, 0]]))
+    r = 0.02
+    path = BlendedPath(Pose(pts, rot), blend_radius=r)
+    # The blends curve hard (third derivative ~1e3): central differences of
+    # step 1e-5 are good to ~1e-7 there.
+    _fd_check(path, np.linspace(0.001, path.length - 0.001, 40), tol=1e-6)
+    s = np.linspace(0, path.length, 4001)
+    d = path.evaluate(s)
+    # C2: the second derivative is continuous across every piece boundary.
+    joints = path._p.x[1:-1]
+    left, right = path.evaluate(joints - 1e-10), path.evaluate(joints + 1e-10)
+    np.testing.assert_allclose(left.second, right.second, atol=1e-5)
+    np.testing.assert_allclose(left.first, right.first, atol=1e-8)
+    # Straight away from the corners: zero second derivative there.
+    far = np.abs(s[:, None] - path.waypoint_s[1:-1][None]).min(axis=1) > r * 1.01
+    assert np.abs(d.second[far, :3]).max() < 1e-9  # (rotation vectors: not geodesics)
+    # Passes near, not through, the interior waypoints; the ends are exact.
+    for k in (1, 2):
+        gap = np.linalg.norm(d.pose.position - pts[k], axis=1).min()
+        assert 1e-4 < gap < r / 2
+    np.testing.assert_allclose(d.pose.position[[0, -1]], pts[[0, -1]], atol=1e-12)
+    with pytest.raises(PathError, match="too large at waypoint 1"):
+        BlendedPath(Pose(pts, rot), blend_radius=0.06)
+
+
+def test_plan_with_blend_radius() -> None:
+    from planner import Limits, Robot, plan_path, validate
+
+    robot = Robot.paper()
+    wps = [
+        Pose(np.array([-0.08, -0.04, 0.13]), np.eye(3)),
+        Pose(np.array([0.0, 0.04, 0.14]), np.eye(3)),
+        Pose(np.array([0.08, -0.02, 0.13]), np.eye(3)),
+    ]
+    blended = plan_path(robot, wps, blend_radius=0.03)
+    validate(blended, robot, Limits())
+    assert blended.duration > 0
