@@ -1,1 +1,95 @@
-"""Streaming set-points to the two-axis motor controllers; arrives with issue 6."""
+"""Streaming plans to the robot's three two-axis motor controllers, safely.
+
+Layers, each a module with one job (see docs/hw_adapter.md):
+
+* :mod:`~hw_adapter.transport` (bytes: TCP, serial, loopback) and
+  :mod:`~hw_adapter.protocol` (the line protocol's codec, docs/protocol.md);
+* :mod:`~hw_adapter.link` (sequence numbers, reply association, link checks) and
+  :mod:`~hw_adapter.controller` (the :class:`Controller` interface);
+* :mod:`~hw_adapter.driver` (three controllers as one robot);
+* :mod:`~hw_adapter.streamer` (absolute-deadline cycles), :mod:`~hw_adapter.safety`
+  (checks before motion, stopping profiles), :mod:`~hw_adapter.states`,
+  :mod:`~hw_adapter.recorder`, :mod:`~hw_adapter.execution` (the
+  :class:`ExecutionManager` the service owns);
+* :mod:`~hw_adapter.sim` (a simulated controller) and :mod:`~hw_adapter.mock`.
+"""
+
+import logging
+
+from hw_adapter.controller import Controller, ProtocolController, StreamMode
+from hw_adapter.driver import RobotDriver, RobotFeedback, RobotStatus
+from hw_adapter.errors import (
+    CommandRejectedError,
+    ControllerFaultError,
+    EStopLatchedError,
+    ExecutionRefusedError,
+    HardwareError,
+    InvalidTransitionError,
+    ProtocolError,
+    Refusal,
+    ReplyTimeoutError,
+    ResetRefusedError,
+    TransportError,
+)
+from hw_adapter.execution import (
+    ControllerSummary,
+    ExecutionConfig,
+    ExecutionManager,
+    ExecutionStatus,
+)
+from hw_adapter.mock import MockController, mock_driver
+from hw_adapter.recorder import (
+    ExecutionEvent,
+    ExecutionRecorder,
+    FeedbackBatch,
+    InMemoryRecorder,
+    JsonlRecorder,
+    SetpointBatch,
+)
+from hw_adapter.safety import SafetyConfig
+from hw_adapter.states import TRANSITIONS, EndReason, ExecutionState
+from hw_adapter.streamer import PeriodStats, Ticker
+from hw_adapter.transport import SerialTransport, TcpTransport, Transport
+
+logging.getLogger(__name__).addHandler(logging.NullHandler())
+
+__all__ = [
+    "TRANSITIONS",
+    "CommandRejectedError",
+    "Controller",
+    "ControllerFaultError",
+    "ControllerSummary",
+    "EStopLatchedError",
+    "EndReason",
+    "ExecutionConfig",
+    "ExecutionEvent",
+    "ExecutionManager",
+    "ExecutionRecorder",
+    "ExecutionRefusedError",
+    "ExecutionState",
+    "ExecutionStatus",
+    "FeedbackBatch",
+    "HardwareError",
+    "InMemoryRecorder",
+    "InvalidTransitionError",
+    "JsonlRecorder",
+    "MockController",
+    "PeriodStats",
+    "ProtocolController",
+    "ProtocolError",
+    "Refusal",
+    "ReplyTimeoutError",
+    "ResetRefusedError",
+    "RobotDriver",
+    "RobotFeedback",
+    "RobotStatus",
+    "SafetyConfig",
+    "SerialTransport",
+    "SetpointBatch",
+    "StreamMode",
+    "TcpTransport",
+    "Ticker",
+    "Transport",
+    "TransportError",
+    "mock_driver",
+]

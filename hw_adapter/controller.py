@@ -1,0 +1,323 @@
+"""One two-axis controller: the :class:`Controller` interface and its protocol implementation.
+
+:class:`Controller` is what the rest of the adapter uses; :class:`ProtocolController`
+implements it over an injected :class:`~hw_adapter.transport.Transport` and
+:class:`~hw_adapter.protocol.Codec`, so that serial, TCP, the simulator and the
+in-process mock all run the same code.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import time
+from abc import ABC, abstractmethod
+from types import TracebackType
+
+import numpy as np
+
+from hw_adapter.errors import CommandRejectedError, ControllerFaultError, ReplyTimeoutError
+from hw_adapter.link import Link, LinkStats
+from hw_adapter.protocol import (
+    PROTOCOL_VERSION,
+    Codec,
+    DriveState,
+    Event,
+    Fault,
+    Feedback,
+    Op,
+    StatusReport,
+)
+from hw_adapter.transport import Transport
+
+__all__ = ["Controller", "ProtocolController", "StreamMode"]
+
+log = logging.getLogger(__name__)
+
+
+class StreamMode(enum.StrEnum):
+    """How set-points reach a controller."""
+
+    LIVE = "LIVE"
+    """One set-point per host cycle, applied on arrival."""
+    BUFFERED = "BUFFERED"
+    """Time-stamped set-points queued ahead, executed on the controller's clock."""
+
+
+def _us(seconds: float) -> int:
+    return round(seconds * 1e6)
+
+
+class Controller(ABC):
+    """One two-axis controller driving one planar motor.
+
+    Connect with ``with controller:`` (or :meth:`connect` / :meth:`close`);
+    leaving the block disconnects. Positions are the motor centre in N, m.
+    """
+
+    name: str
+
+    @abstractmethod
+    def connect(self) -> None:
+        """Open the link and check the protocol version."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Disconnect (the controller's watchdog stops it if it was moving)."""
+
+    def __enter__(self) -> Controller:
+        self.connect()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    @abstractmethod
+    def check(self) -> None:
+        """Raise an error stored by the receive side (a broken link)."""
+
+    @abstractmethod
+    def enable(self) -> None:
+        """Power the drive; it holds its position."""
+
+    @abstractmethod
+    def disable(self) -> None:
+        """Remove power."""
+
+    @abstractmethod
+    def home(self, timeout: float | None = None) -> None:
+        """Run the homing sequence and wait until it is done, s."""
+
+    @abstractmethod
+    def status(self) -> StatusReport:
+        """Full status (asks the controller)."""
+
+    def faults(self) -> Fault:
+        """Latched faults (asks the controller)."""
+        return self.status().feedback.faults
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Clear latched faults; refused (CommandRejectedError, code ACTIVE) while one persists."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """The controller's own controlled stop, then disable."""
+
+    @abstractmethod
+    def estop(self) -> None:
+        """Software e-stop: controlled stop, disable, latch the ESTOP fault."""
+
+    @abstractmethod
+    def configure(self, mode: StreamMode, watchdog: float) -> None:
+        """Choose the set-point mode and the watchdog period, s."""
+
+    @abstractmethod
+    def send_live(self, position: np.ndarray, velocity: np.ndarray) -> int:
+        """One live set-point; does not wait.
+
+        Parameters
+        ----------
+        position, velocity : ndarray, shape (2,)
+            m and m/s (velocity feed-forward).
+
+        Returns
+        -------
+        int
+            Sequence number of the frame.
+        """
+
+    @abstractmethod
+    def send_buffered(self, t: float, position: np.ndarray, velocity: np.ndarray) -> int:
+        """Queue one set-point at trajectory time ``t``, s; does not wait."""
+
+    @abstractmethod
+    def run(self, delay: float) -> None:
+        """Start executing the queue ``delay`` s from now (trajectory time 0 then)."""
+
+    @abstractmethod
+    def cut(self, t: float) -> None:
+        """Drop queued set-points at trajectory times >= ``t``, s."""
+
+    @abstractmethod
+    def end(self) -> None:
+        """Mark the end of the queued trajectory (draining after it is no underrun)."""
+
+    @abstractmethod
+    def poll(self) -> None:
+        """Ask for feedback without waiting (when no set-point is due); see :meth:`feedback`."""
+
+    @abstractmethod
+    def feedback(self) -> tuple[Feedback, float] | None:
+        """Newest measured state and the host time it arrived (``time.monotonic``), or None."""
+
+    @abstractmethod
+    def events(self) -> list[tuple[float, Event]]:
+        """Unsolicited events since the last call."""
+
+    @property
+    @abstractmethod
+    def stats(self) -> LinkStats:
+        """Counters of the link."""
+
+
+class ProtocolController(Controller):
+    """A :class:`Controller` speaking a codec over a transport (both injected).
+
+    Parameters
+    ----------
+    transport : Transport
+    name : str
+    codec : Codec, optional
+        The line protocol of docs/protocol.md by default.
+
+    Attributes
+    ----------
+    home_timeout : float
+        Longest homing, s.
+    poll_interval : float
+        Status polling period while waiting for homing or a stop, s.
+    """
+
+    home_timeout = 10.0
+    poll_interval = 0.01
+
+    def __init__(self, transport: Transport, name: str = "controller", codec: Codec | None = None):
+        self.name = name
+        self.link = Link(transport, codec, name)
+        self.info: tuple[str, ...] = ()
+
+    def connect(self) -> None:
+        """Open the link and say HELLO; see :meth:`Controller.connect`."""
+        self.link.open()
+        try:
+            reply = self.link.request(Op.HELLO)
+            fields = reply.payload
+            assert isinstance(fields, tuple)
+            if len(fields) < 2 or fields[0] != "HELLO" or int(fields[1]) != PROTOCOL_VERSION:
+                raise CommandRejectedError(
+                    self.name, "HELLO", "VERSION", f"controller answered {fields!r}"
+                )
+            self.info = fields
+        except BaseException:
+            self.link.close()
+            raise
+        log.info("%s: connected (%s)", self.name, " ".join(self.info))
+
+    def close(self) -> None:
+        """See :meth:`Controller.close`."""
+        self.link.close()
+
+    def check(self) -> None:
+        """See :meth:`Controller.check`."""
+        self.link.check()
+
+    def enable(self) -> None:
+        """See :meth:`Controller.enable`."""
+        self.link.request(Op.ENABLE)
+
+    def disable(self) -> None:
+        """See :meth:`Controller.disable`."""
+        self.link.request(Op.DISABLE)
+
+    def home(self, timeout: float | None = None) -> None:
+        """See :meth:`Controller.home`.
+
+        Raises
+        ------
+        ReplyTimeoutError
+            Homing did not finish in time.
+        ControllerFaultError
+            The controller faulted while homing.
+        """
+        limit = self.home_timeout if timeout is None else timeout
+        self.link.request(Op.HOME)
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
+            st = self.status()
+            if st.feedback.faults:
+                raise ControllerFaultError(self.name, st.feedback.faults.names())
+            if st.homed and st.feedback.state is not DriveState.HOMING:
+                return
+            time.sleep(self.poll_interval)
+        raise ReplyTimeoutError(self.name, "HOME", -1, limit)
+
+    def status(self) -> StatusReport:
+        """See :meth:`Controller.status`."""
+        reply = self.link.request(Op.STATUS)
+        assert isinstance(reply.payload, StatusReport)
+        return reply.payload
+
+    def reset(self) -> None:
+        """See :meth:`Controller.reset`."""
+        self.link.request(Op.RESET)
+
+    def stop(self) -> None:
+        """See :meth:`Controller.stop`."""
+        self.link.request(Op.STOP)
+
+    def estop(self) -> None:
+        """See :meth:`Controller.estop`."""
+        self.link.request(Op.ESTOP)
+
+    def configure(self, mode: StreamMode, watchdog: float) -> None:
+        """See :meth:`Controller.configure`."""
+        self.link.request(Op.MODE, mode.value)
+        self.link.request(Op.WDOG, _us(watchdog))
+
+    def send_live(self, position: np.ndarray, velocity: np.ndarray) -> int:
+        """See :meth:`Controller.send_live`."""
+        return self.link.post(
+            Op.LSP, float(position[0]), float(position[1]), float(velocity[0]), float(velocity[1])
+        )
+
+    def send_buffered(self, t: float, position: np.ndarray, velocity: np.ndarray) -> int:
+        """See :meth:`Controller.send_buffered`."""
+        return self.link.post(
+            Op.SP,
+            _us(t),
+            float(position[0]),
+            float(position[1]),
+            float(velocity[0]),
+            float(velocity[1]),
+        )
+
+    def run(self, delay: float) -> None:
+        """See :meth:`Controller.run`."""
+        self.link.request(Op.RUN, _us(delay))
+
+    def cut(self, t: float) -> None:
+        """See :meth:`Controller.cut`."""
+        self.link.request(Op.CUT, _us(t))
+
+    def end(self) -> None:
+        """See :meth:`Controller.end`."""
+        self.link.request(Op.END)
+
+    def poll(self) -> None:
+        """See :meth:`Controller.poll`."""
+        self.link.post(Op.STATUS)
+
+    def feedback(self) -> tuple[Feedback, float] | None:
+        """See :meth:`Controller.feedback`."""
+        return self.link.latest()
+
+    def events(self) -> list[tuple[float, Event]]:
+        """See :meth:`Controller.events`."""
+        return self.link.events()
+
+    @property
+    def stats(self) -> LinkStats:
+        """See :meth:`Controller.stats`."""
+        return self.link.stats
+
+    def sim(self, *args: object) -> tuple[str, ...]:
+        """Send a simulator-only ``SIM`` command (fault injection); the reply fields."""
+        reply = self.link.request(Op.SIM, *args)
+        assert isinstance(reply.payload, tuple)
+        return reply.payload

@@ -1,0 +1,312 @@
+"""The robot's three controllers, driven together.
+
+:class:`RobotDriver` owns three :class:`~hw_adapter.controller.Controller`
+objects (motor 0, 1, 2 in the planner's order) and keeps them synchronized:
+commands go to all three, set-points of one cycle go out back to back, and the
+feedback is combined and checked for freshness and, in buffered mode, for
+clock skew between the controllers.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import TracebackType
+
+import numpy as np
+
+from hw_adapter.controller import Controller, StreamMode
+from hw_adapter.errors import CommandRejectedError, HardwareError
+from hw_adapter.link import LinkStats
+from hw_adapter.protocol import DriveState, Event, Fault, StatusReport
+
+__all__ = ["RobotDriver", "RobotFeedback", "RobotStatus"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotFeedback:
+    """The newest feedback of the three controllers.
+
+    Attributes
+    ----------
+    positions, velocities : ndarray, shape (3, 2)
+        Measured motor centres (m) and velocities (m/s).
+    received : ndarray, shape (3,)
+        Host time each arrived (``time.monotonic``), s.
+    traj_t : ndarray, shape (3,)
+        Buffered trajectory time each controller reported, s (NaN in live mode).
+    states : tuple of DriveState
+    faults : tuple of Fault
+    underruns : int
+        Sum over the controllers.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    received: np.ndarray
+    traj_t: np.ndarray
+    states: tuple[DriveState, ...]
+    faults: tuple[Fault, ...]
+    underruns: int
+
+    def age(self, now: float) -> float:
+        """Age of the oldest of the three, s."""
+        return float(now - self.received.min())
+
+    @property
+    def skew(self) -> float:
+        """Spread of the controllers' trajectory clocks, s (0 in live mode)."""
+        t = self.traj_t[np.isfinite(self.traj_t)]
+        return float(t.max() - t.min()) if len(t) > 1 else 0.0
+
+
+@dataclass(frozen=True)
+class RobotStatus:
+    """Full status of the three controllers.
+
+    Attributes
+    ----------
+    reports : tuple of StatusReport
+    """
+
+    reports: tuple[StatusReport, ...]
+
+    @property
+    def homed(self) -> bool:
+        """All three homed."""
+        return all(r.homed for r in self.reports)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Measured motor centres, shape (3, 2), m."""
+        return np.array([r.feedback.position for r in self.reports])
+
+    @property
+    def states(self) -> tuple[DriveState, ...]:
+        """Drive state of each controller."""
+        return tuple(r.feedback.state for r in self.reports)
+
+    def faults(self) -> dict[int, frozenset[str]]:
+        """Latched fault names of each motor that has any."""
+        return {
+            i: r.feedback.faults.names() for i, r in enumerate(self.reports) if r.feedback.faults
+        }
+
+    def active_faults(self) -> dict[int, frozenset[str]]:
+        """Fault names whose cause persists, per motor."""
+        return {i: r.active_faults.names() for i, r in enumerate(self.reports) if r.active_faults}
+
+
+class RobotDriver:
+    """Three controllers as one robot.
+
+    Parameters
+    ----------
+    controllers : sequence of 3 Controller
+        Motor 0, 1, 2.
+    """
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        if len(controllers) != 3:
+            raise ValueError(f"the robot has three motors, got {len(controllers)} controllers")
+        self.controllers = tuple(controllers)
+        self.connected = False
+
+    # Lifecycle --------------------------------------------------------------
+
+    def connect(self) -> None:
+        """Connect all three (closing those connected if one fails)."""
+        done: list[Controller] = []
+        try:
+            for c in self.controllers:
+                c.connect()
+                done.append(c)
+        except BaseException:
+            for c in done:
+                c.close()
+            raise
+        self.connected = True
+
+    def close(self) -> None:
+        """Disconnect all three."""
+        self.connected = False
+        for c in self.controllers:
+            try:
+                c.close()
+            except HardwareError as exc:
+                log.warning("%s: close failed: %s", c.name, exc)
+
+    def __enter__(self) -> RobotDriver:
+        self.connect()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def check(self) -> None:
+        """Raise the first stored receive-side error of the three links."""
+        for c in self.controllers:
+            c.check()
+
+    # Commands to all three --------------------------------------------------
+
+    def _all(self, what: Callable[[Controller], object], best_effort: bool = False) -> None:
+        first: BaseException | None = None
+        for c in self.controllers:
+            try:
+                what(c)
+            except HardwareError as exc:
+                if not best_effort:
+                    raise
+                log.warning("%s: %s", c.name, exc)
+                first = first or exc
+        if first is not None and not best_effort:
+            raise first
+
+    def enable(self) -> None:
+        """Enable all three; if one refuses, disable the others and re-raise."""
+        try:
+            self._all(lambda c: c.enable())
+        except HardwareError:
+            self.disable(best_effort=True)
+            raise
+
+    def disable(self, best_effort: bool = False) -> None:
+        """Disable all three (``best_effort``: try each, log failures, never raise)."""
+        self._all(lambda c: c.disable(), best_effort)
+
+    def home(self) -> None:
+        """Home the three in turn (each waits for its homing to finish)."""
+        self._all(lambda c: c.home())
+
+    def reset(self) -> dict[int, str]:
+        """Reset all three; the motors that refused, with the reason (empty when all reset)."""
+        refused: dict[int, str] = {}
+        for i, c in enumerate(self.controllers):
+            try:
+                c.reset()
+            except CommandRejectedError as exc:
+                refused[i] = f"{exc.code} {exc.detail}"
+        return refused
+
+    def stop(self) -> None:
+        """The controllers' own controlled stops (best effort)."""
+        self._all(lambda c: c.stop(), best_effort=True)
+
+    def estop(self) -> None:
+        """Software e-stop on all three (best effort)."""
+        self._all(lambda c: c.estop(), best_effort=True)
+
+    def configure(self, mode: StreamMode, watchdog: float) -> None:
+        """Set the mode and the watchdog period (s) of all three."""
+        self._all(lambda c: c.configure(mode, watchdog))
+
+    def status(self) -> RobotStatus:
+        """Ask all three for their status."""
+        return RobotStatus(tuple(c.status() for c in self.controllers))
+
+    # Set-points -------------------------------------------------------------
+
+    def send_live(self, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """One live set-point to each controller, back to back.
+
+        Parameters
+        ----------
+        positions, velocities : ndarray, shape (3, 2)
+            m, m/s.
+        """
+        for i, c in enumerate(self.controllers):
+            c.send_live(positions[i], velocities[i])
+
+    def send_buffered(self, t: float, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """Queue the set-point of trajectory time ``t`` (s) on each controller."""
+        for i, c in enumerate(self.controllers):
+            c.send_buffered(t, positions[i], velocities[i])
+
+    def run(self, delay: float) -> None:
+        """Start the three queues ``delay`` s from now (the delay absorbs the send skew)."""
+        self._all(lambda c: c.run(delay))
+
+    def cut(self, t: float) -> None:
+        """Drop queued set-points from trajectory time ``t`` (s) on all three."""
+        self._all(lambda c: c.cut(t))
+
+    def end(self) -> None:
+        """Mark the end of the queued trajectory on all three."""
+        self._all(lambda c: c.end())
+
+    # Feedback ---------------------------------------------------------------
+
+    def poll(self) -> None:
+        """Ask the three for feedback without waiting."""
+        for c in self.controllers:
+            c.poll()
+
+    def feedback(self) -> RobotFeedback | None:
+        """The newest feedback of the three, or None until each has answered once."""
+        fbs = [c.feedback() for c in self.controllers]
+        if any(f is None for f in fbs):
+            return None
+        pairs = [f for f in fbs if f is not None]
+        return RobotFeedback(
+            positions=np.array([f.position for f, _ in pairs]),
+            velocities=np.array([f.velocity for f, _ in pairs]),
+            received=np.array([at for _, at in pairs]),
+            traj_t=np.array([np.nan if f.traj_t is None else f.traj_t for f, _ in pairs]),
+            states=tuple(f.state for f, _ in pairs),
+            faults=tuple(f.faults for f, _ in pairs),
+            underruns=sum(f.underruns for f, _ in pairs),
+        )
+
+    def events(self) -> list[tuple[int, float, Event]]:
+        """Unsolicited events of the three: (motor, host time, event)."""
+        return [(i, at, e) for i, c in enumerate(self.controllers) for at, e in c.events()]
+
+    def stats(self) -> list[LinkStats]:
+        """Link counters of the three."""
+        return [c.stats for c in self.controllers]
+
+    def wait_stopped(self, timeout: float, poll: float = 0.005) -> list[int]:
+        """Wait until every reachable controller is DISABLED or in FAULT (its own stop done).
+
+        Returns the motors that could not be asked (broken link) or did not stop in time.
+        """
+        deadline = time.monotonic() + timeout
+        pending = set(range(3))
+        failed: set[int] = set()
+        while pending:
+            for i in sorted(pending):
+                try:
+                    state = self.controllers[i].status().feedback.state
+                except HardwareError:
+                    failed.add(i)
+                    pending.discard(i)
+                    continue
+                if state in (DriveState.DISABLED, DriveState.FAULT):
+                    pending.discard(i)
+            if not pending or time.monotonic() >= deadline:
+                break
+            time.sleep(poll)
+        return sorted(failed | pending)
+
+    def wait_until(
+        self, predicate: Callable[[RobotStatus], bool], timeout: float, poll: float = 0.005
+    ) -> RobotStatus | None:
+        """Poll the status until ``predicate`` holds or ``timeout`` s pass (None then)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            st = self.status()
+            if predicate(st):
+                return st
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(poll)

@@ -1,0 +1,339 @@
+"""Host side of one controller link: numbering, association of replies, checks.
+
+Every request gets the next sequence number; a reply is associated with a
+request only through its ``ack`` field, never by arrival order. The
+controller's own numbers reveal what the link did to its frames:
+
+* a gap (``seq`` jumps by more than one): frames dropped (``gaps``);
+* a number already seen: a duplicate, discarded (``duplicates``);
+* a number older than the newest: out of order (``out_of_order``); it still
+  answers its own request if that is waiting, but never replaces newer
+  feedback;
+* an ``ack`` naming no waiting request (it timed out, or was never sent): a late
+  reply, discarded (``late``);
+* a reply whose kind does not fit its request: ``mismatched``, discarded.
+
+Errors raised on the receive thread (a broken link) are kept and resurface in
+the caller through :meth:`Link.check` (and every later request).
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+import time
+from dataclasses import dataclass, fields
+
+from hw_adapter.errors import CommandRejectedError, ProtocolError, ReplyTimeoutError, TransportError
+from hw_adapter.protocol import (
+    SEQ_MODULUS,
+    Codec,
+    Event,
+    Feedback,
+    Frame,
+    Kind,
+    LineCodec,
+    Op,
+    Request,
+    StatusReport,
+    seq_diff,
+)
+from hw_adapter.transport import Transport
+
+__all__ = ["Link", "LinkStats"]
+
+log = logging.getLogger(__name__)
+
+_FEEDBACK_OPS = frozenset({Op.LSP, Op.SP})
+
+
+@dataclass
+class LinkStats:
+    """Counters of one link (all since :meth:`Link.open`).
+
+    Attributes
+    ----------
+    sent, received : int
+        Frames written and well-formed frames received.
+    bad_frames : int
+        Received lines with a bad checksum or layout.
+    gaps : int
+        Controller sequence numbers skipped when they were first noticed missing.
+    duplicates, out_of_order, late, mismatched : int
+        See the module docstring.
+    unanswered : int
+        Set-point frames whose reply never came within the reply timeout.
+    setpoint_errors : int
+        Set-points the controller answered with ``ERR``.
+    """
+
+    sent: int = 0
+    received: int = 0
+    bad_frames: int = 0
+    gaps: int = 0
+    duplicates: int = 0
+    out_of_order: int = 0
+    late: int = 0
+    mismatched: int = 0
+    unanswered: int = 0
+    setpoint_errors: int = 0
+
+    def to_dict(self) -> dict[str, int]:
+        """JSON-ready form."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+class _Pending:
+    __slots__ = ("deadline", "event", "op", "reply", "seq")
+
+    def __init__(self, seq: int, op: Op, deadline: float) -> None:
+        self.seq, self.op, self.deadline = seq, op, deadline
+        self.event = threading.Event()
+        self.reply: Frame | None = None
+
+
+class Link:
+    """Numbered request/reply traffic with one controller over a transport.
+
+    Parameters
+    ----------
+    transport : Transport
+        Injected; opened by :meth:`open`.
+    codec : Codec, optional
+        :class:`~hw_adapter.protocol.LineCodec` by default.
+    name : str
+        Controller name for messages.
+
+    Attributes
+    ----------
+    reply_timeout : float
+        Default wait for the reply to a request, s.
+    setpoint_reply_timeout : float
+        After this long without its ``FB``, a set-point counts as unanswered, s.
+    recent_window : int
+        How many controller sequence numbers are remembered to detect duplicates.
+    """
+
+    reply_timeout = 0.25
+    setpoint_reply_timeout = 0.05
+    recent_window = 4096
+
+    def __init__(self, transport: Transport, codec: Codec | None = None, name: str = "") -> None:
+        self.transport = transport
+        self.codec = codec or LineCodec()
+        self.name = name or transport.name
+        self.stats = LinkStats()
+        self._tx_lock = threading.Lock()
+        self._rx_lock = threading.Lock()
+        self._seq = 0
+        self._waiting: dict[int, _Pending] = {}
+        self._posted: collections.OrderedDict[int, _Pending] = collections.OrderedDict()
+        self._last_rx_seq: int | None = None
+        self._recent: collections.deque[int] = collections.deque()
+        self._recent_set: set[int] = set()
+        self._error: BaseException | None = None
+        self._latest: Feedback | None = None
+        self._latest_at = 0.0
+        self._events: collections.deque[tuple[float, Event]] = collections.deque(maxlen=256)
+        self._setpoint_error: tuple[str, str] | None = None
+        self._open = False
+
+    # Lifecycle --------------------------------------------------------------
+
+    def open(self) -> None:
+        """Open the transport and reset the counters."""
+        self.stats = LinkStats()
+        self._error = None
+        self._last_rx_seq = None
+        self._recent.clear()
+        self._recent_set.clear()
+        self._latest = None
+        self._setpoint_error = None
+        self.transport.open(self)
+        self._open = True
+
+    def close(self) -> None:
+        """Close the transport; waiting requests fail with :class:`TransportError`."""
+        self._open = False
+        self.transport.close()
+        with self._rx_lock:
+            for p in self._waiting.values():
+                p.event.set()
+
+    # Receive side (transport thread) ----------------------------------------
+
+    def on_error(self, exc: BaseException) -> None:
+        """The transport broke: keep the error for :meth:`check`, wake the waiters."""
+        log.warning("%s: link error: %s", self.name, exc)
+        with self._rx_lock:
+            if self._error is None:
+                self._error = exc
+            for p in self._waiting.values():
+                p.event.set()
+
+    def notify(self, data: bytes) -> None:
+        """Received bytes enter here (one call per chunk, any split)."""
+        now = time.monotonic()
+        items = self.codec.decode(data)
+        with self._rx_lock:
+            for item in items:
+                if isinstance(item, ProtocolError):
+                    self.stats.bad_frames += 1
+                    log.debug("%s: %s", self.name, item)
+                    continue
+                self._accept(item, now)
+
+    def _accept(self, frame: Frame, now: float) -> None:
+        stale = False
+        s = frame.seq
+        if s in self._recent_set:
+            self.stats.duplicates += 1
+            return
+        if self._last_rx_seq is not None:
+            d = seq_diff(s, self._last_rx_seq)
+            if d < 0:
+                self.stats.out_of_order += 1
+                stale = True
+            else:
+                self.stats.gaps += d - 1
+                self._last_rx_seq = s
+        else:
+            self._last_rx_seq = s
+        self._remember(s)
+        self.stats.received += 1
+        if frame.kind is Kind.EVT:
+            assert isinstance(frame.payload, Event)
+            self._events.append((now, frame.payload))
+            log.info("%s: event %s %s", self.name, frame.payload.name, frame.payload.fields)
+            return
+        assert frame.ack is not None
+        pending = self._waiting.get(frame.ack) or self._posted.get(frame.ack)
+        if pending is None:
+            self.stats.late += 1
+            return
+        if (frame.kind is Kind.FB) != (pending.op in _FEEDBACK_OPS) and frame.kind is not Kind.ERR:
+            self.stats.mismatched += 1
+            return
+        self._waiting.pop(frame.ack, None)
+        self._posted.pop(frame.ack, None)
+        pending.reply = frame
+        pending.event.set()
+        if frame.kind is Kind.ERR and pending.op in _FEEDBACK_OPS:
+            self.stats.setpoint_errors += 1
+            self._setpoint_error = frame.payload  # type: ignore[assignment]
+        if stale:
+            return
+        if isinstance(frame.payload, Feedback):
+            self._latest, self._latest_at = frame.payload, now
+        elif isinstance(frame.payload, StatusReport):
+            self._latest, self._latest_at = frame.payload.feedback, now
+
+    def _remember(self, s: int) -> None:
+        self._recent.append(s)
+        self._recent_set.add(s)
+        if len(self._recent) > self.recent_window:
+            self._recent_set.discard(self._recent.popleft())
+
+    # Send side --------------------------------------------------------------
+
+    def check(self) -> None:
+        """Raise the error the receive side stored, if any.
+
+        Raises
+        ------
+        TransportError
+        """
+        if self._error is not None:
+            raise self._error
+        if not self._open:
+            raise TransportError(self.name, "link not open")
+
+    def _send(self, request: Request, pending_map: dict[int, _Pending], timeout: float) -> _Pending:
+        self.check()
+        with self._tx_lock:
+            seq = self._seq
+            self._seq = (self._seq + 1) % SEQ_MODULUS
+            p = _Pending(seq, request.op, time.monotonic() + timeout)
+            with self._rx_lock:
+                pending_map[seq] = p
+            self.send_bytes(self.codec.encode(seq, request))
+            self.stats.sent += 1
+        return p
+
+    def send_bytes(self, data: bytes) -> None:
+        """Write one encoded frame: the single overridable sending method."""
+        self.transport.write(data)
+
+    def request(self, op: Op, *args: object, timeout: float | None = None) -> Frame:
+        """Send a request and wait for the reply that acknowledges it.
+
+        Parameters
+        ----------
+        op : Op
+        *args
+            Arguments in protocol units.
+        timeout : float, optional
+            s; :attr:`reply_timeout` by default.
+
+        Returns
+        -------
+        Frame
+            ``OK`` or ``FB``.
+
+        Raises
+        ------
+        ReplyTimeoutError, CommandRejectedError, TransportError
+        """
+        wait = self.reply_timeout if timeout is None else timeout
+        p = self._send(Request(op, args), self._waiting, wait)
+        p.event.wait(wait)
+        with self._rx_lock:
+            self._waiting.pop(p.seq, None)
+        if p.reply is None:
+            self.check()
+            raise ReplyTimeoutError(self.name, op.value, p.seq, wait)
+        if p.reply.kind is Kind.ERR:
+            code, detail = p.reply.payload  # type: ignore[misc]
+            raise CommandRejectedError(self.name, op.value, code, detail)
+        return p.reply
+
+    def post(self, op: Op, *args: object) -> int:
+        """Send without waiting (``LSP``, ``SP``, ``STATUS``); the reply updates :meth:`latest`.
+
+        Returns
+        -------
+        int
+            The frame's sequence number.
+        """
+        self._expire(time.monotonic())
+        return self._send(Request(op, args), self._posted, self.setpoint_reply_timeout).seq
+
+    def _expire(self, now: float) -> None:
+        with self._rx_lock:
+            while self._posted:
+                seq, p = next(iter(self._posted.items()))
+                if p.deadline > now:
+                    break
+                del self._posted[seq]
+                self.stats.unanswered += 1
+
+    # Views ------------------------------------------------------------------
+
+    def latest(self) -> tuple[Feedback, float] | None:
+        """Newest feedback and the host time it arrived (``time.monotonic``, s)."""
+        with self._rx_lock:
+            if self._latest is None:
+                return None
+            return self._latest, self._latest_at
+
+    def events(self) -> list[tuple[float, Event]]:
+        """Events received and not yet taken (host time, event); clears them."""
+        with self._rx_lock:
+            out = list(self._events)
+            self._events.clear()
+        return out
+
+    def setpoint_error(self) -> tuple[str, str] | None:
+        """``(code, detail)`` of the last ``ERR`` answering a set-point, or None."""
+        return self._setpoint_error

@@ -1,0 +1,451 @@
+r"""The controller line protocol: frames, checksums, sequence numbers (see docs/protocol.md).
+
+A frame is one ASCII line ``<body>*<crc>\\n``; ``<crc>`` is the CRC-16/CCITT-FALSE
+(polynomial 0x1021, initial value 0xFFFF) of the body bytes as four upper-case
+hex digits. Fields are separated by single spaces.
+
+* Host to controller: ``<seq> <OP> [arg ...]``.
+* Controller to host: ``<seq> <KIND> <ack> [field ...]`` with ``KIND`` one of
+  ``OK``, ``ERR``, ``FB``, ``EVT``; ``<ack>`` is the ``<seq>`` of the request
+  answered, ``-`` for an unsolicited event.
+
+Each side numbers its own frames from 0, incrementing by one modulo ``2**32``.
+
+:class:`LineCodec` is the only place that knows the byte layout: a controller
+speaking another protocol is supported by another :class:`Codec`.
+"""
+
+from __future__ import annotations
+
+import binascii
+import enum
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hw_adapter.errors import ProtocolError
+
+__all__ = [
+    "MAX_LINE",
+    "PROTOCOL_VERSION",
+    "SEQ_MODULUS",
+    "Codec",
+    "DriveState",
+    "Event",
+    "Fault",
+    "Feedback",
+    "Frame",
+    "Kind",
+    "LineCodec",
+    "Op",
+    "Request",
+    "StatusReport",
+    "crc16",
+    "feedback_fields",
+    "seq_diff",
+]
+
+PROTOCOL_VERSION = 1
+SEQ_MODULUS = 2**32
+MAX_LINE = 160
+"""Longest accepted frame, bytes (a longer line is a protocol error)."""
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE of ``data`` (``binascii.crc_hqx`` with initial value 0xFFFF)."""
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+def seq_diff(a: int, b: int) -> int:
+    """Signed distance ``a - b`` between two sequence numbers, modulo ``2**32``.
+
+    In ``[-2**31, 2**31)``: positive when ``a`` is newer than ``b``.
+    """
+    d = (a - b) % SEQ_MODULUS
+    return d - SEQ_MODULUS if d >= SEQ_MODULUS // 2 else d
+
+
+class Op(enum.StrEnum):
+    """Host-to-controller operations (the ``<OP>`` field)."""
+
+    HELLO = "HELLO"
+    PING = "PING"
+    STATUS = "STATUS"
+    ENABLE = "ENABLE"
+    DISABLE = "DISABLE"
+    HOME = "HOME"
+    WDOG = "WDOG"
+    MODE = "MODE"
+    LSP = "LSP"
+    SP = "SP"
+    RUN = "RUN"
+    CUT = "CUT"
+    END = "END"
+    STOP = "STOP"
+    ESTOP = "ESTOP"
+    RESET = "RESET"
+    SIM = "SIM"
+
+
+class Kind(enum.StrEnum):
+    """Controller-to-host frame kinds."""
+
+    OK = "OK"
+    ERR = "ERR"
+    FB = "FB"
+    EVT = "EVT"
+
+
+class DriveState(enum.StrEnum):
+    """State of a two-axis drive as the controller reports it."""
+
+    DISABLED = "DISABLED"
+    HOMING = "HOMING"
+    ENABLED = "ENABLED"
+    """Powered, holding position."""
+    MOVING = "MOVING"
+    """Following set-points (live) or its buffered queue."""
+    STOPPING = "STOPPING"
+    """Executing its own controlled stop (watchdog, STOP, ESTOP, fault)."""
+    FAULT = "FAULT"
+    """Stopped and disabled with a latched fault; RESET clears it."""
+
+
+class Fault(enum.IntFlag):
+    """Fault bits (the hex ``<faults>`` field)."""
+
+    NONE = 0
+    WATCHDOG = 0x01
+    """No frame from the host within the watchdog period while moving."""
+    FOLLOWING = 0x02
+    """The controller's own following-error limit."""
+    ESTOP = 0x04
+    """Software e-stop (``ESTOP``) received."""
+    ESTOP_INPUT = 0x08
+    """Hardware e-stop input asserted (active while asserted)."""
+    UNDERRUN = 0x10
+    """Buffered queue empty longer than the watchdog period before ``END``."""
+    DRIVE = 0x20
+    """Amplifier fault (overcurrent, overtemperature)."""
+    LIMIT = 0x40
+    """Travel limit switch."""
+
+    def names(self) -> frozenset[str]:
+        """Names of the bits set."""
+        return frozenset(f.name for f in Fault if f and f in self and f.name)
+
+
+@dataclass(frozen=True)
+class Request:
+    """One host-to-controller frame before encoding.
+
+    Attributes
+    ----------
+    op : Op
+    args : tuple
+        Arguments, already in protocol units (floats in m and m/s, ints in us).
+    """
+
+    op: Op
+    args: tuple[object, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class Feedback:
+    """Measured state of one controller's two axes (the ``FB`` payload).
+
+    Attributes
+    ----------
+    t : float
+        Controller clock, s.
+    traj_t : float or None
+        Buffered trajectory time being executed, s; None in live mode.
+    position, velocity : ndarray, shape (2,)
+        Measured x and y of the motor, m and m/s.
+    state : DriveState
+    faults : Fault
+    queue : int
+        Buffered set-points still queued.
+    underruns : int
+        Times the buffered queue ran empty before ``END``.
+    """
+
+    t: float
+    traj_t: float | None
+    position: np.ndarray
+    velocity: np.ndarray
+    state: DriveState
+    faults: Fault
+    queue: int
+    underruns: int
+
+
+@dataclass(frozen=True, eq=False)
+class StatusReport:
+    """The ``STATUS`` payload: feedback plus what does not change every cycle.
+
+    Attributes
+    ----------
+    feedback : Feedback
+    homed : bool
+    active_faults : Fault
+        Faults whose cause persists (RESET is refused while any is set).
+    watchdog : float
+        Watchdog period, s.
+    mode : str
+        ``"LIVE"`` or ``"BUFFERED"``.
+    """
+
+    feedback: Feedback
+    homed: bool
+    active_faults: Fault
+    watchdog: float
+    mode: str
+
+
+@dataclass(frozen=True)
+class Event:
+    """An unsolicited ``EVT`` frame.
+
+    Attributes
+    ----------
+    name : str
+        ``"FAULT"``, ``"STOPPED"``, ``"DONE"``, ``"HOMED"``, ``"UNDERRUN"``.
+    fields : tuple of str
+    """
+
+    name: str
+    fields: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One decoded controller-to-host frame.
+
+    Attributes
+    ----------
+    seq : int
+        The controller's own sequence number.
+    kind : Kind
+    ack : int or None
+        Sequence number of the request answered; None for an event.
+    payload : Feedback, StatusReport, Event or tuple of str
+        ``FB``: Feedback; ``OK`` to STATUS: StatusReport; ``EVT``: Event; ``ERR``:
+        ``(code, detail)``; other ``OK``: the remaining fields.
+    raw : bytes
+        The line as received, for recording.
+    """
+
+    seq: int
+    kind: Kind
+    ack: int | None
+    payload: object = field(default=())
+    raw: bytes = b""
+
+
+class Codec(ABC):
+    """Turns requests into bytes and bytes into frames: the seam for other protocols.
+
+    A codec is stateful on the receive side (partial lines); one instance per link.
+    """
+
+    @abstractmethod
+    def encode(self, seq: int, request: Request) -> bytes:
+        """The bytes of one request numbered ``seq``."""
+
+    @abstractmethod
+    def decode(self, data: bytes) -> list[Frame | ProtocolError]:
+        """Feed received bytes; the frames they complete, and errors for bad ones.
+
+        Errors are returned, not raised, so that one corrupted frame does not
+        lose the frames after it.
+        """
+
+    # Controller side (used by the simulator) --------------------------------
+
+    @abstractmethod
+    def encode_reply(self, seq: int, kind: Kind, ack: int | None, fields: tuple[str, ...]) -> bytes:
+        """The bytes of one controller-to-host frame."""
+
+    @abstractmethod
+    def decode_requests(self, data: bytes) -> list[tuple[int, Request] | ProtocolError]:
+        """Feed bytes received by a controller; the requests they complete."""
+
+
+def _fmt(value: object) -> str:
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, float | np.floating):
+        return f"{float(value):.7f}"
+    return str(value)
+
+
+def _frame(body: str) -> bytes:
+    raw = body.encode("ascii")
+    return raw + b"*%04X\n" % crc16(raw)
+
+
+class _Lines:
+    """Splits a byte stream into lines, bounding their length."""
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+
+    def feed(self, data: bytes) -> list[bytes | ProtocolError]:
+        self._buf += data
+        out: list[bytes | ProtocolError] = []
+        while True:
+            i = self._buf.find(b"\n")
+            if i < 0:
+                if len(self._buf) > MAX_LINE:
+                    out.append(ProtocolError(bytes(self._buf), "line too long"))
+                    self._buf.clear()
+                return out
+            line = bytes(self._buf[:i]).rstrip(b"\r")
+            del self._buf[: i + 1]
+            if len(line) > MAX_LINE:
+                out.append(ProtocolError(line, "line too long"))
+            elif line:
+                out.append(line)
+
+
+def _checked(line: bytes) -> list[str]:
+    star = line.rfind(b"*")
+    if star < 0 or len(line) - star != 5:
+        raise ProtocolError(line, "no checksum")
+    body = line[:star]
+    try:
+        crc = int(line[star + 1 :], 16)
+    except ValueError:
+        raise ProtocolError(line, "bad checksum field") from None
+    if crc16(body) != crc:
+        raise ProtocolError(line, "checksum mismatch")
+    try:
+        return body.decode("ascii").split(" ")
+    except UnicodeDecodeError:
+        raise ProtocolError(line, "not ASCII") from None
+
+
+def _feedback(f: list[str]) -> Feedback:
+    # <t_us> <traj_us|-> <x> <y> <vx> <vy> <state> <faults> <queue> <underruns>
+    return Feedback(
+        t=int(f[0]) * 1e-6,
+        traj_t=None if f[1] == "-" else int(f[1]) * 1e-6,
+        position=np.array([float(f[2]), float(f[3])]),
+        velocity=np.array([float(f[4]), float(f[5])]),
+        state=DriveState(f[6]),
+        faults=Fault(int(f[7], 16)),
+        queue=int(f[8]),
+        underruns=int(f[9]),
+    )
+
+
+FEEDBACK_FIELDS = 10
+"""Fields of an ``FB`` payload (and the head of a ``STATUS`` payload)."""
+
+
+class LineCodec(Codec):
+    """The ASCII line protocol of docs/protocol.md."""
+
+    def __init__(self) -> None:
+        self._lines = _Lines()
+
+    def encode(self, seq: int, request: Request) -> bytes:
+        r"""``<seq> <OP> [arg ...]*<crc>\\n``."""
+        parts = [str(seq % SEQ_MODULUS), request.op.value, *(_fmt(a) for a in request.args)]
+        return _frame(" ".join(parts))
+
+    def decode(self, data: bytes) -> list[Frame | ProtocolError]:
+        """Frames completed by ``data`` (see :meth:`Codec.decode`)."""
+        out: list[Frame | ProtocolError] = []
+        for line in self._lines.feed(data):
+            if isinstance(line, ProtocolError):
+                out.append(line)
+                continue
+            try:
+                out.append(self._parse(line))
+            except ProtocolError as exc:
+                out.append(exc)
+            except (ValueError, IndexError) as exc:
+                out.append(ProtocolError(line, f"bad fields ({exc})"))
+        return out
+
+    @staticmethod
+    def _parse(line: bytes) -> Frame:
+        f = _checked(line)
+        if len(f) < 3:
+            raise ProtocolError(line, "too few fields")
+        seq = int(f[0])
+        try:
+            kind = Kind(f[1])
+        except ValueError:
+            raise ProtocolError(line, f"unknown kind {f[1]!r}") from None
+        ack = None if f[2] == "-" else int(f[2])
+        rest = f[3:]
+        payload: object
+        if kind is Kind.FB:
+            if len(rest) != FEEDBACK_FIELDS:
+                raise ProtocolError(line, f"FB needs {FEEDBACK_FIELDS} fields, got {len(rest)}")
+            payload = _feedback(rest)
+        elif kind is Kind.OK and rest[:1] == ["STATUS"]:
+            g = rest[1:]
+            if len(g) != FEEDBACK_FIELDS + 4:
+                raise ProtocolError(line, "STATUS needs 14 fields")
+            payload = StatusReport(
+                feedback=_feedback(g[:FEEDBACK_FIELDS]),
+                homed=g[10] == "1",
+                active_faults=Fault(int(g[11], 16)),
+                watchdog=int(g[12]) * 1e-6,
+                mode=g[13],
+            )
+        elif kind is Kind.EVT:
+            if not rest:
+                raise ProtocolError(line, "EVT without a name")
+            payload = Event(rest[0], tuple(rest[1:]))
+        elif kind is Kind.ERR:
+            if not rest:
+                raise ProtocolError(line, "ERR without a code")
+            payload = (rest[0], " ".join(rest[1:]))
+        else:
+            payload = tuple(rest)
+        return Frame(seq % SEQ_MODULUS, kind, ack, payload, line)
+
+    def encode_reply(self, seq: int, kind: Kind, ack: int | None, fields: tuple[str, ...]) -> bytes:
+        r"""``<seq> <KIND> <ack> [field ...]*<crc>\\n``."""
+        head = [str(seq % SEQ_MODULUS), kind.value, "-" if ack is None else str(ack)]
+        return _frame(" ".join(head + [str(x) for x in fields]))
+
+    def decode_requests(self, data: bytes) -> list[tuple[int, Request] | ProtocolError]:
+        """Requests completed by ``data``; malformed ones as errors."""
+        out: list[tuple[int, Request] | ProtocolError] = []
+        for line in self._lines.feed(data):
+            if isinstance(line, ProtocolError):
+                out.append(line)
+                continue
+            try:
+                f = _checked(line)
+                if len(f) < 2:
+                    raise ProtocolError(line, "too few fields")
+                out.append((int(f[0]) % SEQ_MODULUS, Request(Op(f[1]), tuple(f[2:]))))
+            except ProtocolError as exc:
+                out.append(exc)
+            except ValueError as exc:
+                out.append(ProtocolError(line, f"bad request ({exc})"))
+        return out
+
+
+def feedback_fields(fb: Feedback) -> tuple[str, ...]:
+    """The ``FB`` payload fields of ``fb`` (controller side)."""
+    return (
+        str(round(fb.t * 1e6)),
+        "-" if fb.traj_t is None else str(round(fb.traj_t * 1e6)),
+        f"{fb.position[0]:.7f}",
+        f"{fb.position[1]:.7f}",
+        f"{fb.velocity[0]:.6f}",
+        f"{fb.velocity[1]:.6f}",
+        fb.state.value,
+        f"{int(fb.faults):X}",
+        str(fb.queue),
+        str(fb.underruns),
+    )

@@ -1,0 +1,301 @@
+"""Checks before any motion, and the set-point tracks they approve.
+
+:func:`preflight` refuses a plan (with every reason) unless it passes the
+planner's validator, every set-point that would be streamed is finite, on the
+table and within the motor limits, and the measured motor positions are within
+the start tolerance of the first set-point, or (only when asked) a ruckig
+approach move to it is possible and itself passes the same checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hw_adapter.errors import ExecutionRefusedError, Refusal
+from planner.errors import PlanarRobotError, PlanRejectedError
+from planner.limits import Limits
+from planner.motor_profiles import MotorProfile, move_motors, stopping_profile
+from planner.plan import Plan
+from planner.robot import Robot
+from planner.validate import validate
+
+__all__ = [
+    "Preflight",
+    "SafetyConfig",
+    "SetpointTrack",
+    "check_track",
+    "plan_track",
+    "preflight",
+    "profile_track",
+    "stop_track",
+]
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Safety thresholds (all documented units; tests shrink the times).
+
+    Attributes
+    ----------
+    start_tolerance : float
+        Largest distance of a measured motor centre from the first set-point, m.
+    end_tolerance : float
+        Largest distance from the last set-point for a completed execution, m.
+    settle_timeout : float
+        Time allowed to settle within ``end_tolerance`` after the plan, s.
+    following_error_limit : float
+        Largest tracking error of a motor centre, m ...
+    following_error_window : float
+        ... tolerated for at most this long, s.
+    feedback_timeout : float
+        Host watchdog: longest time without feedback while moving, s.
+    watchdog : float
+        Controller watchdog in live mode, s.
+    buffered_watchdog : float
+        Controller watchdog in buffered mode (at least the look-ahead), s.
+    limit_tolerance : float
+        Relative tolerance on the velocity and acceleration of set-points.
+    """
+
+    start_tolerance: float = 0.002
+    end_tolerance: float = 0.001
+    settle_timeout: float = 0.5
+    following_error_limit: float = 0.01
+    following_error_window: float = 0.02
+    feedback_timeout: float = 0.05
+    watchdog: float = 0.02
+    buffered_watchdog: float = 0.2
+    limit_tolerance: float = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class SetpointTrack:
+    """Motor set-points at the stream rate: entry ``k`` is due ``k * dt`` after the start.
+
+    Attributes
+    ----------
+    dt : float
+        Period, s.
+    plan_t : ndarray, shape (N,)
+        Plan time of each set-point, s (NaN when not from the plan).
+    positions, velocities, accelerations : ndarray, shape (N, 3, 2)
+        m, m/s, m/s^2.
+    """
+
+    dt: float
+    plan_t: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.plan_t)
+
+    @property
+    def duration(self) -> float:
+        """Time of the last set-point, s."""
+        return (len(self) - 1) * self.dt
+
+
+def plan_track(plan: Plan, rate_hz: float) -> SetpointTrack:
+    """The plan's motor states at ``min(k / rate_hz, duration)``: never past its end.
+
+    Parameters
+    ----------
+    plan : Plan
+    rate_hz : float
+        Stream rate, Hz.
+    """
+    dt = 1.0 / rate_hz
+    n = int(np.ceil(plan.duration / dt - 1e-9)) + 1
+    t = np.minimum(np.arange(n) * dt, plan.duration)
+    s = plan.sample(t)
+    return SetpointTrack(dt, t, s.motors, s.motor_velocity, s.motor_acceleration)
+
+
+def profile_track(profile: MotorProfile, dt: float) -> SetpointTrack:
+    """A ruckig profile sampled every ``dt`` s, ending on its last state."""
+    n = int(np.ceil(profile.duration / dt - 1e-9)) + 1
+    t = np.minimum(np.arange(n) * dt, profile.duration)
+    p, v, a = profile.at_time(t)
+    return SetpointTrack(dt, np.full(n, np.nan), p, v, a)
+
+
+def stop_track(
+    robot: Robot,
+    limits: Limits,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    dt: float,
+) -> SetpointTrack:
+    """The controlled stop (ruckig, within the motor limits) from a commanded state.
+
+    Parameters
+    ----------
+    position, velocity, acceleration : ndarray, shape (3, 2)
+        The last commanded motor state, m, m/s, m/s^2 (so the stop is continuous).
+    dt : float
+        s.
+    """
+    return profile_track(
+        stopping_profile(robot.params, limits, position, velocity, acceleration), dt
+    )
+
+
+def _axis(flat: int) -> str:
+    return f"motor {flat // 2} {'xy'[flat % 2]}"
+
+
+def check_track(
+    track: SetpointTrack, robot: Robot, limits: Limits, tolerance: float, what: str = "plan"
+) -> list[Refusal]:
+    """Every set-point finite, on the table, within the velocity (and acceleration) limit.
+
+    Also bounds the step between consecutive set-points by ``velocity * dt``.
+    """
+    out: list[Refusal] = []
+    p, v, a = track.positions, track.velocities, track.accelerations
+    for name, arr in (("position", p), ("velocity", v), ("acceleration", a)):
+        bad = ~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            out.append(Refusal("finite", f"{what} set-point {k}: {name} not finite", k * track.dt))
+    if out:
+        return out
+    params = robot.params
+    half = (
+        np.array(params.table_size) / 2 - np.array(params.motor_footprint) / 2 - limits.table_margin
+    )
+    over = np.abs(p) - half  # (N, 3, 2)
+    if (over > 1e-9).any():
+        k, m, j = (int(x) for x in np.argwhere(over > 1e-9)[0])
+        out.append(
+            Refusal(
+                "table",
+                f"{what} set-point {k} puts the motor footprint off the table "
+                f"({p[k, m, j]:.4f} m, bound +-{half[j]:.4f} m)",
+                k * track.dt,
+                f"motor {m} {'xy'[j]}",
+                float(p[k, m, j]),
+                float(half[j]),
+            )
+        )
+    vmax = limits.velocity * (1 + tolerance)
+    checks = [("velocity", np.abs(v).reshape(len(v), -1), vmax)]
+    if len(p) > 1:
+        step = np.abs(np.diff(p, axis=0)).reshape(len(p) - 1, -1) / track.dt
+        checks.append(("step", step, vmax))
+    if limits.acceleration is not None:
+        checks.append(
+            ("acceleration", np.abs(a).reshape(len(a), -1), limits.acceleration * (1 + tolerance))
+        )
+    for name, arr, bound in checks:
+        if (arr > bound).any():
+            k, j = (int(x) for x in np.argwhere(arr > bound)[0])
+            out.append(
+                Refusal(
+                    "velocity" if name == "step" else name,
+                    f"{what} set-point {k}: {name} {arr[k, j]:.4g} beyond {bound:.4g}",
+                    k * track.dt,
+                    _axis(j),
+                    float(arr[k, j]),
+                    float(bound),
+                )
+            )
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Preflight:
+    """What :func:`preflight` approved.
+
+    Attributes
+    ----------
+    track : SetpointTrack
+        The plan's set-points.
+    approach : SetpointTrack or None
+        The approach move to the first set-point, when one is needed and allowed.
+    """
+
+    track: SetpointTrack
+    approach: SetpointTrack | None
+
+
+def preflight(
+    plan: Plan,
+    robot: Robot,
+    limits: Limits,
+    measured: np.ndarray,
+    rate_hz: float,
+    config: SafetyConfig,
+    allow_approach: bool = False,
+) -> Preflight:
+    """Approve a plan for streaming, or refuse with every reason.
+
+    Parameters
+    ----------
+    plan : Plan
+    robot : Robot
+    limits : Limits
+    measured : ndarray, shape (3, 2)
+        Measured motor centres now, m.
+    rate_hz : float
+        Stream rate, Hz.
+    config : SafetyConfig
+    allow_approach : bool
+        Make a ruckig approach move when the start is beyond the tolerance.
+
+    Raises
+    ------
+    ExecutionRefusedError
+    """
+    try:
+        validate(plan, robot, limits)
+    except PlanRejectedError as exc:
+        raise ExecutionRefusedError(
+            tuple(Refusal("validate", r.describe(), r.time) for r in exc.rejections)
+        ) from None
+    except PlanarRobotError as exc:  # a plan the validator cannot even read
+        raise ExecutionRefusedError((Refusal("validate", str(exc)),)) from None
+    try:
+        track = plan_track(plan, rate_hz)
+    except (PlanarRobotError, ValueError) as exc:
+        raise ExecutionRefusedError(
+            (Refusal("finite", f"cannot sample the plan: {exc}"),)
+        ) from None
+    refusals = check_track(track, robot, limits, config.limit_tolerance)
+    if refusals:
+        raise ExecutionRefusedError(tuple(refusals))
+    m = np.asarray(measured, dtype=float).reshape(3, 2)
+    if not np.isfinite(m).all():
+        raise ExecutionRefusedError((Refusal("start_tolerance", "measured positions unknown"),))
+    dist = np.linalg.norm(m - track.positions[0], axis=1)
+    approach = None
+    if dist.max() > config.start_tolerance:
+        worst = int(np.argmax(dist))
+        if not allow_approach:
+            raise ExecutionRefusedError(
+                (
+                    Refusal(
+                        "start_tolerance",
+                        f"motor {worst} is {dist[worst] * 1e3:.2f} mm from the first set-point "
+                        f"(tolerance {config.start_tolerance * 1e3:.2f} mm); ask for an approach",
+                        0.0,
+                        f"motor {worst}",
+                        float(dist[worst]),
+                        config.start_tolerance,
+                    ),
+                )
+            )
+        try:
+            profile = move_motors(robot.params, limits, m, track.positions[0])
+        except PlanarRobotError as exc:
+            raise ExecutionRefusedError((Refusal("approach", str(exc)),)) from None
+        approach = profile_track(profile, track.dt)
+        refusals = check_track(approach, robot, limits, config.limit_tolerance, "approach")
+        if refusals:
+            raise ExecutionRefusedError(tuple(refusals))
+    return Preflight(track, approach)

@@ -1,0 +1,65 @@
+"""Run simulated controllers as their own process.
+
+``python -m hw_adapter.sim --tcp 127.0.0.1:0`` listens on one loopback port per
+controller; ``--pty`` opens one pseudo-terminal per controller. Either way one
+line per controller is printed, ``<name> <address>``, then ``ready``; the
+process runs until SIGTERM/SIGINT (or ``--duration`` s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+import numpy as np
+
+from hw_adapter.sim.dynamics import DriveParams
+from hw_adapter.sim.rack import SimRack
+
+
+def _home_motors() -> np.ndarray:
+    from planner import Robot
+
+    robot = Robot.paper()
+    return np.asarray(robot.inverse_kinematics(robot.home_pose())).reshape(3, 2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; see the module docstring."""
+    ap = argparse.ArgumentParser(prog="python -m hw_adapter.sim", description=__doc__)
+    where = ap.add_mutually_exclusive_group(required=True)
+    where.add_argument("--tcp", metavar="HOST:PORT", help="listen on loopback TCP ports")
+    where.add_argument("--pty", action="store_true", help="open pseudo-terminals")
+    ap.add_argument(
+        "--motors",
+        metavar="X,Y;X,Y;X,Y",
+        help="power-up and home positions of the three motors, m (robot home pose by default)",
+    )
+    ap.add_argument("--duration", type=float, default=None, help="exit after this many s")
+    ap.add_argument("--mass", type=float, default=DriveParams.mass, help="kg per axis")
+    args = ap.parse_args(argv)
+    if args.motors:
+        motors = np.array([[float(v) for v in m.split(",")] for m in args.motors.split(";")])
+    else:
+        motors = _home_motors()
+    rack = SimRack.for_robot(motors, DriveParams(mass=args.mass))
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    with rack:
+        if args.tcp:
+            host, _, port = args.tcp.rpartition(":")
+            addrs = [f"tcp://{host}:{p}" for p in rack.serve_tcp(host, int(port))]
+        else:
+            addrs = [f"serial://{p}" for p in rack.serve_pty()]
+        for sim, addr in zip(rack.controllers, addrs, strict=True):
+            print(sim.name, addr, flush=True)
+        print("ready", flush=True)
+        done.wait(args.duration)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
