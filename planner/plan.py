@@ -161,7 +161,7 @@ class PlanSample:
     motor_force: np.ndarray
 
 
-_ARRAYS = (
+PLAN_ARRAYS = (  # the per-sample arrays, in order
     "times",
     "positions",
     "rotations",
@@ -483,12 +483,12 @@ class Plan:
         """Compact binary form (``.npz``: arrays bit for bit, metadata as JSON)."""
         buf = io.BytesIO()
         meta = self.to_dict()
-        for key in (*_ARRAYS, "quaternions"):  # arrays travel as npz members
+        for key in (*PLAN_ARRAYS, "quaternions"):  # arrays travel as npz members
             meta.pop(key, None)
         np.savez_compressed(
             buf,
             meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
-            **{name: getattr(self, name) for name in _ARRAYS},
+            **{name: getattr(self, name) for name in PLAN_ARRAYS},
         )
         return buf.getvalue()
 
@@ -498,7 +498,7 @@ class Plan:
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as z:
                 meta = json.loads(z["meta"].tobytes().decode())
-                arrays = {name: z[name] for name in _ARRAYS}
+                arrays = {name: z[name] for name in PLAN_ARRAYS}
         except Exception as exc:
             raise PlanFormatError(f"not a binary plan: {exc}") from None
         if meta.get("format") != FORMAT or meta.get("version") != VERSION:

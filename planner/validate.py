@@ -30,7 +30,7 @@ from planner.kinematics.inverse import violations_of
 from planner.limits import Limits
 from planner.motor_state import motor_state
 from planner.path_check import apply_limit_margins
-from planner.plan import Certificate, LimitRatio, Plan
+from planner.plan import PLAN_ARRAYS, Certificate, LimitRatio, Plan
 from planner.plan_builder import robot_record
 from planner.robot import Robot
 
@@ -47,17 +47,7 @@ def _axis_name(flat_index: int) -> str:
 
 def _finite(plan: Plan) -> list[Rejection]:
     out = []
-    for name in (
-        "times",
-        "positions",
-        "rotations",
-        "twists",
-        "accels",
-        "motors",
-        "motor_velocity",
-        "motor_acceleration",
-        "motor_force",
-    ):
+    for name in PLAN_ARRAYS:
         a = getattr(plan, name)
         bad = ~np.isfinite(a.reshape(len(a), -1)).all(axis=1)
         if np.any(bad):
