@@ -76,16 +76,22 @@ def _so3_coefficients(phi: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
 def _node_function(robot: Robot, limits: Limits) -> tuple[ca.Function, np.ndarray, np.ndarray]:
     """The per-node constraint function of the optimal-control problem.
 
-    ``node(x, u, r0, f) -> (dynamics residual, motor velocity, [motor
-    acceleration], speeds, smooth g)``.
-    ``r0`` is the start orientation, row-major (9,); ``f`` the six motor forces,
-    N, whose dynamics residual must vanish.
+    ``node(x, u_in, u_out, r0, f_in, f_out) -> (residual_in, residual_out, motor
+    velocity, [acceleration_in, acceleration_out], speeds, smooth g)``: the state
+    at a node with the constant accelerations of the interval ending there
+    (``in``) and of the one starting there (``out``), and the motor forces under
+    each. ``r0`` is the start orientation, row-major (9,). The kinematics and the
+    mass, Coriolis and gravity terms depend on the state only and are evaluated
+    once per node.
     """
     from planner.dynamics.casadi_model import casadi_dynamics
 
     dyn = casadi_dynamics(robot)
     x = ca.SX.sym("x", 12)
-    u = ca.SX.sym("u", 6)
+    u_in = ca.SX.sym("u_in", 6)
+    u_out = ca.SX.sym("u_out", 6)
+    f_in = ca.SX.sym("f_in", 6)
+    f_out = ca.SX.sym("f_out", 6)
     r0_flat = ca.SX.sym("r0", 9)
     r0 = ca.reshape(r0_flat, 3, 3).T  # row-major input
     p, phi, dp, dphi = x[0:3], x[3:6], x[6:9], x[9:12]
@@ -94,13 +100,7 @@ def _node_function(robot: Robot, limits: Limits) -> tuple[ca.Function, np.ndarra
     rot = (eye + a * k + b * (k @ k)) @ r0
     jl = eye + b * k + c * (k @ k)
     omega = jl @ dphi
-    xdot = ca.vertcat(dp, dphi, u)
-    # omega depends on phi and phi_dot, so its time derivative along the
-    # motion is its directional derivative in x along x_dot.
-    alpha = ca.jtimes(omega, x, xdot)
     twist = ca.vertcat(dp, omega)
-    accel = ca.vertcat(u[0:3], alpha)
-    forces = ca.SX.sym("forces", 6)
     mass, coriolis, gravity, jac = dyn.terms(p, rot, twist)
     motor_velocity = jac @ twist
     params = robot.params
@@ -108,20 +108,28 @@ def _node_function(robot: Robot, limits: Limits) -> tuple[ca.Function, np.ndarra
     if params.friction_coulomb:
         # Smoothed sign for the solver; the validator applies the exact law.
         friction = friction + params.friction_coulomb * ca.tanh(motor_velocity / 1e-4)
-    # Kane's equations with the motor forces as unknowns: J^T (f - friction) = M a + c + g.
-    residual = jac.T @ (forces - friction) - (mass @ accel + coriolis + gravity)
-    outputs = [residual, motor_velocity]
+    bias = coriolis + gravity
+    residuals, accelerations = [], []
+    for u, f in ((u_in, f_in), (u_out, f_out)):
+        xdot = ca.vertcat(dp, dphi, u)
+        # omega depends on phi and phi_dot, so its time derivative along the
+        # motion is its directional derivative in x along x_dot.
+        accel = ca.vertcat(u[0:3], ca.jtimes(omega, x, xdot))
+        # Kane's equations with the motor forces as unknowns: J^T (f - friction) = M a + c + g.
+        residuals.append(jac.T @ (f - friction) - (mass @ accel + bias))
+        accelerations.append(ca.jtimes(motor_velocity, x, xdot))
+    outputs = [*residuals, motor_velocity]
     if limits.acceleration is not None:
-        outputs.append(ca.jtimes(motor_velocity, x, xdot))
+        outputs += accelerations
     outputs.append(ca.vertcat(ca.dot(dp, dp), ca.dot(omega, omega)))
     legs = casadi_inverse_kinematics(robot.params, p, rot, robot.mode)
     g, lo, hi = smooth_constraints(robot.params, legs, rot, limits)
     outputs.append(g)
-    return ca.Function("node", [x, u, r0_flat, forces], outputs), lo, hi
+    return ca.Function("node", [x, u_in, u_out, r0_flat, f_in, f_out], outputs), lo, hi
 
 
 def _initial_guess(path_plan: Plan, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Nodes (12, n+1), controls (6, n), forces (6, 2n) from the path plan, uniform times."""
+    """Nodes (12, n+1), controls (6, n), forces (12, n+1) from the path plan, uniform times."""
     t = np.linspace(0.0, path_plan.duration, n + 1)
     smp = path_plan.sample(t)
     r0 = path_plan.rotations[0]
@@ -131,7 +139,7 @@ def _initial_guess(path_plan: Plan, n: int) -> tuple[np.ndarray, np.ndarray, np.
     h = path_plan.duration / n
     u = np.diff(x[6:12], axis=1) / h
     f = smp.motor_force.reshape(n + 1, 6).T
-    return x, u, np.concatenate([f[:, :-1], f[:, 1:]], axis=1), path_plan.duration
+    return x, u, np.concatenate([f, f], axis=0), path_plan.duration
 
 
 def _trajectory(
@@ -210,28 +218,33 @@ def _problem(robot: Robot, limits: Limits, n: int, n_via: int, max_cpu_time: flo
         opti.subject_to(x[0:6, :] @ weights == pv)
         via.append(pv)
         via_index.append(kv)
-    forces = opti.variable(6, 2 * n)
-    mapped = node.map(2 * n)
-    outs = mapped(
-        ca.horzcat(x[:, :-1], x[:, 1:]), ca.horzcat(u, u), ca.repmat(r0, 1, 2 * n), forces
-    )
+    # Forces at each node under the incoming and the outgoing interval's
+    # acceleration (the first node has no incoming one, the last no outgoing:
+    # they repeat their neighbour's, a harmless duplicate constraint).
+    forces = opti.variable(12, n + 1)
+    u_in = ca.horzcat(u[:, 0], u)
+    u_out = ca.horzcat(u, u[:, n - 1])
+    mapped = node.map(n + 1)
+    outs = mapped(x, u_in, u_out, ca.repmat(r0, 1, n + 1), forces[0:6, :], forces[6:12, :])
     force_limit = limits.force * FORCE_TIGHTENING
     # Constraints scaled to O(1) for IPOPT.
     opti.subject_to(outs[0] / force_limit == 0)
+    opti.subject_to(outs[1] / force_limit == 0)
     opti.subject_to(opti.bounded(-1.0, forces / force_limit, 1.0))
-    opti.subject_to(opti.bounded(-1.0, outs[1] / limits.velocity, 1.0))
-    idx = 2
+    opti.subject_to(opti.bounded(-1.0, outs[2] / limits.velocity, 1.0))
+    idx = 3
     if limits.acceleration is not None:
-        opti.subject_to(opti.bounded(-1.0, outs[2] / limits.acceleration, 1.0))
-        idx = 3
+        opti.subject_to(opti.bounded(-1.0, outs[3] / limits.acceleration, 1.0))
+        opti.subject_to(opti.bounded(-1.0, outs[4] / limits.acceleration, 1.0))
+        idx = 5
     speeds = outs[idx]
     if limits.platform_speed is not None:
         opti.subject_to(speeds[0, :] / limits.platform_speed**2 <= 1.0)
     if limits.platform_angular_speed is not None:
         opti.subject_to(speeds[1, :] / limits.platform_angular_speed**2 <= 1.0)
     g = outs[idx + 1]
-    lo = np.tile(g_lo[:, None], (1, 2 * n))
-    hi = np.tile(g_hi[:, None], (1, 2 * n))
+    lo = np.tile(g_lo[:, None], (1, n + 1))
+    hi = np.tile(g_hi[:, None], (1, n + 1))
     opti.subject_to(opti.bounded(lo, g, hi))
     opti.subject_to(opti.bounded(0.05 * t_ref, big_t, 2.0 * t_ref))
     smooth = ca.sumsqr(u[:, 1:] - u[:, :-1]) * 1e-7 * t_ref / n
