@@ -17,9 +17,11 @@ others.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -41,6 +43,8 @@ WANTED_CHECK_S = 1.0
 """How often a slot asks whether its running plan still exists, s."""
 START_TIMEOUT_S = 300.0
 """Longest a new worker may take to import and warm up, s."""
+WORKER_NICENESS = 10
+"""Niceness added to planning processes (lower CPU priority than the service)."""
 
 
 class QueueFullError(Exception):
@@ -98,6 +102,10 @@ def resolve(path: str) -> Callable[[dict[str, Any]], Any]:
 def _worker_main(conn: Connection, planner_path: str) -> None:
     """Body of a worker process: plan each request received on ``conn``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Planning is batch work: it yields the CPU to the HTTP event loop (health
+    # checks, plan reads) and to motion streaming in the service process.
+    with contextlib.suppress(OSError):
+        os.nice(WORKER_NICENESS)
     planner = resolve(planner_path)
     warmup = getattr(importlib.import_module(planner.__module__), "warmup", None)
     if callable(warmup):
