@@ -50,6 +50,267 @@ components:
       - binding
       title: CertificateModel
       type: object
+    ControllerResource:
+      description: The three motor controllers.
+      properties:
+        active_faults:
+          additionalProperties:
+            items:
+              type: string
+            type: array
+          description: Faults whose cause persists (a reset is refused while there are any).
+          title: Active Faults
+          type: object
+        connected:
+          title: Connected
+          type: boolean
+        controller:
+          description: 'The controller setting: mock, sim, or addresses.'
+          title: Controller
+          type: string
+        estop_latched:
+          title: Estop Latched
+          type: boolean
+        estop_reason:
+          title: Estop Reason
+          type: string
+        faults:
+          additionalProperties:
+            items:
+              type: string
+            type: array
+          description: Latched faults by motor index.
+          title: Faults
+          type: object
+        homed:
+          title: Homed
+          type: boolean
+        homing_required:
+          description: 'Position unknown (after a crash or before homing): home before executing.'
+          title: Homing Required
+          type: boolean
+        positions:
+          description: Measured motor centres (3, 2), m.
+          items:
+            items:
+              type: number
+            type: array
+          title: Positions
+          type: array
+        running:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: The execution running, if any.
+          title: Running
+        states:
+          description: Drive state of each controller.
+          items:
+            type: string
+          title: States
+          type: array
+      required:
+      - controller
+      - connected
+      - homed
+      - homing_required
+      - estop_latched
+      - estop_reason
+      - states
+      - faults
+      - active_faults
+      - positions
+      - running
+      title: ControllerResource
+      type: object
+    EStopRequest:
+      additionalProperties: false
+      description: Why the e-stop was pressed.
+      properties:
+        reason:
+          default: operator
+          maxLength: 200
+          minLength: 1
+          title: Reason
+          type: string
+      title: EStopRequest
+      type: object
+    ExecutionCreate:
+      additionalProperties: false
+      description: Run a stored plan on the controller.
+      properties:
+        approach:
+          default: false
+          description: Move to the plan's first set-point first (a ruckig approach) when the motors are
+            beyond the start tolerance; refused otherwise.
+          title: Approach
+          type: boolean
+        plan_id:
+          description: A plan whose status is done.
+          maxLength: 64
+          title: Plan Id
+          type: string
+      required:
+      - plan_id
+      title: ExecutionCreate
+      type: object
+    ExecutionLinks:
+      description: Related resources.
+      properties:
+        plan:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Plan
+        self:
+          title: Self
+          type: string
+        stop:
+          title: Stop
+          type: string
+        tracking:
+          title: Tracking
+          type: string
+      required:
+      - self
+      - tracking
+      - stop
+      - plan
+      title: ExecutionLinks
+      type: object
+    ExecutionList:
+      description: A page of executions, newest first.
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/ExecutionResource'
+          title: Items
+          type: array
+        limit:
+          title: Limit
+          type: integer
+        offset:
+          title: Offset
+          type: integer
+        total:
+          title: Total
+          type: integer
+      required:
+      - items
+      - total
+      - limit
+      - offset
+      title: ExecutionList
+      type: object
+    ExecutionResource:
+      description: One execution of a plan on the controller.
+      properties:
+        approach:
+          description: Whether an approach move ran first.
+          title: Approach
+          type: boolean
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        detail:
+          title: Detail
+          type: string
+        duration:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Duration of the plan, s.
+          title: Duration
+        finished_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Finished At
+        id:
+          description: Execution id.
+          title: Id
+          type: string
+        links:
+          $ref: '#/components/schemas/ExecutionLinks'
+        max_tracking_error:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Largest tracking error so far, m.
+          title: Max Tracking Error
+        plan_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Plan Id
+        plan_time:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Plan time reached, s.
+          title: Plan Time
+        progress:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Fraction of the plan streamed, [0, 1].
+          title: Progress
+        reason:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'Why it ended or is stopping: completed, stop_requested, shutdown, estop, following_error,
+            feedback_lost, host_stall, link_lost, controller_fault, end_tolerance, adapter_crash, internal_error.'
+          title: Reason
+        state:
+          enum:
+          - pending
+          - approaching
+          - running
+          - stopping
+          - completed
+          - stopped
+          - aborted
+          title: State
+          type: string
+        timing:
+          anyOf:
+          - $ref: '#/components/schemas/TimingModel'
+          - type: 'null'
+        tracking_error:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: Latest largest distance of a measured motor centre from its set-point, m (only
+            while this server process runs the execution or ran it).
+          title: Tracking Error
+        underruns:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          description: Buffered-mode underruns the controllers reported.
+          title: Underruns
+      required:
+      - id
+      - plan_id
+      - state
+      - reason
+      - detail
+      - created_at
+      - finished_at
+      - approach
+      - progress
+      - plan_time
+      - duration
+      - tracking_error
+      - max_tracking_error
+      - underruns
+      - timing
+      - links
+      title: ExecutionResource
+      type: object
     ForwardRequest:
       additionalProperties: false
       description: Motor centres.
@@ -578,6 +839,84 @@ components:
       - default_limits
       title: RobotInfo
       type: object
+    TimingModel:
+      description: 'Timing of the real-time loop: lateness of wake-ups behind their deadlines.'
+      properties:
+        cycles:
+          title: Cycles
+          type: integer
+        longest_gap:
+          description: Longest time between two executed cycles, s.
+          title: Longest Gap
+          type: number
+        max:
+          description: s.
+          title: Max
+          type: number
+        missed:
+          description: Cycles skipped (set-points never sent).
+          title: Missed
+          type: integer
+        p50:
+          description: s.
+          title: P50
+          type: number
+        p99:
+          description: s.
+          title: P99
+          type: number
+      required:
+      - cycles
+      - missed
+      - p50
+      - p99
+      - max
+      - longest_gap
+      title: TimingModel
+      type: object
+    TrackingResponse:
+      description: Tracking error against time (decimated feedback, as stored).
+      properties:
+        execution_id:
+          title: Execution Id
+          type: string
+        max_tracking_error:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: m.
+          title: Max Tracking Error
+        state:
+          enum:
+          - pending
+          - approaching
+          - running
+          - stopping
+          - completed
+          - stopped
+          - aborted
+          title: State
+          type: string
+        t:
+          description: s since the execution started.
+          items:
+            type: number
+          title: T
+          type: array
+        tracking_error:
+          description: m.
+          items:
+            type: number
+          title: Tracking Error
+          type: array
+      required:
+      - execution_id
+      - state
+      - t
+      - tracking_error
+      - max_tracking_error
+      title: TrackingResponse
+      type: object
     Trajectory:
       description: Trajectory samples, column-oriented (see ``api.trajectory`` for the CSV/NumPy columns).
       properties:
@@ -809,6 +1148,718 @@ paths:
       summary: The store and the planning workers are up (open).
       tags:
       - health
+  /v1/controller:
+    get:
+      description: What the three controllers report, and the e-stop latch.
+      operationId: get_controller
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ControllerResource'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: 'The controllers: connection, homing, e-stop, faults, positions.'
+      tags:
+      - controller
+  /v1/controller/estop:
+    post:
+      description: 'Latch the e-stop.
+
+
+        A running execution stops under control and is ``aborted`` (reason
+
+        ``estop``); the drives are disabled and new executions refused until
+
+        ``POST /v1/controller/reset``.'
+      operationId: estop_controller
+      requestBody:
+        content:
+          application/json:
+            schema:
+              anyOf:
+              - $ref: '#/components/schemas/EStopRequest'
+              - type: 'null'
+              title: Body
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ControllerResource'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body over the size limit.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+        '503':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not ready.
+      security:
+      - HTTPBearer: []
+      summary: 'E-stop: stop any motion under control; latches until reset.'
+      tags:
+      - controller
+  /v1/controller/home:
+    post:
+      description: 'Home the controllers (required after a crash left the position unknown).
+
+
+        409 while the e-stop is latched or an execution runs.'
+      operationId: home_controller
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ControllerResource'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The resource is not in a state that allows this.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+        '503':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not ready.
+      security:
+      - HTTPBearer: []
+      summary: Home the three controllers.
+      tags:
+      - controller
+  /v1/controller/reset:
+    post:
+      description: 'Release the e-stop and clear the controllers'' faults.
+
+
+        Refused (409, ``persisting`` naming each cause) while a motion is still
+
+        stopping or a fault''s cause persists; nothing is cleared then.'
+      operationId: reset_controller
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ControllerResource'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The resource is not in a state that allows this.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Release the e-stop latch and clear faults.
+      tags:
+      - controller
+  /v1/executions:
+    get:
+      description: A page of executions (of one plan), newest first.
+      operationId: list_executions
+      parameters:
+      - description: Only executions of this plan.
+        in: query
+        name: plan_id
+        required: false
+        schema:
+          anyOf:
+          - maxLength: 64
+            type: string
+          - type: 'null'
+          description: Only executions of this plan.
+          title: Plan Id
+      - description: Page size.
+        in: query
+        name: limit
+        required: false
+        schema:
+          default: 50
+          description: Page size.
+          maximum: 200
+          minimum: 1
+          title: Limit
+          type: integer
+      - description: To skip.
+        in: query
+        name: offset
+        required: false
+        schema:
+          default: 0
+          description: To skip.
+          maximum: 1000000000
+          minimum: 0
+          title: Offset
+          type: integer
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExecutionList'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Executions, newest first.
+      tags:
+      - executions
+    post:
+      description: 'Check the plan and start streaming it to the controllers; 202 with the execution.
+
+
+        Before any motion the plan is validated against the robot''s default
+
+        limits, every set-point checked (finite, on the table, within the limits)
+
+        and the measured motor positions compared with the first set-point (with
+
+        ``approach``, a ruckig move gets there first). A refusal is a 422 whose
+
+        ``refusals`` say why (``check``, ``detail``, ``time``, ``motor_axis``,
+
+        ``value``, ``limit``); another execution running is a 409. Poll
+
+        ``GET /v1/executions/{execution_id}`` until ``state`` is ``completed``,
+
+        ``stopped`` or ``aborted``.'
+      operationId: create_execution
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ExecutionCreate'
+        required: true
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExecutionResource'
+          description: Started; Location names the execution.
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No such resource.
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The resource is not in a state that allows this.
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Request body over the size limit.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+        '503':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Not ready.
+      security:
+      - HTTPBearer: []
+      summary: Run a stored plan on the controller.
+      tags:
+      - executions
+  /v1/executions/{execution_id}:
+    get:
+      description: 'State, progress and tracking error of an execution.
+
+
+        ``state``: ``pending``, ``approaching``, ``running``, ``stopping``, then
+
+        ``completed``, ``stopped`` or ``aborted`` with the ``reason``.
+
+
+        Executions are kept in the store: one the server was running when it
+
+        stopped is ``aborted`` with reason ``adapter_crash`` after the restart.'
+      operationId: get_execution
+      parameters:
+      - description: Execution id.
+        in: path
+        name: execution_id
+        required: true
+        schema:
+          description: Execution id.
+          maxLength: 64
+          title: Execution Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExecutionResource'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No such resource.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: An execution's state, progress and tracking error.
+      tags:
+      - executions
+  /v1/executions/{execution_id}/stop:
+    post:
+      description: 'Ask for a controlled stop (a ruckig stopping profile, then disable); 202 at once.
+
+
+        The execution goes ``stopping`` then ``stopped``; one that already ended
+
+        is returned as it is.'
+      operationId: stop_execution
+      parameters:
+      - description: Execution id.
+        in: path
+        name: execution_id
+        required: true
+        schema:
+          description: Execution id.
+          maxLength: 64
+          title: Execution Id
+          type: string
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ExecutionResource'
+          description: Stopping (or already ended).
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No such resource.
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The resource is not in a state that allows this.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Stop an execution under control.
+      tags:
+      - executions
+  /v1/executions/{execution_id}/tracking:
+    get:
+      description: 'The stored feedback, decimated (``execution_sample_rate_hz``): time and tracking error.
+
+
+        While the execution runs, the series grows as the adapter records it.'
+      operationId: get_execution_tracking
+      parameters:
+      - description: Execution id.
+        in: path
+        name: execution_id
+        required: true
+        schema:
+          description: Execution id.
+          maxLength: 64
+          title: Execution Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TrackingResponse'
+          description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Malformed request.
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: Missing or invalid API token.
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: The token lacks the scope.
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: No such resource.
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+          description: 'Invalid request: errors[] point at the offending fields.'
+      security:
+      - HTTPBearer: []
+      summary: Tracking error against time.
+      tags:
+      - executions
   /v1/kinematics/forward:
     post:
       description: 'Every real assembly mode for the motor centres, the platform above the table first.

@@ -18,14 +18,18 @@ from fastapi import Depends, Request, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from api.auth import Principal, TokenRegistry
+from api.execution import ExecutionService
 from api.metrics import Metrics
 from api.problems import ProblemError
 from api.service import PlanningService
 from api.settings import Scope, Settings
-from api.store import PlanStore
+from api.store import ExecutionStore, PlanStore
 from planner.robot import Robot
 
 __all__ = [
+    "ExecuteAccess",
+    "ExecutionServiceDep",
+    "ExecutionStoreDep",
     "MetricsDep",
     "PlanAccess",
     "ReadAccess",
@@ -49,6 +53,8 @@ class Services:
     metrics: Metrics
     store: PlanStore | None = None
     planning: PlanningService | None = None
+    execution_store: ExecutionStore | None = None
+    executions: ExecutionService | None = None
 
 
 async def get_services(request: Request) -> Services:
@@ -73,6 +79,24 @@ async def get_planning(services: Annotated[Services, Depends(get_services)]) -> 
     if services.planning is None:
         raise ProblemError(503, "not-ready", "the planning service has not started yet")
     return services.planning
+
+
+async def get_execution_store(
+    services: Annotated[Services, Depends(get_services)],
+) -> ExecutionStore:
+    """The execution store (503 before the app has started)."""
+    if services.execution_store is None:
+        raise ProblemError(503, "not-ready", "the execution store is not open yet")
+    return services.execution_store
+
+
+async def get_executions(
+    services: Annotated[Services, Depends(get_services)],
+) -> ExecutionService:
+    """The controller and its executions (503 before the app has started)."""
+    if services.executions is None:
+        raise ProblemError(503, "not-ready", "the controller is not connected yet")
+    return services.executions
 
 
 async def get_robot(services: Annotated[Services, Depends(get_services)]) -> Robot:
@@ -134,3 +158,6 @@ RobotDep = Annotated[Robot, Depends(get_robot)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
 ReadAccess = Annotated[Principal, Depends(require(Scope.READ))]
 PlanAccess = Annotated[Principal, Depends(require(Scope.PLAN))]
+ExecuteAccess = Annotated[Principal, Depends(require(Scope.EXECUTE))]
+ExecutionStoreDep = Annotated[ExecutionStore, Depends(get_execution_store)]
+ExecutionServiceDep = Annotated[ExecutionService, Depends(get_executions)]

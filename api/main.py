@@ -23,12 +23,13 @@ from fastapi import FastAPI
 from api.auth import TokenRegistry
 from api.body_limit import BodyLimitMiddleware
 from api.deps import Services
+from api.execution import ExecutionService
 from api.metrics import Metrics, MetricsMiddleware
 from api.problems import install_problem_handlers
-from api.routes import health, kinematics, plans, robot
+from api.routes import controller, executions, health, kinematics, plans, robot
 from api.service import PlanningService
 from api.settings import Settings, load_settings
-from api.store import PlanStore, make_engine, run_migrations
+from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
 from api.ui import router as ui_router
 from planner.robot import Robot
 
@@ -79,6 +80,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         services.store = PlanStore(engine)
         services.planning = PlanningService(settings, services.store, services.metrics)
         services.planning.start()
+        services.execution_store = ExecutionStore(engine, settings.execution_sample_rate_hz)
+        executing = ExecutionService(
+            settings, services.robot, services.store, services.execution_store
+        )
+        try:
+            executing.open()
+        except Exception:
+            services.planning.stop()
+            engine.dispose()
+            raise
+        services.executions = executing
+        logger.info("controller: %s", settings.controller)
         logger.info(
             "planning service up: %d worker processes, queue %d, store %s",
             settings.planning_processes,
@@ -88,6 +101,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            services.executions = None
+            executing.close()  # any motion stops under control first
             services.planning.stop()
             engine.dispose()
 
@@ -99,7 +114,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.services = services
     install_problem_handlers(app)
-    for module in (health, robot, kinematics, plans):
+    for module in (health, robot, kinematics, plans, executions, controller):
         app.include_router(module.router)
     app.include_router(ui_router)  # the web page under /ui/ (static, not in the schema)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)

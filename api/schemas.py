@@ -18,6 +18,12 @@ from planner.pose import Pose
 
 __all__ = [
     "CertificateModel",
+    "ControllerResource",
+    "EStopRequest",
+    "ExecutionCreate",
+    "ExecutionLinks",
+    "ExecutionList",
+    "ExecutionResource",
     "ForwardRequest",
     "ForwardResponse",
     "Health",
@@ -34,6 +40,8 @@ __all__ = [
     "Problem",
     "RejectionModel",
     "RobotInfo",
+    "TimingModel",
+    "TrackingResponse",
     "Trajectory",
     "ValidateRequest",
     "ValidateResponse",
@@ -315,3 +323,114 @@ class Health(BaseModel):
 
     status: Literal["ok"]
     checks: dict[str, str] = Field(default_factory=dict)
+
+
+# Executions and the controller (the hardware adapter) -----------------------------
+
+ExecutionStateName = Literal[
+    "pending", "approaching", "running", "stopping", "completed", "stopped", "aborted"
+]
+
+
+class ExecutionCreate(ApiModel):
+    """Run a stored plan on the controller."""
+
+    plan_id: str = Field(max_length=64, description="A plan whose status is done.")
+    approach: bool = Field(
+        False,
+        description="Move to the plan's first set-point first (a ruckig approach) when the "
+        "motors are beyond the start tolerance; refused otherwise.",
+    )
+
+
+class TimingModel(BaseModel):
+    """Timing of the real-time loop: lateness of wake-ups behind their deadlines."""
+
+    cycles: int
+    missed: int = Field(description="Cycles skipped (set-points never sent).")
+    p50: float = Field(description="s.")
+    p99: float = Field(description="s.")
+    max: float = Field(description="s.")
+    longest_gap: float = Field(description="Longest time between two executed cycles, s.")
+
+
+class ExecutionLinks(BaseModel):
+    """Related resources."""
+
+    self: str
+    tracking: str
+    stop: str
+    plan: str | None
+
+
+class ExecutionResource(BaseModel):
+    """One execution of a plan on the controller."""
+
+    id: str = Field(description="Execution id.")
+    plan_id: str | None
+    state: ExecutionStateName
+    reason: str | None = Field(
+        description="Why it ended or is stopping: completed, stop_requested, shutdown, estop, "
+        "following_error, feedback_lost, host_stall, link_lost, controller_fault, "
+        "end_tolerance, adapter_crash, internal_error."
+    )
+    detail: str
+    created_at: datetime
+    finished_at: datetime | None
+    approach: bool = Field(description="Whether an approach move ran first.")
+    progress: float | None = Field(description="Fraction of the plan streamed, [0, 1].")
+    plan_time: float | None = Field(description="Plan time reached, s.")
+    duration: float | None = Field(description="Duration of the plan, s.")
+    tracking_error: float | None = Field(
+        description="Latest largest distance of a measured motor centre from its set-point, m "
+        "(only while this server process runs the execution or ran it)."
+    )
+    max_tracking_error: float | None = Field(description="Largest tracking error so far, m.")
+    underruns: int | None = Field(description="Buffered-mode underruns the controllers reported.")
+    timing: TimingModel | None
+    links: ExecutionLinks
+
+
+class ExecutionList(BaseModel):
+    """A page of executions, newest first."""
+
+    items: list[ExecutionResource]
+    total: int
+    limit: int
+    offset: int
+
+
+class TrackingResponse(BaseModel):
+    """Tracking error against time (decimated feedback, as stored)."""
+
+    execution_id: str
+    state: ExecutionStateName
+    t: list[float] = Field(description="s since the execution started.")
+    tracking_error: list[float] = Field(description="m.")
+    max_tracking_error: float | None = Field(description="m.")
+
+
+class EStopRequest(ApiModel):
+    """Why the e-stop was pressed."""
+
+    reason: str = Field("operator", min_length=1, max_length=200)
+
+
+class ControllerResource(BaseModel):
+    """The three motor controllers."""
+
+    controller: str = Field(description="The controller setting: mock, sim, or addresses.")
+    connected: bool
+    homed: bool
+    homing_required: bool = Field(
+        description="Position unknown (after a crash or before homing): home before executing."
+    )
+    estop_latched: bool
+    estop_reason: str
+    states: list[str] = Field(description="Drive state of each controller.")
+    faults: dict[str, list[str]] = Field(description="Latched faults by motor index.")
+    active_faults: dict[str, list[str]] = Field(
+        description="Faults whose cause persists (a reset is refused while there are any)."
+    )
+    positions: list[list[float]] = Field(description="Measured motor centres (3, 2), m.")
+    running: str | None = Field(description="The execution running, if any.")

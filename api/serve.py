@@ -7,12 +7,16 @@ import os
 import secrets
 from pathlib import Path
 
-from api.settings import load_settings
+from api.settings import controller_addresses, load_settings
 from api.store import make_engine, run_migrations
 
-__all__ = ["serve"]
+__all__ = ["ServeConfigError", "serve"]
 
 logger = logging.getLogger(__name__)
+
+
+class ServeConfigError(ValueError):
+    """Options that cannot work together."""
 
 
 def serve(
@@ -35,7 +39,8 @@ def serve(
     host, port : str, int
         Where to listen; loopback unless told otherwise.
     workers : int
-        uvicorn worker processes (each with its own planning pool).
+        uvicorn worker processes (each with its own planning pool, and its own
+        mock controller; real controllers need exactly one).
     database_url : str, optional
         Overrides ``PLANAR_DATABASE_URL``.
     settings_file : Path, optional
@@ -51,6 +56,11 @@ def serve(
     if settings_file is not None:
         os.environ["PLANAR_SETTINGS_FILE"] = str(settings_file)
     settings = load_settings()
+    if workers > 1 and controller_addresses(settings.controller):
+        raise ServeConfigError(
+            f"PLANAR_CONTROLLER={settings.controller!r}: the controllers can be owned by one "
+            f"server process only; run with --workers 1 (not {workers})"
+        )
     if settings.api_token is None and not settings.tokens:
         token = secrets.token_urlsafe(32)
         os.environ["PLANAR_API_TOKEN"] = token

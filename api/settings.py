@@ -25,7 +25,7 @@ from pydantic_settings import (
     TomlConfigSettingsSource,
 )
 
-__all__ = ["Scope", "Settings", "TokenConfig", "load_settings"]
+__all__ = ["Scope", "Settings", "TokenConfig", "controller_addresses", "load_settings"]
 
 MIB = 1024 * 1024
 
@@ -98,9 +98,65 @@ class Settings(BaseSettings):
         description="Import path module:function of the planning job run in the workers "
         "(tests substitute a fast fake).",
     )
+    controller: str = Field(
+        "mock",
+        description="Where executions run: 'mock' (the simulator in-process; 'sim' is the "
+        "same), or three controllers as comma-separated addresses, each tcp://host:port "
+        "or serial:///dev/ttyX (one per motor, in motor order).",
+    )
+    controller_watchdog_s: float = Field(
+        0.02, gt=0, le=1.0, description="Controller watchdog in live mode, s."
+    )
+    feedback_timeout_s: float = Field(
+        0.05, gt=0, le=5.0, description="Host watchdog: longest wait for feedback, s."
+    )
+    execution_sample_rate_hz: float = Field(
+        100.0, gt=0, le=1000.0, description="Set-points and feedback are stored at most this often."
+    )
     start_method: str = Field(
         "spawn", pattern="^(spawn|forkserver|fork)$", description="multiprocessing start method."
     )
+
+    @field_validator("controller")
+    @classmethod
+    def _controller(cls, v: str) -> str:
+        controller_addresses(v)
+        return v
+
+
+CONTROLLER_KINDS = ("mock", "sim")
+
+
+def controller_addresses(value: str) -> list[str]:
+    """The three addresses of a ``controller`` setting (empty for ``mock``/``sim``).
+
+    Raises
+    ------
+    ValueError
+        Not ``mock``, ``sim``, or three ``tcp://host:port`` / ``serial:///dev/...`` addresses.
+    """
+    if value in CONTROLLER_KINDS:
+        return []
+    parts = [p.strip() for p in value.split(",")]
+    for p in parts:
+        if p.startswith("serial://"):
+            if not p.removeprefix("serial://").startswith("/"):
+                raise ValueError(f"{p!r}: a serial controller is serial:///dev/ttyX")
+        elif p.startswith("tcp://"):
+            host, _, port = p.removeprefix("tcp://").rpartition(":")
+            if not host or not port.isdigit() or not 0 < int(port) < 65536:
+                raise ValueError(f"{p!r}: a TCP controller is tcp://host:port")
+        else:
+            raise ValueError(
+                f"{p!r}: the controller is 'mock', 'sim', or tcp://host:port / "
+                "serial:///dev/ttyX addresses"
+            )
+    if len(parts) != 3:
+        raise ValueError(
+            f"the robot has three controllers (one per motor): give three comma-separated "
+            f"addresses, not {len(parts)}"
+        )
+    return parts
 
 
 def load_settings(path: str | os.PathLike[str] | None = None, **overrides: Any) -> Settings:

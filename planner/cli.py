@@ -282,16 +282,19 @@ def _run_serve(args: argparse.Namespace) -> int:
         raise CliError(f"--workers must be at least 1, got {args.workers}")
     if args.settings is not None and not args.settings.is_file():
         raise CliError(f"settings file {args.settings} does not exist")
-    from api.serve import serve
+    from api.serve import ServeConfigError, serve
 
-    serve(
-        host=args.host,
-        port=args.port,
-        workers=args.workers,
-        database_url=args.database_url,
-        settings_file=args.settings,
-        log_level=args.log_level,
-    )
+    try:
+        serve(
+            host=args.host,
+            port=args.port,
+            workers=args.workers,
+            database_url=args.database_url,
+            settings_file=args.settings,
+            log_level=args.log_level,
+        )
+    except ServeConfigError as exc:
+        raise CliError(str(exc)) from None
     return 0
 
 

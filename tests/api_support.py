@@ -131,6 +131,8 @@ def reset_postgres(url: str) -> None:
 
     engine = create_engine(url)
     with engine.begin() as conn:
+        conn.execute(text("DROP TABLE IF EXISTS execution_samples"))
+        conn.execute(text("DROP TABLE IF EXISTS executions"))
         conn.execute(text("DROP TABLE IF EXISTS plans"))
         conn.execute(text("DROP TABLE IF EXISTS alembic_version"))
     engine.dispose()

@@ -23,6 +23,15 @@ OPERATION_IDS = {
     ("get", "/v1/plans/{plan_id}/trajectory"): "get_trajectory",
     ("delete", "/v1/plans/{plan_id}"): "delete_plan",
     ("post", "/v1/plans/validate"): "validate_plan",
+    ("post", "/v1/executions"): "create_execution",
+    ("get", "/v1/executions"): "list_executions",
+    ("get", "/v1/executions/{execution_id}"): "get_execution",
+    ("get", "/v1/executions/{execution_id}/tracking"): "get_execution_tracking",
+    ("post", "/v1/executions/{execution_id}/stop"): "stop_execution",
+    ("get", "/v1/controller"): "get_controller",
+    ("post", "/v1/controller/estop"): "estop_controller",
+    ("post", "/v1/controller/reset"): "reset_controller",
+    ("post", "/v1/controller/home"): "home_controller",
 }
 
 

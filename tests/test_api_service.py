@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from api.client import ApiError, PlanFailedError, PlanningClient
 from api.negotiation import choose
 from api.schemas import PlanStatus
-from api.settings import load_settings
+from api.settings import Settings, load_settings
 from api.states import InvalidTransitionError, check_transition
 from planner.cli import main as cli_main
 from tests.api_support import (
@@ -143,3 +144,27 @@ def test_accept_negotiation(accept, expected):
 def test_serve_refuses_bad_options(argv, capsys):
     assert cli_main(argv) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_serve_refuses_several_processes_for_real_controllers(monkeypatch, capsys):
+    addresses = "tcp://127.0.0.1:4001,tcp://127.0.0.1:4002,tcp://127.0.0.1:4003"
+    monkeypatch.setenv("PLANAR_CONTROLLER", addresses)
+    monkeypatch.setenv("PLANAR_API_TOKEN", "x" * 20)
+    assert cli_main(["serve", "--workers", "2"]) == 2
+    assert "--workers 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("tcp://127.0.0.1:4001", "three comma-separated addresses"),
+        ("tcp://host", "tcp://host:port"),
+        ("serial://ttyUSB0,b,c", "serial:///dev/ttyX"),
+        ("can://x", "'mock', 'sim'"),
+    ],
+)
+def test_controller_setting_is_checked(value, message):
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match=re.escape(message)):
+        Settings(controller=value)

@@ -144,3 +144,45 @@ def test_service_on_postgresql():
         traj = client.get(f"/v1/plans/{done['id']}/trajectory", headers=auth())
         assert len(traj.json()["times"]) == 41
         assert client.get("/readyz").status_code == 200
+
+
+def test_execution_store_records_and_recovers(database_url):
+    import numpy as np
+
+    from api.store import ExecutionStore
+    from hw_adapter import ExecutionEvent, FeedbackBatch, SetpointBatch
+    from hw_adapter.states import EndReason, ExecutionState
+
+    engine = make_engine(database_url)
+    run_migrations(engine)
+    assert {"executions", "execution_samples"} <= set(inspect(engine).get_table_names())
+    rec = ExecutionStore(engine, sample_rate_hz=100.0)
+    rec.begin("e1", "p1", {"duration": 0.1, "approach": False})
+    assert rec.unfinished() == ["e1"]
+    rec.record_event("e1", ExecutionEvent(0.0, "state", "running"))
+    t = np.arange(50) * 0.001
+    rec.record_setpoints("e1", SetpointBatch(t, t, np.zeros((50, 3, 2))))
+    err = np.full(50, 1e-4)
+    err[7] = 5e-4
+    rec.record_feedback("e1", FeedbackBatch(t, np.zeros((50, 3, 2)), err))
+    rec.record_feedback("e1", FeedbackBatch(t + 0.05, np.ones((50, 3, 2)), err / 2))
+    row = rec.get("e1")
+    assert row.state == "running" and row.finished_at is None
+    assert row.setpoints == 50 and row.feedback == 100
+    assert row.plan_time == pytest.approx(0.049)
+    assert row.max_tracking_error == pytest.approx(5e-4)
+    series = rec.tracking("e1")
+    assert len(series.t) == 10 and series.tracking_error.max() == pytest.approx(5e-4)
+    assert series.positions.shape == (10, 3, 2) and series.positions[-1, 0, 0] == 1.0
+    rec.finish("e1", ExecutionState.STOPPED, EndReason.STOP_REQUESTED, "stop", {"underruns": 0})
+    rec.record_event("e1", ExecutionEvent(0.2, "state", "running"))  # late: ignored
+    row = rec.get("e1")
+    assert (row.state, row.reason, row.detail) == ("stopped", "stop_requested", "stop")
+    assert row.finished_at is not None and row.summary == {"underruns": 0}
+    assert rec.unfinished() == []
+    assert [e["detail"] for e in rec.events("e1")] == ["running", "running"]
+    rows, total = rec.list(plan_id="p1")
+    assert total == 1 and rows[0].id == "e1"
+    assert rec.list(plan_id="other") == ([], 0)
+    assert rec.get("nope") is None and len(rec.tracking("nope").t) == 0
+    engine.dispose()

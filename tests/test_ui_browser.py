@@ -83,6 +83,8 @@ def server(playwright_api, tmp_path_factory):
         folder / "server.log",
         PLANAR_PLANNER="api.jobs:run_plan",  # the real planner: real plans render
         PLANAR_PLAN_TIME_BUDGET_S="60",
+        PLANAR_CONTROLLER_WATCHDOG_S="0.035",  # a shared machine (as in test_hw_execution)
+        PLANAR_FEEDBACK_TIMEOUT_S="0.1",
     ) as srv:
         with httpx.Client(
             base_url=srv.url, headers={"Authorization": f"Bearer {ADMIN}"}, timeout=30
@@ -264,6 +266,36 @@ def test_plan_page_renders_plots_3d_view_and_certificate(server, page):
     shot(page, "plan")
     page.click("#play")
     assert page.get_attribute("#play", "aria-pressed") == "true"
+    page.console.check()
+
+
+def test_plan_page_shows_executions_and_tracking_error(server, page):
+    import time
+
+    plan_id = server.plans[0]
+    headers = {"Authorization": f"Bearer {ADMIN}"}
+    with httpx.Client(base_url=server.url, headers=headers, timeout=30) as c:
+        r = c.post("/v1/executions", json={"plan_id": plan_id, "approach": True})
+        assert r.status_code == 202, r.text
+        eid = r.json()["id"]
+        end = time.monotonic() + 30
+        while c.get(f"/v1/executions/{eid}").json()["state"] not in (
+            "completed",
+            "stopped",
+            "aborted",
+        ):
+            assert time.monotonic() < end
+            time.sleep(0.05)
+    open_with_token(page, server, f"/ui/plans/{plan_id}")
+    page.wait_for_selector("#executions[data-ready=true]", state="attached", timeout=TIMEOUT_MS)
+    row = page.locator(f"#execution-table tr[data-execution='{eid}']")
+    assert row.count() == 1
+    assert row.locator(".badge").inner_text() in ("completed", "stopped", "aborted")
+    paths = page.locator("#tracking-plot path.series")
+    assert paths.count() >= 1
+    assert len(paths.first.get_attribute("d").split("L")) > 5
+    assert "Tracking error" in page.inner_text("#tracking-plot")
+    shot(page, "executions")
     page.console.check()
 
 

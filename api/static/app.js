@@ -447,6 +447,60 @@ function timePlots(grid, traj, limits, { prefix = "", yDomains = {}, xDomain } =
   return charts;
 }
 
+const EXECUTION_COLOURS = ["#1f6fb4", "#d9480f", "#2b8a3e", "#862e9c", "#e67700"]; // = .swatch-k in ui.css
+const FINAL_STATES = new Set(["completed", "stopped", "aborted"]);
+
+/** The plan's executions on the controller: a table and tracking error against time. */
+async function executionsView(plan, box) {
+  const heading = h("h2", { id: "executions-heading", text: "Executions" });
+  const refresh = h("button", { type: "button", id: "executions-refresh", text: "Refresh" });
+  const body = h("div");
+  clear(box).append(h("div.row", {}, heading, refresh), body);
+  const load = async () => {
+    let page;
+    try {
+      page = await api(`/v1/executions?plan_id=${encodeURIComponent(plan.id)}&limit=${EXECUTION_COLOURS.length}`);
+    } catch (err) {
+      clear(body).appendChild(h("p.meta", { text: `Executions unavailable: ${err.message}` }));
+      return;
+    }
+    if (!page.items.length) {
+      clear(body).appendChild(h("p.meta", { id: "no-executions", text: "Not executed yet." }));
+      return;
+    }
+    const series = await Promise.all(page.items.map((e) => api(`/v1/executions/${encodeURIComponent(e.id)}/tracking`)));
+    const table = h("table", { id: "execution-table" },
+      h("caption", { text: `${page.total} execution${page.total === 1 ? "" : "s"}, newest first` }),
+      h("thead", {}, h("tr", {}, ["", "Started", "State", "Reason", "Progress", "Max tracking error"].map((t) => h("th", { scope: "col", text: t })))),
+      h("tbody", {}, page.items.map((e, k) =>
+        h("tr", { "data-execution": e.id },
+          h("td", {}, h(`span.swatch.swatch-${k}`, { "aria-hidden": "true" })),
+          h("td", { text: when(e.created_at) }),
+          h("td", {}, badge(e.state)),
+          h("td", { text: e.reason ? `${e.reason.replaceAll("_", " ")}${e.detail ? ` (${e.detail})` : ""}` : "—" }),
+          h("td.num", { text: pct(e.progress) }),
+          h("td.num", { text: e.max_tracking_error === null ? "—" : `${num(e.max_tracking_error * 1e3, 3)} mm` })))));
+    const chart = h("figure.card.chart", { id: "tracking-plot" });
+    clear(body).append(table, chart);
+    plot(chart, {
+      title: "Tracking error (largest motor distance from its set-point)", xLabel: "t, s", yLabel: "mm",
+      yDomain: [0, Math.max(1e-3, ...series.flatMap((s) => s.tracking_error)) * 1e3 * 1.1],
+      series: series.map((s, k) => ({
+        name: `${page.items[k].state} ${page.items[k].id.slice(0, 6)}`, colour: EXECUTION_COLOURS[k],
+        x: s.t, y: s.tracking_error.map((v) => v * 1e3),
+      })),
+    });
+    chart.appendChild(h("figcaption.visually-hidden", { text: "Tracking error against time" }));
+    return page.items.some((e) => !FINAL_STATES.has(e.state));
+  };
+  refresh.addEventListener("click", () => load());
+  let running = await load();
+  for (let i = 0; running && i < 120 && box.isConnected; i += 1) {
+    await sleep(500);
+    running = await load();
+  }
+}
+
 let stopAnimation = () => {};
 
 async function planView(id) {
@@ -487,7 +541,8 @@ async function planView(id) {
   const tableCard = h("figure.card.chart", { id: "table-plot" });
   layout.append(viewCard, tableCard);
   const grid = h("div.charts");
-  main.append(layout, grid, certificateView(plan.certificate, plan));
+  const executionsBox = h("section.card.executions", { id: "executions", "aria-labelledby": "executions-heading" });
+  main.append(layout, grid, certificateView(plan.certificate, plan), executionsBox);
 
   const table = tablePlot(tableCard, [{ label: "plan", traj }], params);
   const charts = timePlots(grid, traj, plan.limits);
@@ -530,6 +585,7 @@ async function planView(id) {
   show();
   setPlaying(true);
   main.dataset.ready = "plan";
+  executionsView(plan, executionsBox).then(() => { executionsBox.dataset.ready = "true"; }, () => {});
 }
 
 // ------------------------------------------------------------------- compare

@@ -6,6 +6,7 @@ from sqlalchemy import (
     Column,
     DateTime,
     Float,
+    ForeignKey,
     Index,
     Integer,
     LargeBinary,
@@ -15,7 +16,7 @@ from sqlalchemy import (
     Text,
 )
 
-__all__ = ["metadata", "plans"]
+__all__ = ["execution_samples", "executions", "metadata", "plans"]
 
 metadata = MetaData()
 
@@ -51,4 +52,46 @@ plans = Table(
     Index("ix_plans_status_created", "status", "created_at"),
     Index("ix_plans_created", "created_at"),
     Index("ix_plans_name", "name"),
+)
+
+executions = Table(
+    "executions",
+    metadata,
+    Column("id", String(36), primary_key=True),
+    # The plan it ran (no foreign key: deleting a plan keeps its executions' record).
+    Column("plan_id", String(36), nullable=True),
+    # pending, approaching, running, stopping, completed, stopped, aborted.
+    Column("state", String(16), nullable=False),
+    # Set by finish(); a row with finished_at NULL is the "in progress" marker.
+    Column("reason", String(32), nullable=True),
+    Column("detail", Text, nullable=False, default=""),
+    Column("created_at", DateTime, nullable=False),
+    Column("updated_at", DateTime, nullable=False),
+    Column("finished_at", DateTime, nullable=True),
+    Column("duration", Float, nullable=True),
+    Column("plan_time", Float, nullable=True),
+    Column("max_tracking_error", Float, nullable=True),
+    Column("setpoints", Integer, nullable=False, default=0),
+    Column("feedback", Integer, nullable=False, default=0),
+    Column("info", Text, nullable=False),
+    Column("summary", Text, nullable=True),
+    Index("ix_executions_plan_created", "plan_id", "created_at"),
+    Index("ix_executions_unfinished", "finished_at"),
+)
+
+execution_samples = Table(
+    "execution_samples",
+    metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column(
+        "execution_id", String(36), ForeignKey("executions.id", ondelete="CASCADE"), nullable=False
+    ),
+    # "feedback" (float32 rows t, tracking error, 6 motor coordinates; decimated),
+    # "setpoints" (float32 rows t, plan t, 6 motor coordinates; decimated),
+    # "event" (JSON: t, kind, detail, data).
+    Column("kind", String(16), nullable=False),
+    Column("t0", Float, nullable=False),
+    Column("count", Integer, nullable=False),
+    Column("data", LargeBinary, nullable=False),
+    Index("ix_execution_samples_execution", "execution_id", "kind", "id"),
 )

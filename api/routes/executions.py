@@ -1,0 +1,280 @@
+"""Executions: run a stored plan on the controller, follow it, stop it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from datetime import UTC, datetime
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response
+
+from api.deps import (
+    ExecuteAccess,
+    ExecutionServiceDep,
+    ExecutionStoreDep,
+    ReadAccess,
+)
+from api.execution import PlanNotExecutableError
+from api.explain import json_finite
+from api.problems import ProblemError
+from api.routes import AUTH, problems
+from api.schemas import (
+    ExecutionCreate,
+    ExecutionLinks,
+    ExecutionList,
+    ExecutionResource,
+    TimingModel,
+    TrackingResponse,
+)
+from api.store import ExecutionRow
+from hw_adapter import ExecutionRefusedError, ExecutionStatus, HardwareError
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/v1/executions", tags=["executions"])
+
+ExecutionId = Annotated[str, Path(description="Execution id.", max_length=64)]
+
+
+def _aware(t: datetime | None) -> datetime | None:
+    return None if t is None else t.replace(tzinfo=UTC)
+
+
+def _num(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def resource(row: ExecutionRow, live: ExecutionStatus | None = None) -> ExecutionResource:
+    """The API form of an execution: the stored row, refreshed by the live status."""
+    eid = row.id
+    links = ExecutionLinks(
+        self=f"/v1/executions/{eid}",
+        tracking=f"/v1/executions/{eid}/tracking",
+        stop=f"/v1/executions/{eid}/stop",
+        plan=None if row.plan_id is None else f"/v1/plans/{row.plan_id}",
+    )
+    summary = row.summary or {}
+    timing = summary.get("timing")
+    if live is not None:
+        state = live.state.value
+        reason = live.reason.value if live.reason else row.reason
+        detail = live.detail or row.detail
+        progress: float | None = live.progress
+        plan_time: float | None = live.plan_time
+        tracking: float | None = live.tracking_error
+        worst: float | None = live.max_tracking_error
+        underruns: int | None = live.underruns
+        timing = live.timing.to_dict()
+    else:
+        state, reason, detail = row.state, row.reason, row.detail
+        plan_time = row.plan_time
+        progress = None
+        if state == "completed":
+            progress = 1.0
+        elif plan_time is not None and row.duration:
+            progress = min(1.0, plan_time / row.duration)
+        tracking = None
+        worst = row.max_tracking_error
+        underruns = summary.get("underruns")
+    return ExecutionResource(
+        id=eid,
+        plan_id=row.plan_id,
+        state=state,  # type: ignore[arg-type]
+        reason=reason,
+        detail=detail,
+        created_at=_aware(row.created_at),  # type: ignore[arg-type]
+        finished_at=_aware(row.finished_at),
+        approach=bool(row.info.get("approach", False)),
+        progress=_num(progress),
+        plan_time=_num(plan_time),
+        duration=_num(row.duration),
+        tracking_error=_num(tracking),
+        max_tracking_error=_num(worst),
+        underruns=underruns,
+        timing=None if not timing else TimingModel(**json_finite(timing)),
+        links=links,
+    )
+
+
+def _not_found(execution_id: str) -> ProblemError:
+    return ProblemError(404, "not-found", f"there is no execution {execution_id!r}")
+
+
+def _get(store: ExecutionStoreDep, service: ExecutionServiceDep, eid: str) -> ExecutionResource:
+    live = service.live(eid)  # first: an execution that just ended is recorded by then
+    row = store.get(eid)
+    if row is None:
+        raise _not_found(eid)
+    return resource(row, live)
+
+
+@router.post(
+    "",
+    status_code=202,
+    operation_id="create_execution",
+    summary="Run a stored plan on the controller.",
+    responses={
+        **problems(*AUTH, 404, 409, 413, 503),
+        202: {"description": "Started; Location names the execution.", "model": ExecutionResource},
+    },
+)
+def create_execution(
+    body: ExecutionCreate,
+    response: Response,
+    _: ExecuteAccess,
+    service: ExecutionServiceDep,
+    store: ExecutionStoreDep,
+) -> ExecutionResource:
+    """Check the plan and start streaming it to the controllers; 202 with the execution.
+
+    Before any motion the plan is validated against the robot's default
+    limits, every set-point checked (finite, on the table, within the limits)
+    and the measured motor positions compared with the first set-point (with
+    ``approach``, a ruckig move gets there first). A refusal is a 422 whose
+    ``refusals`` say why (``check``, ``detail``, ``time``, ``motor_axis``,
+    ``value``, ``limit``); another execution running is a 409. Poll
+    ``GET /v1/executions/{execution_id}`` until ``state`` is ``completed``,
+    ``stopped`` or ``aborted``.
+    """
+    try:
+        eid = service.start(body.plan_id, approach=body.approach)
+    except PlanNotExecutableError:
+        raise ProblemError(
+            404,
+            "not-found",
+            f"there is no plan {body.plan_id!r} with a trajectory (unknown, or not done)",
+        ) from None
+    except ExecutionRefusedError as exc:
+        refusals = [json_finite(asdict(r)) for r in exc.refusals]
+        if any(r.check == "busy" for r in exc.refusals):
+            raise ProblemError(
+                409, "execution-running", str(exc), refusals=refusals, running=_running(service)
+            ) from None
+        raise ProblemError(422, "execution-refused", str(exc), refusals=refusals) from None
+    except HardwareError as exc:
+        raise ProblemError(503, "controller-unavailable", str(exc)) from None
+    response.headers["Location"] = f"/v1/executions/{eid}"
+    return _get(store, service, eid)
+
+
+def _running(service: ExecutionServiceDep) -> str | None:
+    current = service.manager._current
+    return None if current is None else current.id
+
+
+@router.get(
+    "",
+    operation_id="list_executions",
+    summary="Executions, newest first.",
+    responses=problems(*AUTH),
+)
+def list_executions(
+    _: ReadAccess,
+    store: ExecutionStoreDep,
+    service: ExecutionServiceDep,
+    plan_id: Annotated[
+        str | None, Query(max_length=64, description="Only executions of this plan.")
+    ] = None,
+    limit: Annotated[int, Query(ge=1, le=200, description="Page size.")] = 50,
+    offset: Annotated[int, Query(ge=0, le=1_000_000_000, description="To skip.")] = 0,
+) -> ExecutionList:
+    """A page of executions (of one plan), newest first."""
+    rows, total = store.list(plan_id=plan_id, limit=limit, offset=offset)
+    items = []
+    for r in rows:
+        live = service.live(r.id)
+        if live is not None and live.finished and r.finished_at is None:
+            r = store.get(r.id) or r  # its end was being recorded
+        items.append(resource(r, live))
+    return ExecutionList(items=items, total=total, limit=limit, offset=offset)
+
+
+@router.get(
+    "/{execution_id}",
+    operation_id="get_execution",
+    summary="An execution's state, progress and tracking error.",
+    responses=problems(*AUTH, 404),
+)
+def get_execution(
+    execution_id: ExecutionId,
+    _: ReadAccess,
+    store: ExecutionStoreDep,
+    service: ExecutionServiceDep,
+) -> ExecutionResource:
+    """State, progress and tracking error of an execution.
+
+    ``state``: ``pending``, ``approaching``, ``running``, ``stopping``, then
+    ``completed``, ``stopped`` or ``aborted`` with the ``reason``.
+
+    Executions are kept in the store: one the server was running when it
+    stopped is ``aborted`` with reason ``adapter_crash`` after the restart.
+    """
+    return _get(store, service, execution_id)
+
+
+@router.get(
+    "/{execution_id}/tracking",
+    operation_id="get_execution_tracking",
+    summary="Tracking error against time.",
+    responses=problems(*AUTH, 404),
+)
+def get_execution_tracking(
+    execution_id: ExecutionId,
+    _: ReadAccess,
+    store: ExecutionStoreDep,
+) -> TrackingResponse:
+    """The stored feedback, decimated (``execution_sample_rate_hz``): time and tracking error.
+
+    While the execution runs, the series grows as the adapter records it.
+    """
+    row = store.get(execution_id)
+    if row is None:
+        raise _not_found(execution_id)
+    series = store.tracking(execution_id)
+    return TrackingResponse(
+        execution_id=execution_id,
+        state=row.state,  # type: ignore[arg-type]
+        t=[round(float(x), 6) for x in series.t],
+        tracking_error=[float(x) for x in series.tracking_error],
+        max_tracking_error=_num(row.max_tracking_error),
+    )
+
+
+@router.post(
+    "/{execution_id}/stop",
+    status_code=202,
+    operation_id="stop_execution",
+    summary="Stop an execution under control.",
+    responses={
+        **problems(*AUTH, 404, 409),
+        202: {"description": "Stopping (or already ended).", "model": ExecutionResource},
+    },
+)
+def stop_execution(
+    execution_id: ExecutionId,
+    _: ExecuteAccess,
+    store: ExecutionStoreDep,
+    service: ExecutionServiceDep,
+) -> ExecutionResource:
+    """Ask for a controlled stop (a ruckig stopping profile, then disable); 202 at once.
+
+    The execution goes ``stopping`` then ``stopped``; one that already ended
+    is returned as it is.
+    """
+    row = store.get(execution_id)
+    if row is None:
+        raise _not_found(execution_id)
+    try:
+        service.manager.stop(execution_id)
+    except KeyError:
+        # Not this process's: ended in an earlier run of the server (nothing
+        # moves), or another server process runs it (it alone can stop it).
+        if row.finished_at is None:
+            raise ProblemError(
+                409,
+                "execution-elsewhere",
+                f"execution {execution_id} is run by another server process; "
+                "use POST /v1/controller/estop there, or run the server with one process",
+            ) from None
+    return _get(store, service, execution_id)
