@@ -613,11 +613,18 @@ class _Execution:
         t = self.ticker
         t.start()
 
+        last_j = [0, 0, 0]  # trajectory sample each controller was last seen at
+
         def expected(fb: RobotFeedback) -> np.ndarray:
+            # The controller reports where on its queued trajectory it is; with no
+            # trajectory time (not started yet, or finished) it holds the sample it
+            # was last at: the first before the start, the last after the end.
             out = np.empty((3, 2))
             for i in range(3):
                 tau = fb.traj_t[i]
-                j = 0 if not np.isfinite(tau) else int(np.clip(round(tau / dt), 0, len(queued) - 1))
+                if np.isfinite(tau):
+                    last_j[i] = int(np.clip(round(tau / dt), 0, len(queued) - 1))
+                j = last_j[i]
                 out[i] = queued[j][0][i]
             return out
 
