@@ -104,9 +104,10 @@ def http_load(clients: int = 2):
         print(f"    (HTTP load: {rate:.0f} requests/s)")
 
 
-def start_sim() -> tuple[subprocess.Popen, list[str]]:
+def start_sim(rt: int | None) -> tuple[subprocess.Popen, list[str]]:
+    extra = [] if rt is None else ["--rt", str(rt)]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hw_adapter.sim", "--tcp", "127.0.0.1:0"],
+        [sys.executable, "-m", "hw_adapter.sim", "--tcp", "127.0.0.1:0", *extra],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         text=True,
@@ -172,7 +173,7 @@ def main() -> None:
     repeats = max(1, math.ceil(args.duration / plan.duration))
     print(f"plan: {plan.duration:.1f} s, x{repeats} per case")
     print(f"cpus: {os.cpu_count()}, realtime priority: {args.rt}")
-    proc, addrs = start_sim()
+    proc, addrs = start_sim(args.rt)
     try:
         print("idle:")
         run_case(addrs, plan, repeats, StreamMode.LIVE, args.rt)

@@ -9,6 +9,8 @@ process runs until SIGTERM/SIGINT (or ``--duration`` s).
 from __future__ import annotations
 
 import argparse
+import gc
+import os
 import signal
 import sys
 import threading
@@ -26,6 +28,24 @@ def _home_motors() -> np.ndarray:
     return np.asarray(robot.inverse_kinematics(robot.home_pose())).reshape(3, 2)
 
 
+def _keep_time(priority: int | None) -> None:
+    """Let the simulated controllers keep their own clock, as real ones do.
+
+    The cyclic garbage collector is frozen and paused for the process's life
+    (its full collections take tens of ms; a simulator's heap stays small), and
+    with ``priority`` the process asks for SCHED_FIFO before its threads start,
+    so that they inherit it.
+    """
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    if priority is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (PermissionError, OSError) as exc:
+            print(f"realtime priority not granted: {exc}", file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; see the module docstring."""
     ap = argparse.ArgumentParser(prog="python -m hw_adapter.sim", description=__doc__)
@@ -39,7 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--duration", type=float, default=None, help="exit after this many s")
     ap.add_argument("--mass", type=float, default=DriveParams.mass, help="kg per axis")
+    ap.add_argument(
+        "--rt", type=int, default=None, help="SCHED_FIFO priority of the simulator, if permitted"
+    )
     args = ap.parse_args(argv)
+    _keep_time(args.rt)
     if args.motors:
         motors = np.array([[float(v) for v in m.split(",")] for m in args.motors.split(";")])
     else:
