@@ -28,12 +28,12 @@ class KinematicGeometry:
         Spherical joints' socket axes (K for revolute at motor, N otherwise).
     yaw : ndarray, shape (3, 2)
         Unit horizontal link-plane directions (revolute at motor).
-    table_half : ndarray, shape (2,)
-        Half table size, m.
-    footprint : ndarray, shape (2,)
-        Motor footprint size, m.
-    elevation_limits, platform_limits : ndarray, shape (2,)
-        rad.
+    link_length : float
+        m.
+    scalars : ndarray, shape (N_SCALARS,)
+        Link length and radius, clearance, cone half-angle, half table size,
+        motor footprint, elevation and platform-revolute limits, packed in the
+        layout ``_kernels.S_*`` (m and rad).
     """
 
     variant: int
@@ -41,16 +41,8 @@ class KinematicGeometry:
     axes: np.ndarray
     sockets: np.ndarray
     yaw: np.ndarray
-    table_half: np.ndarray
-    footprint: np.ndarray
-    elevation_limits: np.ndarray
-    platform_limits: np.ndarray
     link_length: float
-    link_radius: float
-    clearance: float
-    cone_half_angle: float
     scalars: np.ndarray
-    """The scalar parameters packed in the layout ``_kernels.S_*``."""
 
 
 def geometry_of(params: RobotParams) -> KinematicGeometry:
@@ -64,33 +56,22 @@ def geometry_of(params: RobotParams) -> KinematicGeometry:
         if params.joint_order is JointOrder.REVOLUTE_AT_MOTOR
         else _kernels.SPHERICAL_AT_MOTOR
     )
-    table_half = 0.5 * np.asarray(params.table_size, dtype=float)
-    footprint = np.asarray(params.motor_footprint, dtype=float)
-    elevation_limits = np.asarray(params.elevation_limits, dtype=float)
-    platform_limits = np.asarray(params.platform_revolute_limits, dtype=float)
     scalars = np.empty(_kernels.N_SCALARS)
     scalars[_kernels.S_LINK_LENGTH] = params.link_length
     scalars[_kernels.S_LINK_RADIUS] = params.link_radius
     scalars[_kernels.S_CLEARANCE] = params.link_clearance
     scalars[_kernels.S_CONE] = params.cone_half_angle
-    scalars[_kernels.S_TABLE_HALF : _kernels.S_TABLE_HALF + 2] = table_half
-    scalars[_kernels.S_FOOTPRINT : _kernels.S_FOOTPRINT + 2] = footprint
-    scalars[_kernels.S_ELEVATION : _kernels.S_ELEVATION + 2] = elevation_limits
-    scalars[_kernels.S_PLATFORM : _kernels.S_PLATFORM + 2] = platform_limits
+    scalars[_kernels.S_TABLE_HALF : _kernels.S_TABLE_HALF + 2] = 0.5 * np.asarray(params.table_size)
+    scalars[_kernels.S_FOOTPRINT : _kernels.S_FOOTPRINT + 2] = params.motor_footprint
+    scalars[_kernels.S_ELEVATION : _kernels.S_ELEVATION + 2] = params.elevation_limits
+    scalars[_kernels.S_PLATFORM : _kernels.S_PLATFORM + 2] = params.platform_revolute_limits
     geom = KinematicGeometry(
         variant=variant,
         joints_k=np.ascontiguousarray(params.joints_in_platform, dtype=float),
         axes=np.ascontiguousarray(params.revolute_axes, dtype=float),
         sockets=np.ascontiguousarray(params.socket_axes, dtype=float),
         yaw=np.ascontiguousarray(np.stack([np.cos(yaw), np.sin(yaw)], axis=1)),
-        table_half=table_half,
-        footprint=footprint,
-        elevation_limits=elevation_limits,
-        platform_limits=platform_limits,
         link_length=float(params.link_length),
-        link_radius=float(params.link_radius),
-        clearance=float(params.link_clearance),
-        cone_half_angle=float(params.cone_half_angle),
         scalars=scalars,
     )
     params._derived["kernel_geometry"] = geom
