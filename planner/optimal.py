@@ -160,11 +160,7 @@ def _trajectory(
     vel = xs[:, 6:9] + us[:, 0:3] * tau
     phi = xs[:, 3:6] + xs[:, 9:12] * tau + 0.5 * us[:, 3:6] * tau**2
     dphi = xs[:, 9:12] + us[:, 3:6] * tau
-    jl = so3.left_jacobian(phi)
-    omega = np.einsum("nij,nj->ni", jl, dphi)
-    step = 1e-6
-    djl = (so3.left_jacobian(phi + step * dphi) - so3.left_jacobian(phi - step * dphi)) / (2 * step)
-    alpha = np.einsum("nij,nj->ni", jl, us[:, 3:6]) + np.einsum("nij,nj->ni", djl, dphi)
+    omega, alpha = so3.angular_rates(phi, dphi, us[:, 3:6])
     rot = so3.exp(phi) @ r0
     twist = np.concatenate([vel, omega], axis=1)
     accel = np.concatenate([us[:, 0:3], alpha], axis=1)

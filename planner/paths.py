@@ -156,13 +156,7 @@ class _RotationVectorPath(SE3Path):
         phi = self._phi(s)
         dphi = self._phi(s, 1)
         ddphi = self._phi(s, 2)
-        jl = so3.left_jacobian(phi)
-        omega = np.einsum("nij,nj->ni", jl, dphi)
-        # d/ds J_l(phi(s)) along the path by a central difference in phi
-        # (J_l is analytic; the step keeps the error near 1e-10).
-        h = 1e-5
-        djl = (so3.left_jacobian(phi + h * dphi) - so3.left_jacobian(phi - h * dphi)) / (2 * h)
-        domega = np.einsum("nij,nj->ni", jl, ddphi) + np.einsum("nij,nj->ni", djl, dphi)
+        omega, domega = so3.angular_rates(phi, dphi, ddphi)
         rotation = so3.exp(phi) @ self._r0
         pose = Pose(self._p(s), rotation)
         first = np.concatenate([self._p(s, 1), omega], axis=1)

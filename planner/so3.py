@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["exp", "hat", "left_jacobian", "log"]
+__all__ = ["angular_rates", "exp", "hat", "left_jacobian", "log"]
 
 _SMALL = 1e-6
 
@@ -80,3 +80,30 @@ def left_jacobian(phi: np.ndarray) -> np.ndarray:
     a = np.where(small, 0.5 - theta**2 / 24, (1 - np.cos(t)) / t**2)
     b = np.where(small, 1 / 6 - theta**2 / 120, (t - np.sin(t)) / t**3)
     return np.eye(3) + a * k + b * (k @ k)
+
+
+def angular_rates(
+    phi: np.ndarray, dphi: np.ndarray, ddphi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Angular velocity and acceleration in N of ``R(t) = exp(phi(t)) R0``.
+
+    ``omega = J_l(phi) phi_dot`` and ``alpha = J_l(phi) phi_ddot + (d/dt J_l) phi_dot``,
+    the rate of ``J_l`` along ``phi_dot`` by a central difference (``J_l`` is
+    analytic; step 1e-5, error near 1e-10).
+
+    Parameters
+    ----------
+    phi, dphi, ddphi : ndarray, shape (N, 3)
+        Rotation vector (rad) and its first and second derivatives (per unit of
+        time, or of any parameter).
+
+    Returns
+    -------
+    omega, alpha : ndarray, shape (N, 3)
+    """
+    h = 1e-5
+    jl = left_jacobian(phi)
+    djl = (left_jacobian(phi + h * dphi) - left_jacobian(phi - h * dphi)) / (2 * h)
+    omega = np.einsum("nij,nj->ni", jl, dphi)
+    alpha = np.einsum("nij,nj->ni", jl, ddphi) + np.einsum("nij,nj->ni", djl, dphi)
+    return omega, alpha
