@@ -20,6 +20,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from api.auth import Principal, TokenRegistry
 from api.execution import ExecutionService
 from api.metrics import Metrics
+from api.plan_cache import PlanSummaryCache
 from api.problems import ProblemError
 from api.service import PlanningService
 from api.settings import Scope, Settings
@@ -32,10 +33,12 @@ __all__ = [
     "ExecutionStoreDep",
     "MetricsDep",
     "PlanAccess",
+    "PlanCacheDep",
     "ReadAccess",
     "RobotDep",
     "ServiceDep",
     "Services",
+    "ServicesDep",
     "SettingsDep",
     "StoreDep",
     "get_services",
@@ -51,6 +54,7 @@ class Services:
     robot: Robot
     tokens: TokenRegistry
     metrics: Metrics
+    plan_cache: PlanSummaryCache
     store: PlanStore | None = None
     planning: PlanningService | None = None
     execution_store: ExecutionStore | None = None
@@ -99,6 +103,11 @@ async def get_executions(
     return services.executions
 
 
+async def get_plan_cache(services: Annotated[Services, Depends(get_services)]) -> PlanSummaryCache:
+    """The summaries of finished plans kept in memory."""
+    return services.plan_cache
+
+
 async def get_robot(services: Annotated[Services, Depends(get_services)]) -> Robot:
     """The robot the service plans for."""
     return services.robot
@@ -115,10 +124,7 @@ _bearer = HTTPBearer(
 )
 
 
-async def get_principal(
-    services: Annotated[Services, Depends(get_services)],
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)],
-) -> Principal:
+def authenticate(services: Services, credentials: HTTPAuthorizationCredentials | None) -> Principal:
     """Who sent the request (401 without a valid token)."""
     challenge = {"WWW-Authenticate": 'Bearer realm="planar-robot"'}
     if credentials is None:
@@ -134,10 +140,19 @@ async def get_principal(
     return principal
 
 
-def require(scope: Scope) -> Callable[[Principal], Awaitable[Principal]]:
-    """A dependency admitting holders of ``scope`` (403 for the others)."""
+def require(scope: Scope) -> Callable[..., Awaitable[Principal]]:
+    """A dependency admitting holders of ``scope`` (401 without a token, 403 without the scope).
 
-    async def _check(principal: Annotated[Principal, Depends(get_principal)]) -> Principal:
+    One dependency with no layers below but the app's services and the bearer
+    scheme: FastAPI solves each dependency on every request, and on the
+    hottest route these layers were a third of its time.
+    """
+
+    async def _check(
+        services: Annotated[Services, Depends(get_services)],
+        credentials: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)],
+    ) -> Principal:
+        principal = authenticate(services, credentials)
         if scope not in principal.scopes:
             raise ProblemError(
                 403,
@@ -151,10 +166,12 @@ def require(scope: Scope) -> Callable[[Principal], Awaitable[Principal]]:
     return _check
 
 
+ServicesDep = Annotated[Services, Depends(get_services)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[PlanStore, Depends(get_store)]
 ServiceDep = Annotated[PlanningService, Depends(get_planning)]
 RobotDep = Annotated[Robot, Depends(get_robot)]
+PlanCacheDep = Annotated[PlanSummaryCache, Depends(get_plan_cache)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
 ReadAccess = Annotated[Principal, Depends(require(Scope.READ))]
 PlanAccess = Annotated[Principal, Depends(require(Scope.PLAN))]

@@ -13,6 +13,7 @@ the module is imported.
 
 from __future__ import annotations
 
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -24,7 +25,9 @@ from api.auth import TokenRegistry
 from api.body_limit import BodyLimitMiddleware
 from api.deps import Services
 from api.execution import ExecutionService
+from api.fast_read import CachedPlanMiddleware
 from api.metrics import Metrics, MetricsMiddleware
+from api.plan_cache import PlanSummaryCache
 from api.problems import install_problem_handlers
 from api.routes import controller, executions, health, kinematics, plans, robot
 from api.service import PlanningService
@@ -64,6 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         robot=Robot.paper(settings.robot_variant),
         tokens=tokens,
         metrics=Metrics(),
+        plan_cache=PlanSummaryCache(settings.plan_cache_entries, settings.plan_cache_ttl_s),
     )
 
     @asynccontextmanager
@@ -91,6 +95,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             engine.dispose()
             raise
         services.executions = executing
+        # The app's heap (numba, casadi, the planner: some 200 000 objects) lives
+        # as long as the process; a full collection of it takes about 80 ms, a
+        # pause every request in flight would wait for. Frozen, it is left out.
+        gc.collect()
+        gc.freeze()
         logger.info("controller: %s", settings.controller)
         logger.info(
             "planning service up: %d worker processes, queue %d, store %s",
@@ -117,6 +126,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (health, robot, kinematics, plans, executions, controller):
         app.include_router(module.router)
     app.include_router(ui_router)  # the web page under /ui/ (static, not in the schema)
+    app.add_middleware(CachedPlanMiddleware, services=services)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=services.metrics)
     return app

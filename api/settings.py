@@ -92,6 +92,17 @@ class Settings(BaseSettings):
     max_trajectory_samples: int = Field(
         2_000_000, ge=2, description="Most samples one trajectory response may hold."
     )
+    plan_cache_ttl_s: float = Field(
+        1.0,
+        ge=0,
+        le=3600,
+        description="A finished plan's summary is answered from memory for this long, s; "
+        "a plan deleted through another server process may be answered until then "
+        "(0: always read the store).",
+    )
+    plan_cache_entries: int = Field(
+        4096, ge=0, description="Most finished plans whose summary is kept in memory."
+    )
     robot_variant: str = Field("revolute_at_motor", description="Joint order of the robot.")
     planner: str = Field(
         "api.jobs:run_plan",

@@ -18,6 +18,7 @@ others.
 from __future__ import annotations
 
 import contextlib
+import gc
 import importlib
 import logging
 import multiprocessing
@@ -110,6 +111,11 @@ def _worker_main(conn: Connection, planner_path: str) -> None:
     warmup = getattr(importlib.import_module(planner.__module__), "warmup", None)
     if callable(warmup):
         warmup()
+    # What the imports and the warm-up made lives as long as the worker; a full
+    # collection of it (numba, casadi, the planner) takes about 80 ms, and came
+    # in the middle of plans that take 20. Frozen, collections leave it out.
+    gc.collect()
+    gc.freeze()
     conn.send(("ready",))
     while True:
         try:

@@ -3,15 +3,19 @@
 1. End-to-end time from create to done for a two-pose path plan (real planner, httpx).
 2. GET a stored plan on 64 concurrent keep-alive connections: closed loop (each
    connection sends its next request when the answer arrives: the throughput
-   limit) and open loop (a fixed offered rate spread over the 64 connections:
-   the latency at that load): requests/s, p50/p99, errors.
+   limit, and what ``wrk -c 64`` measures) and open loop (a fixed offered rate
+   spread over the 64 connections: the latency at that load): requests/s,
+   p50/p99, errors.
 3. /healthz p99 while the planning pool is saturated with real plans.
 
-The load phases use a minimal asyncio HTTP/1.1 client on raw sockets: httpx's
-async connection pool, on the same two cores as the server, tops out near
-140 requests/s at 64 connections and would measure itself, not the server.
+The server is ``planar-robot serve`` (``--workers`` uvicorn processes). The
+closed loop is driven by wrk (Debian's ``wrk``) when it is installed, else by
+the Python client below; the open-loop phases always use that client: a
+minimal asyncio HTTP/1.1 client on raw sockets (httpx's async connection
+pool, on the same two cores as the server, tops out near 140 requests/s at 64
+connections and would measure itself, not the server).
 
-Run: ``.venv/bin/python benchmarks/bench_api.py [--seconds 5]``.
+Run: ``.venv/bin/python benchmarks/bench_api.py [--seconds 5] [--workers 1]``.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import os
+import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -47,7 +53,7 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(tmp: Path) -> tuple[subprocess.Popen, str]:
+def start_server(tmp: Path, workers: int = 1, **settings: str) -> tuple[subprocess.Popen, str]:
     port = _port()
     env = {
         **os.environ,
@@ -55,11 +61,12 @@ def start_server(tmp: Path) -> tuple[subprocess.Popen, str]:
         "PLANAR_API_TOKEN": TOKEN,
         "PLANAR_PLANNING_PROCESSES": "2",
         "PLANAR_QUEUE_SIZE": "8",
+        **{f"PLANAR_{k.upper()}": v for k, v in settings.items()},
     }
-    log = (tmp / "server.log").open("wb")
+    log = (tmp / f"server-{port}.log").open("wb")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "uvicorn", "--factory", "api.main:create_app", "--host",
-         "127.0.0.1", "--port", str(port), "--log-level", "warning", "--no-access-log"],
+        [sys.executable, "-m", "planner.cli", "serve", "--port", str(port),
+         "--workers", str(workers), "--log-level", "warning"],
         cwd=ROOT, env=env, stdout=log, stderr=log, start_new_session=True,
     )  # fmt: skip
     url = f"http://127.0.0.1:{port}"
@@ -160,6 +167,26 @@ async def _health_under_load(url: str, seconds: float) -> tuple[list[float], int
     return latencies, errors, made
 
 
+def _wrk(url: str, path: str, connections: int, seconds: float) -> str:
+    """wrk's closed loop on ``connections`` connections, summarized in one line."""
+    out = subprocess.run(
+        ["wrk", "-t", "1", "-c", str(connections), "-d", f"{seconds:.0f}s", "--latency",
+         "-H", f"Authorization: Bearer {TOKEN}", url + path],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    rate = re.search(r"Requests/sec:\s+([\d.]+)", out)
+    p50 = re.search(r"50%\s+(\S+)", out)
+    p99 = re.search(r"99%\s+(\S+)", out)
+    bad = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
+    sockets = re.search(r"Socket errors: (.*)", out)
+    if not (rate and p50 and p99):
+        return f"wrk gave no figures:\n{out}"
+    return (
+        f"{float(rate[1]):8.0f} req/s  p50 {p50[1]}  p99 {p99[1]}  "
+        f"non-2xx {bad[1] if bad else 0}  socket errors: {sockets[1] if sockets else 'none'}"
+    )
+
+
 def _end_to_end(url: str, n: int) -> list[float]:
     times = []
     with httpx.Client(base_url=url, headers=HEADERS, timeout=30) as c:
@@ -180,9 +207,11 @@ def main() -> int:
     """Run the three measurements and print them."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=5.0, help="length of each load phase")
+    parser.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
     args = parser.parse_args()
+    print(f"planar-robot serve --workers {args.workers}; load average {os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory() as tmp:
-        proc, url = start_server(Path(tmp))
+        proc, url = start_server(Path(tmp), args.workers)
         try:
             r = httpx.post(f"{url}/v1/plans", json={"waypoints": [HOME, GOAL]}, headers=HEADERS)
             plan_id = r.json()["id"]
@@ -194,8 +223,12 @@ def main() -> int:
                 f"min {e2e.min():.1f} ms  (n {len(e2e)})"
             )
             path = f"/v1/plans/{plan_id}"
+            if shutil.which("wrk"):
+                print("GET /v1/plans/{id}, 64 connections, closed loop (wrk): "
+                      + _wrk(url, path, 64, args.seconds))  # fmt: skip
             lat, err = asyncio.run(_load(url, path, 64, args.seconds))
-            _summary("GET /v1/plans/{id}, 64 connections, closed loop", lat, err, args.seconds)
+            _summary("GET /v1/plans/{id}, 64 connections, closed loop (Python client)", lat, err,
+                     args.seconds)  # fmt: skip
             for rate in (200.0, 400.0):
                 lat, err = asyncio.run(_load(url, path, 64, args.seconds, rate))
                 _summary(f"GET /v1/plans/{{id}}, 64 connections, {rate:.0f}/s offered", lat, err,
@@ -204,6 +237,19 @@ def main() -> int:
             _summary(
                 f"GET /healthz at 200/s, pool saturated ({made} plans)", lat, err, args.seconds
             )
+        finally:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(20)
+        # Baseline: the same closed loop with the summary cache off (every GET
+        # goes through FastAPI's route and reads the store).
+        proc, url = start_server(Path(tmp), args.workers, plan_cache_ttl_s="0")
+        try:
+            path = f"/v1/plans/{plan_id}"
+            if shutil.which("wrk"):
+                print("baseline, cache off, closed loop (wrk): "
+                      + _wrk(url, path, 64, args.seconds))  # fmt: skip
+            lat, err = asyncio.run(_load(url, path, 64, args.seconds))
+            _summary("baseline, cache off, closed loop (Python client)", lat, err, args.seconds)
         finally:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(20)

@@ -86,6 +86,8 @@ class ExecutionConfig:
         Collect and freeze the heap before a motion and pause Python's cyclic
         garbage collector during it (process-wide): a full collection of a heap
         holding numba and the planner takes 20-100 ms, far beyond the watchdog.
+        The heap stays frozen afterwards (as the service freezes its own at
+        start): unfreezing would put it back into every full collection.
     """
 
     rate_hz: float = 1000.0
@@ -358,10 +360,8 @@ class _Execution:
             if self.state not in TERMINAL:
                 self._finish(EndReason.INTERNAL_ERROR, "loop ended without a verdict")
             self._flush(force=True)
-            if self.cfg.pause_gc:
-                gc.unfreeze()
-                if self._gc_was_enabled:
-                    gc.enable()
+            if self.cfg.pause_gc and self._gc_was_enabled:
+                gc.enable()
             self._records.put(None)
             self._recorder_thread.join(timeout=5.0)
             self.done.set()

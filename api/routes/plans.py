@@ -9,8 +9,18 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
+from starlette.concurrency import run_in_threadpool
 
-from api.deps import PlanAccess, ReadAccess, RobotDep, ServiceDep, SettingsDep, StoreDep
+from api.deps import (
+    PlanAccess,
+    PlanCacheDep,
+    ReadAccess,
+    RobotDep,
+    ServiceDep,
+    ServicesDep,
+    SettingsDep,
+    StoreDep,
+)
 from api.jobs import optimal_available
 from api.negotiation import choose
 from api.problems import ProblemError
@@ -31,6 +41,7 @@ from api.schemas import (
     ValidateResponse,
 )
 from api.service import IdempotencyConflictError, QueueFullError
+from api.states import TRANSITIONS
 from api.store import PlanRow
 from api.trajectory import resample, stored
 from planner.errors import PlanarRobotError, PlanRejectedError, UnreachablePoseError
@@ -225,14 +236,27 @@ def validate_plan(body: ValidateRequest, _: ReadAccess, settings: SettingsDep) -
     "/{plan_id}",
     operation_id="get_plan",
     summary="A plan's status and summary.",
+    response_model=PlanResource,
     responses=problems(*AUTH, 404),
 )
-def get_plan(plan_id: PlanId, _: ReadAccess, store: StoreDep) -> PlanResource:
+async def get_plan(plan_id: PlanId, _: ReadAccess, services: ServicesDep) -> Response:
     """Status; once done the duration and the validation certificate; once failed the reason."""
-    row = store.get(plan_id)
-    if row is None:
+    # The app's services directly, not a dependency for each: this is the hottest route.
+    cache, store = services.plan_cache, services.store
+
+    async def read() -> tuple[bytes, bool] | None:
+        if store is None:
+            raise ProblemError(503, "not-ready", "the plan store is not open yet")
+        row = await run_in_threadpool(store.get, plan_id)
+        if row is None:
+            return None
+        final = not TRANSITIONS[row.status]  # done or failed: it can only be deleted now
+        return resource(row).model_dump_json().encode(), final
+
+    body = await cache.fetch(plan_id, read)
+    if body is None:
         raise _not_found(plan_id)
-    return resource(row)
+    return Response(body, media_type="application/json")
 
 
 @router.get(
@@ -319,8 +343,12 @@ def get_trajectory(
     summary="Remove a plan; a queued or running one is cancelled.",
     responses=problems(*AUTH, 404),
 )
-def delete_plan(plan_id: PlanId, _: PlanAccess, service: ServiceDep) -> Response:
+def delete_plan(
+    plan_id: PlanId, _: PlanAccess, service: ServiceDep, cache: PlanCacheDep
+) -> Response:
     """Remove the plan in any state; if it is queued or running, its work stops."""
-    if service.delete(plan_id) is None:
+    deleted = service.delete(plan_id)
+    cache.discard(plan_id)  # after the delete: a read that began before cannot be kept
+    if deleted is None:
         raise _not_found(plan_id)
     return Response(status_code=204)
