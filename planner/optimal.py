@@ -15,8 +15,11 @@ nodes. At both ends of every interval:
   (:mod:`planner.casadi_kinematics`).
 
 The start and the goal are at rest. The problem is initialized from
-:func:`planner.path_planner.plan_path` along the straight (or via-point) path,
-so it starts from a feasible motion of that duration. The solution is sampled,
+:func:`planner.path_planner.plan_path` along the straight (or via-point) path:
+first on ``N // 5`` intervals (from the path plan slowed down by 1 %, inside the
+force limits), then on ``N`` from that solution and its multipliers, resampled
+(IPOPT warm start). If that fails in IPOPT or in the validation, the ``N``
+interval problem is solved from the path plan directly. The solution is sampled,
 built into a :class:`~planner.plan.Plan` and validated independently; if IPOPT
 fails, the validation rejects the solution, or it is not faster, the path plan
 is returned with ``method = "path (optimal failed)"`` and the reason in
@@ -50,6 +53,17 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_INTERVALS = 40
 FORCE_TIGHTENING = 0.995
+# The problem is first solved on intervals // COARSE_DIVISOR intervals (from the
+# path plan slowed down by COARSE_STRETCH, so that it starts inside the force
+# limits), and that solution with its multipliers starts the fine problem.
+COARSE_DIVISOR = 5
+COARSE_STRETCH = 1.01
+# IPOPT options of the fine problem, started close to its solution.
+_WARM_START = (
+    ("warm_start_bound_push", 1e-5),
+    ("warm_start_init_point", "yes"),
+    ("warm_start_mult_bound_push", 1e-5),
+)
 _SMALL = 1e-8
 
 
@@ -128,18 +142,94 @@ def _node_function(robot: Robot, limits: Limits) -> tuple[ca.Function, np.ndarra
     return ca.Function("node", [x, u_in, u_out, r0_flat, f_in, f_out], outputs), lo, hi
 
 
-def _initial_guess(path_plan: Plan, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Nodes (12, n+1), controls (6, n), forces (12, n+1) from the path plan, uniform times."""
+@dataclass(frozen=True, eq=False)
+class _Guess:
+    """An initial guess: nodes (12, n+1), controls (6, n), forces (12, n+1), duration."""
+
+    x: np.ndarray
+    u: np.ndarray
+    forces: np.ndarray
+    duration: float
+    duals: list[np.ndarray] | None = None
+
+
+def _node_forces(robot: Robot, x: np.ndarray, u: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    """Motor forces (12, n+1) at the nodes under the incoming and the outgoing ``u``."""
+    phi, dphi = x[3:6].T, x[9:12].T
+    pose = Pose(x[0:3].T, so3.exp(phi) @ r0)
+    forces = []
+    for uu in (np.hstack([u[:, :1], u]), np.hstack([u, u[:, -1:]])):
+        omega, alpha = so3.angular_rates(phi, dphi, uu[3:6].T)
+        twist = np.concatenate([x[6:9].T, omega], axis=1)
+        accel = np.concatenate([uu[0:3].T, alpha], axis=1)
+        forces.append(robot.inverse_dynamics(pose, twist, accel).reshape(-1, 6).T)
+    return np.concatenate(forces, axis=0)
+
+
+def _initial_guess(robot: Robot, path_plan: Plan, n: int, stretch: float | None = None) -> _Guess:
+    """The path plan at ``n + 1`` uniform times.
+
+    Without ``stretch``, the plan's own forces at the nodes. With it, the plan
+    slowed down by that factor and the forces under the interval accelerations.
+    """
     t = np.linspace(0.0, path_plan.duration, n + 1)
     smp = path_plan.sample(t)
     r0 = path_plan.rotations[0]
     phi = so3.log(np.einsum("nij,kj->nik", smp.pose.rotation, r0))
     dphi = np.einsum("nij,nj->ni", np.linalg.inv(so3.left_jacobian(phi)), smp.twist[:, 3:])
-    x = np.concatenate([smp.pose.position, phi, smp.twist[:, :3], dphi], axis=1).T
-    h = path_plan.duration / n
-    u = np.diff(x[6:12], axis=1) / h
-    f = smp.motor_force.reshape(n + 1, 6).T
-    return x, u, np.concatenate([f, f], axis=0), path_plan.duration
+    s = 1.0 if stretch is None else stretch
+    duration = path_plan.duration * s
+    x = np.concatenate([smp.pose.position, phi, smp.twist[:, :3] / s, dphi / s], axis=1).T
+    u = np.diff(x[6:12], axis=1) / (duration / n)
+    if stretch is None:
+        f = smp.motor_force.reshape(n + 1, 6).T
+        return _Guess(x, u, np.concatenate([f, f], axis=0), duration)
+    return _Guess(x, u, _node_forces(robot, x, u, r0), duration)
+
+
+def _states_at(x: np.ndarray, u: np.ndarray, duration: float, times: np.ndarray) -> np.ndarray:
+    """States (12, m) of the motion with constant ``u`` per interval at ``times``."""
+    n = u.shape[1]
+    nodes = np.arange(n + 1) * (duration / n)
+    k = np.clip(np.searchsorted(nodes, times, side="right") - 1, 0, n - 1)
+    tau = times - nodes[k]
+    xs, us = x[:, k], u[:, k]
+    return np.concatenate(
+        [xs[0:6] + xs[6:12] * tau + 0.5 * us * tau**2, xs[6:12] + us * tau], axis=0
+    )
+
+
+def _resampled_duals(duals: list[np.ndarray], m: int, n: int) -> list[np.ndarray]:
+    """Multipliers on ``m`` intervals as a guess on ``n``: node ones scaled by ``m / n``."""
+    out = []
+    for lam in duals:
+        k = lam.shape[1]
+        if k == m + 1:
+            tc, tf, scale = np.linspace(0, 1, m + 1), np.linspace(0, 1, n + 1), m / n
+        elif k == m:
+            tc, tf, scale = (np.arange(m) + 0.5) / m, (np.arange(n) + 0.5) / n, 1.0
+        else:
+            out.append(lam)
+            continue
+        out.append(np.array([np.interp(tf, tc, row) * scale for row in lam]))
+    return out
+
+
+def _resampled_guess(
+    robot: Robot,
+    x: np.ndarray,
+    u: np.ndarray,
+    duration: float,
+    duals: list[np.ndarray],
+    r0: np.ndarray,
+    n: int,
+) -> _Guess:
+    """A solution on a coarser grid as the guess on ``n`` intervals (exact if they divide)."""
+    xf = _states_at(x, u, duration, np.linspace(0.0, duration, n + 1))
+    xf[:, 0], xf[:, -1] = x[:, 0], x[:, -1]
+    uf = np.diff(xf[6:12], axis=1) / (duration / n)
+    lam = _resampled_duals(duals, u.shape[1], n)
+    return _Guess(xf, uf, _node_forces(robot, xf, uf, r0), duration, lam)
 
 
 def _trajectory(
@@ -182,16 +272,33 @@ class _Problem:
     via_index: list[ca.MX]
     t_ref: ca.MX
     forces: ca.MX
+    constraints: list[ca.MX]
 
 
-def _problem(robot: Robot, limits: Limits, n: int, n_via: int, max_cpu_time: float) -> _Problem:
-    """The optimal-control problem of a robot and limits, built once and cached."""
+def _problem(
+    robot: Robot,
+    limits: Limits,
+    n: int,
+    n_via: int,
+    max_cpu_time: float,
+    warm: tuple[tuple[str, float], ...] = (),
+) -> _Problem:
+    """The optimal-control problem of a robot and limits, built once and cached.
+
+    ``warm``: extra IPOPT options (for a problem started close to its solution).
+    """
     cache = robot.params._derived.setdefault("optimal_problems", {})
-    key = (tuple(sorted(limits.to_dict().items())), robot.mode, n, n_via, max_cpu_time)
+    key = (tuple(sorted(limits.to_dict().items())), robot.mode, n, n_via, max_cpu_time, warm)
     if key in cache:
         return cache[key]
     node, g_lo, g_hi = _node_function(robot, limits)
     opti = ca.Opti()
+    constraints: list[ca.MX] = []
+
+    def subject_to(con: ca.MX) -> None:
+        constraints.append(con)
+        opti.subject_to(con)
+
     big_t = opti.variable()
     x = opti.variable(12, n + 1)
     u = opti.variable(6, n)
@@ -201,17 +308,17 @@ def _problem(robot: Robot, limits: Limits, n: int, n_via: int, max_cpu_time: flo
     t_ref = opti.parameter()
     h = big_t / n
     # Exact integration of constant u over each interval.
-    opti.subject_to(x[0:6, 1:] == x[0:6, :-1] + h * x[6:12, :-1] + 0.5 * h**2 * u)
-    opti.subject_to(x[6:12, 1:] == x[6:12, :-1] + h * u)
-    opti.subject_to(x[:, 0] == start)
-    opti.subject_to(x[:, n] == goal)
+    subject_to(x[0:6, 1:] == x[0:6, :-1] + h * x[6:12, :-1] + 0.5 * h**2 * u)
+    subject_to(x[6:12, 1:] == x[6:12, :-1] + h * u)
+    subject_to(x[:, 0] == start)
+    subject_to(x[:, n] == goal)
     via, via_index = [], []
     for _ in range(n_via):
         pv = opti.parameter(6)
         kv = opti.parameter()
         # The via node is chosen by a parameter: select it with a one-hot weight.
         weights = ca.vertcat(*[ca.if_else(kv == k, 1.0, 0.0) for k in range(n + 1)])
-        opti.subject_to(x[0:6, :] @ weights == pv)
+        subject_to(x[0:6, :] @ weights == pv)
         via.append(pv)
         via_index.append(kv)
     # Forces at each node under the incoming and the outgoing interval's
@@ -224,25 +331,25 @@ def _problem(robot: Robot, limits: Limits, n: int, n_via: int, max_cpu_time: flo
     outs = mapped(x, u_in, u_out, ca.repmat(r0, 1, n + 1), forces[0:6, :], forces[6:12, :])
     force_limit = limits.force * FORCE_TIGHTENING
     # Constraints scaled to O(1) for IPOPT.
-    opti.subject_to(outs[0] / force_limit == 0)
-    opti.subject_to(outs[1] / force_limit == 0)
-    opti.subject_to(opti.bounded(-1.0, forces / force_limit, 1.0))
-    opti.subject_to(opti.bounded(-1.0, outs[2] / limits.velocity, 1.0))
+    subject_to(outs[0] / force_limit == 0)
+    subject_to(outs[1] / force_limit == 0)
+    subject_to(opti.bounded(-1.0, forces / force_limit, 1.0))
+    subject_to(opti.bounded(-1.0, outs[2] / limits.velocity, 1.0))
     idx = 3
     if limits.acceleration is not None:
-        opti.subject_to(opti.bounded(-1.0, outs[3] / limits.acceleration, 1.0))
-        opti.subject_to(opti.bounded(-1.0, outs[4] / limits.acceleration, 1.0))
+        subject_to(opti.bounded(-1.0, outs[3] / limits.acceleration, 1.0))
+        subject_to(opti.bounded(-1.0, outs[4] / limits.acceleration, 1.0))
         idx = 5
     speeds = outs[idx]
     if limits.platform_speed is not None:
-        opti.subject_to(speeds[0, :] / limits.platform_speed**2 <= 1.0)
+        subject_to(speeds[0, :] / limits.platform_speed**2 <= 1.0)
     if limits.platform_angular_speed is not None:
-        opti.subject_to(speeds[1, :] / limits.platform_angular_speed**2 <= 1.0)
+        subject_to(speeds[1, :] / limits.platform_angular_speed**2 <= 1.0)
     g = outs[idx + 1]
     lo = np.tile(g_lo[:, None], (1, n + 1))
     hi = np.tile(g_hi[:, None], (1, n + 1))
-    opti.subject_to(opti.bounded(lo, g, hi))
-    opti.subject_to(opti.bounded(0.05 * t_ref, big_t, 2.0 * t_ref))
+    subject_to(opti.bounded(lo, g, hi))
+    subject_to(opti.bounded(0.05 * t_ref, big_t, 2.0 * t_ref))
     smooth = ca.sumsqr(u[:, 1:] - u[:, :-1]) * 1e-7 * t_ref / n
     opti.minimize(big_t / t_ref + smooth / t_ref)
     opti.solver(
@@ -256,9 +363,12 @@ def _problem(robot: Robot, limits: Limits, n: int, n_via: int, max_cpu_time: flo
             "acceptable_tol": 1e-6,
             "max_cpu_time": max_cpu_time,
             "hessian_approximation": "limited-memory",
+            **dict(warm),
         },
     )
-    problem = _Problem(opti, x, u, big_t, r0, start, goal, via, via_index, t_ref, forces)
+    problem = _Problem(
+        opti, x, u, big_t, r0, start, goal, via, via_index, t_ref, forces, constraints
+    )
     cache[key] = problem
     return problem
 
@@ -315,53 +425,77 @@ def plan_time_optimal(
     t_path = _time.perf_counter() - started
     r0 = start.rotation
     n = intervals
-    x0, u0, f0, t0 = _initial_guess(path_plan, n)
-
-    problem = _problem(robot, limits, n, len(via), float(max_cpu_time))
-    opti = problem.opti
-    x, u, big_t = problem.x, problem.u, problem.duration
     phi_goal = so3.log(goal.rotation @ r0.T)
-    opti.set_value(problem.r0, r0.ravel())
-    opti.set_value(problem.start, np.concatenate([start.position, np.zeros(9)]))
-    opti.set_value(problem.goal, np.concatenate([goal.position, phi_goal, np.zeros(6)]))
-    for j, v in enumerate(via):
-        tv = path_plan.times[np.argmin(np.linalg.norm(path_plan.positions - v.position, axis=1))]
-        kv = int(np.clip(round(n * tv / t0), 1, n - 1))
-        opti.set_value(problem.via_index[j], kv)
-        opti.set_value(problem.via[j], np.concatenate([v.position, so3.log(v.rotation @ r0.T)]))
-    opti.set_value(problem.t_ref, t0)
-    opti.set_initial(big_t, t0)
-    opti.set_initial(x, x0)
-    opti.set_initial(u, u0)
-    opti.set_initial(problem.forces, f0)
-    t1 = _time.perf_counter()
-    failure = None
-    try:
-        sol = opti.solve()
-        stats = sol.stats()
-        xs, us, duration = sol.value(x), sol.value(u), float(sol.value(big_t))
-    except RuntimeError as exc:
-        stats = opti.stats()
-        failure = f"IPOPT: {stats.get('return_status', exc)}"
-        xs = us = None
-        duration = float("nan")
-    ipopt_s = _time.perf_counter() - t1
-    model_s = sum(
-        float(stats.get(key, 0.0))
-        for key in ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g",
-                    "t_wall_nlp_hess_l")
-    )  # fmt: skip
-    solver = {
-        "solver_status": str(stats.get("return_status", "unknown")),
-        "iterations": int(stats.get("iter_count", -1)),
-        "ipopt_s": ipopt_s,
-        "model_s": model_s,
-        "intervals": n,
-        "path_duration": path_plan.duration,
-        "path_planning_s": t_path,
-    }
-    plan = None
-    if failure is None:
+    via_times = [
+        path_plan.times[np.argmin(np.linalg.norm(path_plan.positions - v.position, axis=1))]
+        / path_plan.duration
+        for v in via
+    ]
+
+    def solve(m: int, guess: _Guess, warm: tuple = ()) -> tuple:
+        problem = _problem(robot, limits, m, len(via), float(max_cpu_time), warm)
+        opti = problem.opti
+        opti.set_value(problem.r0, r0.ravel())
+        opti.set_value(problem.start, np.concatenate([start.position, np.zeros(9)]))
+        opti.set_value(problem.goal, np.concatenate([goal.position, phi_goal, np.zeros(6)]))
+        for j, v in enumerate(via):
+            kv = int(np.clip(round(m * via_times[j]), 1, m - 1))
+            opti.set_value(problem.via_index[j], kv)
+            opti.set_value(problem.via[j], np.concatenate([v.position, so3.log(v.rotation @ r0.T)]))
+        opti.set_value(problem.t_ref, path_plan.duration)
+        opti.set_initial(problem.duration, guess.duration)
+        opti.set_initial(problem.x, guess.x)
+        opti.set_initial(problem.u, guess.u)
+        opti.set_initial(problem.forces, guess.forces)
+        if guess.duals is not None:
+            opti.set_initial(
+                opti.lam_g, np.concatenate([lam.ravel(order="F") for lam in guess.duals])
+            )
+        try:
+            sol = opti.solve()
+        except RuntimeError as exc:
+            stats = opti.stats()
+            return None, stats, f"IPOPT: {stats.get('return_status', exc)}"
+        lam_g = np.atleast_1d(sol.value(opti.lam_g))
+        ends = np.cumsum([c.numel() for c in problem.constraints])
+        assert ends[-1] == lam_g.size
+        duals = [
+            np.reshape(part, c.shape, order="F")
+            for part, c in zip(np.split(lam_g, ends[:-1]), problem.constraints, strict=True)
+        ]
+        values = (
+            sol.value(problem.x),
+            sol.value(problem.u),
+            float(sol.value(problem.duration)),
+            duals,
+        )
+        return values, sol.stats(), None
+
+    model_keys = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g",
+                  "t_wall_nlp_hess_l")  # fmt: skip
+    totals = {"ipopt_s": 0.0, "model_s": 0.0}
+
+    def stage(m: int, guess: _Guess, warm: tuple = ()) -> tuple:
+        t1 = _time.perf_counter()
+        values, stats, failure = solve(m, guess, warm)
+        totals["ipopt_s"] += _time.perf_counter() - t1
+        totals["model_s"] += sum(float(stats.get(key, 0.0)) for key in model_keys)
+        return values, stats, failure
+
+    def solver_stats(stats: dict, **extra: object) -> dict:
+        return {
+            "solver_status": str(stats.get("return_status", "unknown")),
+            "iterations": int(stats.get("iter_count", -1)),
+            **totals,
+            "intervals": n,
+            "path_duration": path_plan.duration,
+            "path_planning_s": t_path,
+            **extra,
+        }
+
+    def accept(values: tuple, solver: dict) -> tuple[Plan | None, str | None]:
+        """The validated plan of a solution, or why there is none."""
+        xs, us, duration, _ = values
         times, pose, twist, accel = _trajectory(xs, us, duration, r0, rate_hz)
         try:
             plan = plan_from_states(robot, limits, "optimal", times, pose, twist, accel, solver)
@@ -369,20 +503,38 @@ def plan_time_optimal(
 
             plan = plan.with_certificate(validate(plan, robot, limits, rate_hz=max(rate_hz, 1e3)))
         except PlanRejectedError as exc:
-            failure = f"solution rejected by validation: {exc}"
-            plan = None
+            return None, f"solution rejected by validation: {exc}"
         except Exception as exc:  # any failure of the solution falls back, loudly
-            failure = f"solution unusable: {type(exc).__name__}: {exc}"
-            plan = None
-        if plan is not None and plan.duration > path_plan.duration * (1 + 1e-9):
-            failure = (
+            return None, f"solution unusable: {type(exc).__name__}: {exc}"
+        if plan.duration > path_plan.duration * (1 + 1e-9):
+            return None, (
                 f"optimal duration {plan.duration:.6g} s is not below the path plan's "
                 f"{path_plan.duration:.6g} s"
             )
-            plan = None
+        return plan, None
+
+    plan = None
+    extra: dict = {}
+    m = max(4, n // COARSE_DIVISOR)
+    if 2 * m <= n:
+        # Coarse to fine. If that fails (IPOPT or validation), the fine problem
+        # from the path plan as before.
+        values, stats, failure = stage(m, _initial_guess(robot, path_plan, m, COARSE_STRETCH))
+        extra["coarse_iterations"] = int(stats.get("iter_count", 0))
+        if values is not None:
+            values, stats, failure = stage(n, _resampled_guess(robot, *values, r0, n), _WARM_START)
+        if values is not None:
+            plan, failure = accept(values, solver_stats(stats, **extra))
+        if plan is None:
+            extra["coarse_to_fine_failure"] = failure
+    if plan is None:
+        values, stats, failure = stage(n, _initial_guess(robot, path_plan, n))
+        if values is not None:
+            plan, failure = accept(values, solver_stats(stats, **extra))
     total = _time.perf_counter() - started
     if plan is None:
         logger.warning("optimal planning failed (%s); returning the path plan", failure)
         fallback = dataclasses.replace(path_plan, method="path (optimal failed)")
+        solver = solver_stats(stats, **extra)
         return fallback.with_stats(**solver, optimal_failure=failure, planning_s=total)
     return plan.with_stats(planning_s=total)

@@ -67,6 +67,24 @@ def test_solver_failure_returns_the_path_plan_marked() -> None:
     validate(plan, robot, Limits())
 
 
+def test_a_failed_warm_start_falls_back_to_the_cold_solve(monkeypatch) -> None:
+    """The warm-started fine solve is allowed no iteration, so IPOPT fails there;
+    the fine problem is then solved from the path plan, to the same optimum."""
+    import planner.optimal as optimal
+
+    robot = Robot.paper()
+    a = Pose(np.array([0.0, 0.0, 0.1414]), rotation_about([0, 0, 1.0], -0.5))
+    b = Pose(np.array([0.0, 0.0, 0.1414]), rotation_about([0, 0, 1.0], 0.5))
+    warm = plan_time_optimal(robot, a, b)
+    monkeypatch.setattr(optimal, "_WARM_START", (*optimal._WARM_START, ("max_iter", 0)))
+    cold = plan_time_optimal(robot, a, b)
+    assert warm.method == cold.method == "optimal", cold.stats.get("optimal_failure")
+    assert "IPOPT" in cold.stats["coarse_to_fine_failure"]
+    assert "coarse_to_fine_failure" not in warm.stats
+    validate(cold, robot, Limits())
+    assert cold.duration == pytest.approx(warm.duration, rel=1e-4)
+
+
 @pytest.mark.slow
 def test_spherical_at_motor_and_a_via_point() -> None:
     robot = Robot.paper("spherical_at_motor")
