@@ -53,9 +53,9 @@ __all__ = ["plan_path", "time_path"]
 
 logger = logging.getLogger(__name__)
 
-GRID_SPACING = 4e-4
+GRID_SPACING = 1e-3
 """Default spacing of the toppra grid along the path parameter, m."""
-MIN_GRID = 200
+MIN_GRID = 100
 MAX_GRID = 8000
 MAX_REFINEMENTS = 3
 
@@ -129,7 +129,7 @@ def time_path(
     start_speed, end_speed : float
         Path speed ``s_dot`` at the ends, m/s of the path parameter (>= 0).
     grid_points : int, optional
-        Number of grid intervals; by default one per 0.4 mm of path, 200 to 8000.
+        Number of grid intervals; by default one per 1 mm of path, 100 to 8000.
 
     Returns
     -------
