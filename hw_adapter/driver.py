@@ -90,6 +90,11 @@ class RobotStatus:
         """Drive state of each controller."""
         return tuple(r.feedback.state for r in self.reports)
 
+    @property
+    def underruns(self) -> int:
+        """Buffered-queue underruns the three have counted since they started."""
+        return sum(r.feedback.underruns for r in self.reports)
+
     def faults(self) -> dict[int, frozenset[str]]:
         """Latched fault names of each motor that has any."""
         return {

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import math
 import os
 import queue
 import signal
@@ -34,7 +35,6 @@ import numpy as np
 from hw_adapter.controller import StreamMode
 from hw_adapter.driver import RobotDriver, RobotFeedback
 from hw_adapter.errors import (
-    CommandRejectedError,
     EStopLatchedError,
     ExecutionRefusedError,
     HardwareError,
@@ -42,7 +42,7 @@ from hw_adapter.errors import (
     ResetRefusedError,
     TransportError,
 )
-from hw_adapter.protocol import DriveState
+from hw_adapter.protocol import DriveState, Fault
 from hw_adapter.recorder import (
     ExecutionEvent,
     ExecutionRecorder,
@@ -121,7 +121,7 @@ class ExecutionStatus:
         Latest and largest distance of a measured motor centre from its set-point, m.
     timing : PeriodStats
     underruns : int
-        Buffered queue underruns reported by the controllers.
+        Buffered-queue underruns during this execution (summed over the controllers).
     link : list of dict
         Link counters of the three controllers.
     """
@@ -228,6 +228,7 @@ class _Execution:
         )
         self.thread = threading.Thread(target=self._main, name=f"exec-{execution_id[:8]}")
         self._t_start = 0.0
+        self._resumed_at = 0.0  # when the loop last ran again after a stall of its own
         # last commanded state (for a continuous stop)
         self._cmd = (track.positions[0], np.zeros((3, 2)), np.zeros((3, 2)))
         self._sent: list[tuple[float, np.ndarray]] = []
@@ -337,6 +338,7 @@ class _Execution:
             gc.freeze()
             gc.disable()
         self._t_start = time.monotonic()
+        self._resumed_at = self._t_start
         self._recorder_thread.start()
         self.thread.start()
 
@@ -406,7 +408,9 @@ class _Execution:
             if now_mono - self._t_start > sc.feedback_timeout:
                 return _StopRequest(EndReason.FEEDBACK_LOST, "no feedback since the start")
             return None
-        age = fb.age(now_mono)
+        # Silence while the host itself was not running is not the controllers'
+        # fault: they answer what is sent, and nothing was sent.
+        age = now_mono - max(float(fb.received.min()), self._resumed_at)
         if age > sc.feedback_timeout:
             return _StopRequest(
                 EndReason.FEEDBACK_LOST,
@@ -419,6 +423,12 @@ class _Execution:
         ]
         if bad:
             i = bad[0]
+            if fb.faults[i] & Fault.FOLLOWING:
+                return _StopRequest(
+                    EndReason.FOLLOWING_ERROR,
+                    f"motor {i}: the controller's following-error limit "
+                    f"({fb.states[i].value}, faults {','.join(sorted(fb.faults[i].names()))})",
+                )
             return _StopRequest(
                 EndReason.CONTROLLER_FAULT,
                 f"motor {i}: {fb.states[i].value} faults {','.join(sorted(fb.faults[i].names()))}",
@@ -590,11 +600,16 @@ class _Execution:
         if self.approach is not None:
             raise HardwareError("buffered mode does not make approach moves; use live mode")
         self._prepare(StreamMode.BUFFERED)
+        # The controllers count underruns over their life; this execution's are the rise.
+        underruns_before = self.driver.status().underruns
         self._set_state(ExecutionState.RUNNING)
         ahead = max(1, round(self.cfg.lookahead / dt))
         n = len(tr)
-        queued: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = [
-            (tr.positions[j], tr.velocities[j], tr.accelerations[j]) for j in range(n)
+        # What is (to be) queued: position, velocity, acceleration and plan time
+        # (NaN for a stopping trajectory) of every set-point, in trajectory time order.
+        queued: list[tuple[np.ndarray, np.ndarray, np.ndarray, float]] = [
+            (tr.positions[j], tr.velocities[j], tr.accelerations[j], float(tr.plan_t[j]))
+            for j in range(n)
         ]
         sent = 0
         try:
@@ -610,8 +625,10 @@ class _Execution:
             return
         ended = False
         stopping: _StopRequest | None = None
+        stop_deadline = math.inf
         t = self.ticker
         t.start()
+        last_cycle = time.monotonic()
 
         last_j = [0, 0, 0]  # trajectory sample each controller was last seen at
 
@@ -628,9 +645,22 @@ class _Execution:
                 out[i] = queued[j][0][i]
             return out
 
+        def controllers_stop(why: str) -> None:
+            # The controllers' own controlled stops, when the host's queued one
+            # cannot be (a controller stopping itself, not answering, refusing).
+            assert stopping is not None
+            self._event("stop", f"{why}; the controllers' own stop")
+            self.driver.stop()
+            self._wait_controllers_stopped(2.0)
+            self._disable()
+            self._finish(stopping.reason, stopping.detail)
+
         while True:
             t.wait()
             now = time.monotonic()
+            if now - last_cycle > 5 * dt:
+                self._resumed_at = now  # the host itself did not run: see _check_feedback
+            last_cycle = now
             tau_host = now - t_run
             try:
                 if stopping is None:
@@ -642,6 +672,10 @@ class _Execution:
                         self.reason, self.detail = req.reason, req.detail
                         self._event("stop", req.detail, reason=req.reason.value)
                         self._set_state(ExecutionState.STOPPING)
+                        if req.reason is EndReason.FEEDBACK_LOST:
+                            # Cutting the queues needs every controller's answer.
+                            controllers_stop("a controller does not answer")
+                            return
                         fb = self.driver.feedback()
                         tau = tau_host
                         if fb is not None and np.isfinite(fb.traj_t).all():
@@ -650,32 +684,44 @@ class _Execution:
                         if jc < sent:
                             try:
                                 self.driver.cut(jc * dt)
-                                sent = jc
-                                del queued[jc:]
-                            except CommandRejectedError as exc:
-                                self._event("stop", f"cut refused ({exc}); controller stop")
-                                self.driver.stop()
-                                self._wait_controllers_stopped(2.0)
-                                self._disable()
-                                self._finish(stopping.reason, stopping.detail)
+                            except HardwareError as exc:
+                                controllers_stop(f"cut failed ({exc})")
                                 return
-                        p, v, a = queued[sent - 1]
+                            sent = jc
+                            del queued[jc:]
+                        p, v, a, _ = queued[sent - 1]
                         stop = stop_track(self.m.robot, self.m.limits, p, v, a, dt)
                         queued.extend(
-                            (stop.positions[i], stop.velocities[i], stop.accelerations[i])
+                            (stop.positions[i], stop.velocities[i], stop.accelerations[i], np.nan)
                             for i in range(1, len(stop))
                         )
                         n = len(queued)
                         ended = False
+                        stop_deadline = now + (n - sent) * dt + sc.settle_timeout + 0.5
+                else:
+                    fb = self.driver.feedback()
+                    if fb is not None and now - max(float(fb.received.min()), self._resumed_at) > (
+                        sc.feedback_timeout
+                    ):
+                        controllers_stop("no feedback during the stop")
+                        return
+                    if fb is not None and any(
+                        st in (DriveState.STOPPING, DriveState.FAULT, DriveState.DISABLED)
+                        for st in fb.states
+                    ):
+                        states = ", ".join(f"motor {i} {x.value}" for i, x in enumerate(fb.states))
+                        controllers_stop(f"a controller left the queued stop ({states})")
+                        return
+                    if now > stop_deadline:
+                        controllers_stop("the queued stop did not finish in time")
+                        return
                 target = min(n, int(tau_host / dt) + ahead + 1)
                 if sent >= target:
                     self.driver.poll()  # nothing due: ask for feedback instead
                 while sent < target:
-                    p, v, _ = queued[sent]
+                    p, v, _, plan_t = queued[sent]
                     self.driver.send_buffered(sent * dt, p, v)
-                    self._record_sp(
-                        sent * dt, float(tr.plan_t[sent]) if sent < len(tr) else np.nan, p
-                    )
+                    self._record_sp(sent * dt, plan_t, p)
                     sent += 1
                 if sent == n and not ended:
                     self.driver.end()
@@ -689,10 +735,23 @@ class _Execution:
                 self._finish(EndReason.LINK_LOST, str(exc))
                 return
             fb = self.driver.feedback()
-            if fb is not None:
-                self.underruns = fb.underruns
+            if fb is not None and fb.received.min() >= self._t_start:
+                self.underruns = fb.underruns - underruns_before
                 if np.isfinite(fb.traj_t).all():
                     self.plan_index = int(np.clip(fb.traj_t.min() / dt, 0, len(tr) - 1))
+                if self.underruns > 0 and stopping is None:
+                    # A queue ran dry: that controller holds while the trajectory
+                    # time runs on, and what comes next would be a jump.
+                    stopping = _StopRequest(
+                        EndReason.HOST_STALL,
+                        f"{self.underruns} controller queue(s) ran dry: the host fell more "
+                        f"than the look-ahead ({self.cfg.lookahead * 1e3:.0f} ms) behind",
+                    )
+                    self.reason, self.detail = stopping.reason, stopping.detail
+                    self._event("stop", stopping.detail, reason=stopping.reason.value)
+                    self._set_state(ExecutionState.STOPPING)
+                    controllers_stop("underrun")
+                    return
             self._flush()
             if ended and fb is not None and all(s is DriveState.ENABLED for s in fb.states):
                 last = queued[-1][0]

@@ -115,6 +115,32 @@ def test_host_stall_causes_no_catch_up_and_past_the_watchdog_a_stop(make, plan, 
             assert np.abs(snap.velocity).max() < 1e-3
 
 
+def test_underruns_are_counted_per_execution(make, plan) -> None:
+    """A host stall longer than the look-ahead empties the queues: a controlled stop
+    (not a jump when set-points come again). The controllers' counters keep the
+    underruns; the next execution's count starts from zero."""
+    cfg = ExecutionConfig(mode=StreamMode.BUFFERED, safety=SAFETY, realtime_priority=RT)
+    m, rack, _, _ = make(config=cfg)
+    stall = cfg.lookahead + 0.05
+
+    def hook(k: int) -> None:
+        if k == 200:
+            time.sleep(stall)
+
+    _, first = run(m, plan, hook)
+    assert first.underruns >= 1
+    assert first.state is ExecutionState.ABORTED and first.reason is EndReason.HOST_STALL
+    assert "ran dry" in first.detail
+    assert sum(s.snapshot().underruns for s in rack.controllers) == first.underruns
+    if any(s.snapshot().faults for s in rack.controllers):
+        m.reset()
+    m.home()
+    _, second = run(m, plan)
+    assert second.state is ExecutionState.COMPLETED, second.detail
+    assert second.underruns == 0
+    assert sum(s.snapshot().underruns for s in rack.controllers) == first.underruns
+
+
 def test_link_vanishing_stops_the_motion_within_one_watchdog_period(make, plan) -> None:
     m, rack, transports, _ = make()
 
@@ -137,8 +163,9 @@ def test_link_vanishing_stops_the_motion_within_one_watchdog_period(make, plan) 
         assert stops[0] - sim.snapshot().last_rx <= watchdog + 0.003
 
 
-def test_blocked_axis_trips_the_following_error_limit(make, plan) -> None:
-    m, rack, _, _ = make()
+@pytest.mark.parametrize("mode", [StreamMode.LIVE, StreamMode.BUFFERED])
+def test_blocked_axis_trips_the_following_error_limit(make, plan, mode) -> None:
+    m, rack, _, _ = make(config=ExecutionConfig(mode=mode, safety=SAFETY, realtime_priority=RT))
     i, j = moving_axis(plan)
 
     def hook(k: int) -> None:
@@ -151,8 +178,9 @@ def test_blocked_axis_trips_the_following_error_limit(make, plan) -> None:
     assert f"motor {i}" in st.detail
 
 
-def test_stop_is_controlled_within_the_motor_limits(make, plan) -> None:
-    m, rack, _, rec = make()
+@pytest.mark.parametrize("mode", [StreamMode.LIVE, StreamMode.BUFFERED])
+def test_stop_is_controlled_within_the_motor_limits(make, plan, mode) -> None:
+    m, rack, _, rec = make(config=ExecutionConfig(mode=mode, safety=SAFETY, realtime_priority=RT))
 
     def hook(k: int) -> None:
         if k == 250:
@@ -178,8 +206,11 @@ def test_stop_is_controlled_within_the_motor_limits(make, plan) -> None:
         assert snap.state is DriveState.DISABLED and not snap.faults  # the host stopped it
 
 
-def test_feedback_loss_stops_the_motion(make, plan) -> None:
-    m, rack, _transports, _ = make()
+@pytest.mark.parametrize("mode", [StreamMode.LIVE, StreamMode.BUFFERED])
+def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
+    m, rack, _transports, _ = make(
+        config=ExecutionConfig(mode=mode, safety=SAFETY, realtime_priority=RT)
+    )
 
     sim = rack.controllers[2]
 
