@@ -14,6 +14,7 @@ Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import http.server
 import math
 import multiprocessing as mp
@@ -61,6 +62,41 @@ def cpu_load(n: int):
             p.join(2)
             if p.is_alive():
                 p.terminate()
+
+
+def _sleeper(stop, out) -> None:
+    """A 1 ms sleeper at the highest SCHED_FIFO priority: its gaps are the machine's."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(99))
+    last = time.monotonic()
+    worst, gaps = 0.0, 0
+    while not stop.is_set():
+        time.sleep(0.001)
+        now = time.monotonic()
+        worst = max(worst, now - last)
+        gaps += now - last > 0.02
+        last = now
+    out.put((worst, gaps))
+
+
+@contextmanager
+def scheduling_check():
+    """Report the largest wake-up gap of an independent real-time sleeper meanwhile.
+
+    A gap here that matches a stall of the streaming loop or the simulator
+    means the whole machine (another tenant, the hypervisor) did not run them.
+    """
+    stop, out = mp.Event(), mp.Queue()
+    proc = mp.Process(target=_sleeper, args=(stop, out), daemon=True)
+    proc.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        worst, gaps = out.get(timeout=5)
+        proc.join(2)
+        print(f"    (independent 1 ms sleeper at FIFO 99: largest gap {worst * 1e3:.1f} ms, "
+              f"{gaps} gaps over 20 ms)")  # fmt: skip
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):
@@ -176,11 +212,12 @@ def main() -> None:
     proc, addrs = start_sim(args.rt)
     try:
         print("idle:")
-        run_case(addrs, plan, repeats, StreamMode.LIVE, args.rt)
-        print("under CPU load (one burner per core) and HTTP load:")
-        with cpu_load(os.cpu_count() or 1), http_load():
+        with scheduling_check():
             run_case(addrs, plan, repeats, StreamMode.LIVE, args.rt)
-        with cpu_load(os.cpu_count() or 1), http_load():
+        print("under CPU load (one burner per core) and HTTP load:")
+        with scheduling_check(), cpu_load(os.cpu_count() or 1), http_load():
+            run_case(addrs, plan, repeats, StreamMode.LIVE, args.rt)
+        with scheduling_check(), cpu_load(os.cpu_count() or 1), http_load():
             run_case(addrs, plan, repeats, StreamMode.BUFFERED, args.rt)
     finally:
         proc.terminate()
