@@ -21,6 +21,7 @@ from hw_adapter.controller import ProtocolController, StreamMode
 from hw_adapter.driver import RobotDriver
 from hw_adapter.execution import ExecutionConfig, ExecutionManager
 from hw_adapter.recorder import JsonlRecorder
+from hw_adapter.safety import SafetyConfig
 from hw_adapter.testing import DEMO_LIMITS, demo_plan
 from hw_adapter.transport import SerialTransport, TcpTransport, Transport
 from planner.robot import Robot
@@ -43,7 +44,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--record", required=True, help="JSON-lines execution log")
     ap.add_argument("--loops", type=int, default=0, help="demo plan loops (0: one straight move)")
     ap.add_argument("--mode", default="LIVE", choices=["LIVE", "BUFFERED"])
+    defaults = SafetyConfig()
+    ap.add_argument(
+        "--watchdog",
+        type=float,
+        default=defaults.watchdog,
+        help=f"controllers' watchdog in live mode, s (default {defaults.watchdog})",
+    )
+    ap.add_argument(
+        "--feedback-timeout",
+        type=float,
+        default=defaults.feedback_timeout,
+        help=f"host's watchdog on feedback, s (default {defaults.feedback_timeout})",
+    )
     args = ap.parse_args(argv)
+    safety = SafetyConfig(watchdog=args.watchdog, feedback_timeout=args.feedback_timeout)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     addrs = args.controllers.split(",")
     driver = RobotDriver(
@@ -54,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         Robot.paper(),
         DEMO_LIMITS,
         JsonlRecorder(args.record),
-        ExecutionConfig(mode=StreamMode(args.mode)),
+        ExecutionConfig(mode=StreamMode(args.mode), safety=safety),
     )
     plan = demo_plan(args.loops)
     manager.install_signal_handlers()

@@ -93,9 +93,13 @@ def controller_status(addr: str):
 
 
 def start_adapter(addrs: list[str], record: Path, loops: int) -> subprocess.Popen:
+    # Watchdogs wider than the defaults: these tests run beside the rest of the
+    # suite on two shared cores (a 50.9 ms feedback gap under CI load tripped the
+    # 50 ms default); the watchdogs themselves are tested in test_hw_execution.
     return subprocess.Popen(
         [PY, "-m", "hw_adapter.run", "--controllers", ",".join(addrs),
-         "--record", str(record), "--loops", str(loops)],
+         "--record", str(record), "--loops", str(loops),
+         "--watchdog", "0.05", "--feedback-timeout", "0.2"],
         cwd=ROOT, stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
 
