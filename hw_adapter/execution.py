@@ -662,11 +662,26 @@ class _Execution:
                 self._resumed_at = now  # the host itself did not run: see _check_feedback
             last_cycle = now
             tau_host = now - t_run
+            fb = self.driver.feedback()
+            if fb is not None and fb.received.min() >= self._t_start:
+                self.underruns = fb.underruns - underruns_before
+            if self.underruns > 0 and stopping is None:
+                # A queue ran dry: that controller holds while the trajectory time
+                # runs on, and what comes next would be a jump. The cause (the host
+                # fell behind) comes before any fault the controller reports after.
+                stopping = _StopRequest(
+                    EndReason.HOST_STALL,
+                    f"{self.underruns} controller queue(s) ran dry: the host fell more "
+                    f"than the look-ahead ({self.cfg.lookahead * 1e3:.0f} ms) behind",
+                )
+                self.reason, self.detail = stopping.reason, stopping.detail
+                self._event("stop", stopping.detail, reason=stopping.reason.value)
+                self._set_state(ExecutionState.STOPPING)
+                controllers_stop("underrun")
+                return
             try:
                 if stopping is None:
-                    req = self._take_request() or self._check_feedback(
-                        self.driver.feedback(), now, expected
-                    )
+                    req = self._take_request() or self._check_feedback(fb, now, expected)
                     if req is not None:
                         stopping = req
                         self.reason, self.detail = req.reason, req.detail
@@ -739,19 +754,6 @@ class _Execution:
                 self.underruns = fb.underruns - underruns_before
                 if np.isfinite(fb.traj_t).all():
                     self.plan_index = int(np.clip(fb.traj_t.min() / dt, 0, len(tr) - 1))
-                if self.underruns > 0 and stopping is None:
-                    # A queue ran dry: that controller holds while the trajectory
-                    # time runs on, and what comes next would be a jump.
-                    stopping = _StopRequest(
-                        EndReason.HOST_STALL,
-                        f"{self.underruns} controller queue(s) ran dry: the host fell more "
-                        f"than the look-ahead ({self.cfg.lookahead * 1e3:.0f} ms) behind",
-                    )
-                    self.reason, self.detail = stopping.reason, stopping.detail
-                    self._event("stop", stopping.detail, reason=stopping.reason.value)
-                    self._set_state(ExecutionState.STOPPING)
-                    controllers_stop("underrun")
-                    return
             self._flush()
             if ended and fb is not None and all(s is DriveState.ENABLED for s in fb.states):
                 last = queued[-1][0]
