@@ -58,6 +58,23 @@ def run(m: ExecutionManager, plan, hook=None, approach=False):
     return eid, st
 
 
+def once_at(n: int, action):
+    """A cycle hook running ``action()`` once, in the first cycle ``k >= n``.
+
+    Under load the ticker skips cycles (never sends them late), so ``k == n``
+    may never come. ``hook.fired`` holds the cycle it ran in.
+    """
+    fired: list[int] = []
+
+    def hook(k: int) -> None:
+        if k >= n and not fired:
+            fired.append(k)
+            action()
+
+    hook.fired = fired  # type: ignore[attr-defined]
+    return hook
+
+
 def moving_axis(plan) -> tuple[int, int]:
     d = np.abs(plan.motors[-1] - plan.motors[0])
     i, j = np.unravel_index(int(np.argmax(d)), d.shape)
@@ -86,13 +103,9 @@ def test_full_plan_ends_at_the_last_setpoint(make, plan, mode) -> None:
 @pytest.mark.parametrize("stall", [0.002, 0.005, 0.05])
 def test_host_stall_causes_no_catch_up_and_past_the_watchdog_a_stop(make, plan, stall) -> None:
     m, rack, _, rec = make()
-    at = 200
-
-    def hook(k: int) -> None:
-        if k == at:
-            time.sleep(stall)
-
+    hook = once_at(200, lambda: time.sleep(stall))
     eid, st = run(m, plan, hook)
+    at = hook.fired[0]
     r = rec.executions[eid]
     t, plan_t = r.setpoint_times()
     dt = 1.0 / m.config.rate_hz
@@ -123,9 +136,10 @@ def test_underruns_are_counted_per_execution(make, plan) -> None:
     m, rack, _, _ = make(config=cfg)
     stall = cfg.lookahead + 0.05
 
-    def hook(k: int) -> None:
-        if k == 200:
-            time.sleep(stall)
+    def action() -> None:
+        time.sleep(stall)
+
+    hook = once_at(200, action)
 
     _, first = run(m, plan, hook)
     assert first.underruns >= 1
@@ -144,9 +158,10 @@ def test_underruns_are_counted_per_execution(make, plan) -> None:
 def test_link_vanishing_stops_the_motion_within_one_watchdog_period(make, plan) -> None:
     m, rack, transports, _ = make()
 
-    def hook(k: int) -> None:
-        if k == 200:
-            transports[0].cut()
+    def action() -> None:
+        transports[0].cut()
+
+    hook = once_at(200, action)
 
     _, st = run(m, plan, hook)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.LINK_LOST
@@ -168,9 +183,10 @@ def test_blocked_axis_trips_the_following_error_limit(make, plan, mode) -> None:
     m, rack, _, _ = make(config=ExecutionConfig(mode=mode, safety=SAFETY, realtime_priority=RT))
     i, j = moving_axis(plan)
 
-    def hook(k: int) -> None:
-        if k == 100:
-            rack.controllers[i].axes.blocked[j] = True
+    def action() -> None:
+        rack.controllers[i].axes.blocked[j] = True
+
+    hook = once_at(100, action)
 
     _, st = run(m, plan, hook)
     assert st.state is ExecutionState.ABORTED
@@ -182,9 +198,10 @@ def test_blocked_axis_trips_the_following_error_limit(make, plan, mode) -> None:
 def test_stop_is_controlled_within_the_motor_limits(make, plan, mode) -> None:
     m, rack, _, rec = make(config=ExecutionConfig(mode=mode, safety=SAFETY, realtime_priority=RT))
 
-    def hook(k: int) -> None:
-        if k == 250:
-            m.stop()
+    def action() -> None:
+        m.stop()
+
+    hook = once_at(250, action)
 
     eid, st = run(m, plan, hook)
     assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
@@ -214,10 +231,11 @@ def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
 
     sim = rack.controllers[2]
 
-    def hook(k: int) -> None:
-        if k == 200:
-            with sim.lock:  # what "SIM MUTE 400" does
-                sim._mute_until = sim.now() + 0.4
+    def action() -> None:
+        with sim.lock:  # what "SIM MUTE 400" does
+            sim._mute_until = sim.now() + 0.4
+
+    hook = once_at(200, action)
 
     _, st = run(m, plan, hook)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.FEEDBACK_LOST
@@ -227,9 +245,10 @@ def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
 def test_estop_latches_until_reset_and_reset_refused_while_fault_persists(make, plan) -> None:
     m, rack, _, _ = make()
 
-    def hook(k: int) -> None:
-        if k == 150:
-            m.estop("test")
+    def action() -> None:
+        m.estop("test")
+
+    hook = once_at(150, action)
 
     _, st = run(m, plan, hook)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.ESTOP
