@@ -53,9 +53,9 @@ class RobotFeedback:
     faults: tuple[Fault, ...]
     underruns: int
 
-    def age(self, now: float) -> float:
-        """Age of the oldest of the three, s."""
-        return float(now - self.received.min())
+    def age(self, now: float, since: float = -np.inf) -> float:
+        """Age of the oldest of the three, s, counted from ``since`` at the earliest."""
+        return float(now - max(float(self.received.min()), since))
 
     @property
     def skew(self) -> float:

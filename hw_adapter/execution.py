@@ -410,7 +410,7 @@ class _Execution:
             return None
         # Silence while the host itself was not running is not the controllers'
         # fault: they answer what is sent, and nothing was sent.
-        age = now_mono - max(float(fb.received.min()), self._resumed_at)
+        age = fb.age(now_mono, since=self._resumed_at)
         if age > sc.feedback_timeout:
             return _StopRequest(
                 EndReason.FEEDBACK_LOST,
@@ -714,10 +714,7 @@ class _Execution:
                         ended = False
                         stop_deadline = now + (n - sent) * dt + sc.settle_timeout + 0.5
                 else:
-                    fb = self.driver.feedback()
-                    if fb is not None and now - max(float(fb.received.min()), self._resumed_at) > (
-                        sc.feedback_timeout
-                    ):
+                    if fb is not None and fb.age(now, since=self._resumed_at) > sc.feedback_timeout:
                         controllers_stop("no feedback during the stop")
                         return
                     if fb is not None and any(
