@@ -14,26 +14,24 @@ route's (``tests/test_api_cache.py`` compares them).
 
 from __future__ import annotations
 
+from fastapi.security.utils import get_authorization_scheme_param
+from starlette.datastructures import Headers
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from api.deps import Services
+from api.routes.plans import PLAN_ID_MAX_LENGTH
 from api.settings import Scope as TokenScope
 
 __all__ = ["ROUTE", "CachedPlanMiddleware"]
 
 ROUTE = "/v1/plans/{plan_id}"
 _PREFIX = "/v1/plans/"
-_MAX_ID = 64  # the route's own limit on plan_id
 
 
 def _bearer_token(scope: Scope) -> str | None:
-    """The token of the first Authorization header, as HTTPBearer reads it, or None."""
-    for name, value in scope["headers"]:
-        if name == b"authorization":
-            scheme, _, token = value.decode("latin-1").partition(" ")
-            token = token.strip()
-            return token if scheme.lower() == "bearer" and token else None
-    return None
+    """The bearer token, read as :class:`fastapi.security.HTTPBearer` reads it, or None."""
+    scheme, token = get_authorization_scheme_param(Headers(scope=scope).get("authorization"))
+    return token if scheme.lower() == "bearer" and token else None
 
 
 class CachedPlanMiddleware:
@@ -76,7 +74,7 @@ class CachedPlanMiddleware:
         if not path.startswith(_PREFIX):
             return None
         plan_id = path[len(_PREFIX) :]
-        if not plan_id or "/" in plan_id or len(plan_id) > _MAX_ID:
+        if not plan_id or "/" in plan_id or len(plan_id) > PLAN_ID_MAX_LENGTH:
             return None
         cache = self.services.plan_cache
         if not cache.enabled:

@@ -49,12 +49,13 @@ from planner.limits import Limits
 from planner.plan import Plan
 from planner.plan_builder import robot_from_plan
 
-__all__ = ["router"]
+__all__ = ["PLAN_ID_MAX_LENGTH", "router"]
 
 router = APIRouter(prefix="/v1/plans", tags=["plans"])
 
 Method = Literal["path", "optimal"]
-PlanId = Annotated[str, Path(description="Plan id.", max_length=64)]
+PLAN_ID_MAX_LENGTH = 64
+PlanId = Annotated[str, Path(description="Plan id.", max_length=PLAN_ID_MAX_LENGTH)]
 TRAJECTORY_TYPES = ["application/json", "text/csv", "application/x-npy", "application/octet-stream"]
 
 
