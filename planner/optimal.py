@@ -432,7 +432,12 @@ def plan_time_optimal(
         for v in via
     ]
 
+    model_keys = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g",
+                  "t_wall_nlp_hess_l")  # fmt: skip
+    totals = {"ipopt_s": 0.0, "model_s": 0.0}  # over every solve
+
     def solve(m: int, guess: _Guess, warm: tuple = ()) -> tuple:
+        """IPOPT on ``m`` intervals from ``guess``: (values or None, stats, failure or None)."""
         problem = _problem(robot, limits, m, len(via), float(max_cpu_time), warm)
         opti = problem.opti
         opti.set_value(problem.r0, r0.ravel())
@@ -451,11 +456,17 @@ def plan_time_optimal(
             opti.set_initial(
                 opti.lam_g, np.concatenate([lam.ravel(order="F") for lam in guess.duals])
             )
+        t1 = _time.perf_counter()
         try:
             sol = opti.solve()
+            stats, failure = sol.stats(), None
         except RuntimeError as exc:
-            stats = opti.stats()
-            return None, stats, f"IPOPT: {stats.get('return_status', exc)}"
+            sol, stats = None, opti.stats()
+            failure = f"IPOPT: {stats.get('return_status', exc)}"
+        totals["ipopt_s"] += _time.perf_counter() - t1
+        totals["model_s"] += sum(float(stats.get(key, 0.0)) for key in model_keys)
+        if sol is None:
+            return None, stats, failure
         lam_g = np.atleast_1d(sol.value(opti.lam_g))
         ends = np.cumsum([c.numel() for c in problem.constraints])
         assert ends[-1] == lam_g.size
@@ -469,18 +480,7 @@ def plan_time_optimal(
             float(sol.value(problem.duration)),
             duals,
         )
-        return values, sol.stats(), None
-
-    model_keys = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_jac_g",
-                  "t_wall_nlp_hess_l")  # fmt: skip
-    totals = {"ipopt_s": 0.0, "model_s": 0.0}
-
-    def stage(m: int, guess: _Guess, warm: tuple = ()) -> tuple:
-        t1 = _time.perf_counter()
-        values, stats, failure = solve(m, guess, warm)
-        totals["ipopt_s"] += _time.perf_counter() - t1
-        totals["model_s"] += sum(float(stats.get(key, 0.0)) for key in model_keys)
-        return values, stats, failure
+        return values, stats, None
 
     def solver_stats(stats: dict, **extra: object) -> dict:
         return {
@@ -519,16 +519,16 @@ def plan_time_optimal(
     if 2 * m <= n:
         # Coarse to fine. If that fails (IPOPT or validation), the fine problem
         # from the path plan as before.
-        values, stats, failure = stage(m, _initial_guess(robot, path_plan, m, COARSE_STRETCH))
+        values, stats, failure = solve(m, _initial_guess(robot, path_plan, m, COARSE_STRETCH))
         extra["coarse_iterations"] = int(stats.get("iter_count", 0))
         if values is not None:
-            values, stats, failure = stage(n, _resampled_guess(robot, *values, r0, n), _WARM_START)
+            values, stats, failure = solve(n, _resampled_guess(robot, *values, r0, n), _WARM_START)
         if values is not None:
             plan, failure = accept(values, solver_stats(stats, **extra))
         if plan is None:
             extra["coarse_to_fine_failure"] = failure
     if plan is None:
-        values, stats, failure = stage(n, _initial_guess(robot, path_plan, n))
+        values, stats, failure = solve(n, _initial_guess(robot, path_plan, n))
         if values is not None:
             plan, failure = accept(values, solver_stats(stats, **extra))
     total = _time.perf_counter() - started
