@@ -13,6 +13,13 @@ limits) and a :class:`JobResult` (the plan as a
 millisecond, where the compressed ``Plan.to_bytes`` costs milliseconds each
 way). The parent rebuilds, and so re-checks, every plan with
 :meth:`~planner.plan.plan.Plan.from_record`.
+
+A worker takes its jobs a chunk at a time (:func:`run_chunk`, sizes from
+:func:`chunk_sizes`): one task per plan left each worker waiting about a
+millisecond between plans for the parent, whose three threads (the caller,
+the executor's queue manager and its feeder) share one interpreter lock while
+it rebuilds the plans that came back. The chunks shrink towards the end of a
+batch, so that no worker is left with a long chunk while the other one idles.
 """
 
 from __future__ import annotations
@@ -40,15 +47,19 @@ from planner.model.limits import Limits
 from planner.model.params import RobotParams
 from planner.model.pose import Pose
 from planner.plan.io import PlanRecord
+from planner.planning.dispatch import plan_waypoints
 from planner.robot import Robot
 
 __all__ = [
+    "MAX_CHUNK",
     "DefaultPool",
     "JobResult",
     "PlanJob",
     "PlanPool",
     "RobotSpec",
     "WorkerInfo",
+    "chunk_sizes",
+    "run_chunk",
     "run_job",
     "warm_up",
 ]
@@ -57,6 +68,11 @@ logger = logging.getLogger(__name__)
 
 START_TIMEOUT_S = 300.0
 """Longest the workers of a pool may take to start and warm up, s."""
+
+MAX_CHUNK = 8
+"""Most jobs a worker takes in one task: a chunk of 8 two-pose path plans is
+about 0.13 s of work, so the hand-off between chunks costs under 1 % and a
+batch's first results still come back early."""
 
 SINGLE_THREADED = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 """Thread-count variables set to 1 in the workers' environment (unless already set):
@@ -158,8 +174,6 @@ def run_job(job: PlanJob) -> JobResult:
     -------
     JobResult
     """
-    from planner.planning.dispatch import plan_waypoints
-
     started = time.perf_counter()
     try:
         robot = _robot(job.robot.params_json, job.robot.mode)
@@ -169,6 +183,67 @@ def run_job(job: PlanJob) -> JobResult:
         return JobResult(job.index, plan.to_record(), None, None, time.perf_counter() - started)
     except (PlanarRobotError, ValueError) as exc:
         return JobResult.failed(job.index, exc, time.perf_counter() - started)
+
+
+def run_chunk(fn: Callable[[PlanJob], JobResult], jobs: Sequence[PlanJob]) -> list[JobResult]:
+    """Run ``fn`` on each job of a chunk (in a worker); one result per job, in order.
+
+    Parameters
+    ----------
+    fn : callable
+        The job function, :func:`run_job` (importable by name in a fresh process).
+    jobs : sequence of PlanJob
+
+    Returns
+    -------
+    list of JobResult
+        A job whose function raises (a bug in the planner) is that job's failed
+        result; the chunk goes on with the next one.
+    """
+    results: list[JobResult] = []
+    for job in jobs:
+        try:
+            results.append(fn(job))
+        except Exception as exc:  # a bug in the planner: that request's outcome
+            logger.warning("request %d: the planner raised %r", job.index, exc)
+            results.append(JobResult.failed(job.index, exc))
+    return results
+
+
+def chunk_sizes(count: int, workers: int, max_chunk: int = MAX_CHUNK) -> list[int]:
+    """How many jobs each task of a batch carries (guided self-scheduling).
+
+    Each chunk takes a ``1 / (2 workers)`` share of the jobs not yet handed
+    out, at most ``max_chunk`` and at least one: long chunks while there is
+    much left, single jobs at the end, so that the workers finish together.
+
+    Parameters
+    ----------
+    count : int
+        Jobs in the batch.
+    workers : int
+        Worker processes.
+    max_chunk : int
+
+    Returns
+    -------
+    list of int
+        Chunk lengths in submission order; they sum to ``count``.
+
+    Examples
+    --------
+    >>> chunk_sizes(40, 2)
+    [8, 8, 6, 5, 4, 3, 2, 1, 1, 1, 1]
+    """
+    if count < 0 or workers < 1 or max_chunk < 1:
+        raise ValueError(f"need count >= 0, workers >= 1, max_chunk >= 1: {count}, {workers}")
+    sizes: list[int] = []
+    left = count
+    while left > 0:
+        size = min(max_chunk, max(1, -(-left // (2 * workers))))
+        sizes.append(size)
+        left -= size
+    return sizes
 
 
 def warm_up() -> None:
@@ -306,7 +381,9 @@ class PlanPool:
     ) -> None:
         """Plan every job; ``on_result`` gets each result as it completes (in this thread).
 
-        When a worker dies (a native solver's crash), every job then running is
+        The workers take the jobs in chunks (:func:`chunk_sizes`), so results
+        come back a chunk at a time, each chunk's in job order. When a worker
+        dies (a native solver's crash), every job of the chunks then running is
         lost with it: the pool is restarted and the lost jobs run again one at
         a time, so that a job which kills its worker fails alone, with the error.
         ``job`` is the function the workers run (importable by name in a fresh
@@ -334,10 +411,15 @@ class PlanPool:
         jobs: Sequence[PlanJob],
         on_result: Callable[[JobResult], None],
     ) -> list[PlanJob]:
-        """Run ``jobs`` side by side; those lost with a dead worker are returned."""
+        """Run ``jobs`` side by side in chunks; those lost with a dead worker are returned."""
+        chunks: list[Sequence[PlanJob]] = []
+        start = 0
+        for size in chunk_sizes(len(jobs), self.workers):
+            chunks.append(jobs[start : start + size])
+            start += size
         try:
-            pending: dict[Future[JobResult], PlanJob] = {
-                executor.submit(fn, job): job for job in jobs
+            pending: dict[Future[list[JobResult]], Sequence[PlanJob]] = {
+                executor.submit(run_chunk, fn, chunk): chunk for chunk in chunks
             }
         except BrokenProcessPool:
             return list(jobs)
@@ -345,16 +427,19 @@ class PlanPool:
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                item = pending.pop(future)
+                chunk = pending.pop(future)
                 try:
-                    result = future.result()
+                    results = future.result()
                 except BrokenProcessPool:
-                    lost.append(item)
+                    lost.extend(chunk)
                     continue
-                except Exception as exc:  # a bug in the planner: that request's outcome
-                    logger.warning("request %d: the planner raised %r", item.index, exc)
-                    result = JobResult.failed(item.index, exc)
-                on_result(result)
+                except Exception as exc:  # the chunk's results did not come back whole
+                    logger.warning(
+                        "requests %s: the chunk failed: %r", [j.index for j in chunk], exc
+                    )
+                    results = [JobResult.failed(job.index, exc) for job in chunk]
+                for result in results:
+                    on_result(result)
         return sorted(lost, key=lambda j: j.index)
 
     def _restart(self, executor: ProcessPoolExecutor) -> ProcessPoolExecutor:

@@ -14,7 +14,16 @@ import planner
 from planner import Pose, Robot, plan_path
 from planner.model.limits import Limits
 from planner.planning.batch import PlanRequest, plan_many
-from planner.planning.workers import JobResult, PlanJob, PlanPool, RobotSpec, run_job
+from planner.planning.workers import (
+    MAX_CHUNK,
+    JobResult,
+    PlanJob,
+    PlanPool,
+    RobotSpec,
+    chunk_sizes,
+    run_chunk,
+    run_job,
+)
 
 
 def _requests() -> list[PlanRequest]:
@@ -101,6 +110,60 @@ def test_a_dead_worker_is_replaced_and_only_its_request_fails() -> None:
         assert {w.pid for w in own.worker_info}.isdisjoint({w.pid for w in first})
         # and the restarted pool serves the next batch
         _check_outcomes(plan_many(_requests(), pool=own, progress=False))
+
+
+def _raises_on_index_1(job: PlanJob) -> JobResult:
+    """A job function with a bug that shows on request 1 only."""
+    if job.index == 1:
+        raise RuntimeError("a bug in the planner")
+    return run_job(job)
+
+
+def test_chunk_sizes_cover_the_batch_and_shrink_to_single_jobs() -> None:
+    for count in range(0, 130):
+        for workers in (1, 2, 3, 8):
+            sizes = chunk_sizes(count, workers)
+            assert sum(sizes) == count
+            assert all(1 <= s <= MAX_CHUNK for s in sizes)
+            assert sizes == sorted(sizes, reverse=True)
+            # the last chunks are single jobs: no worker is left alone with a long one
+            assert sizes[-min(workers, len(sizes)) :] == [1] * min(workers, len(sizes))
+    assert len(chunk_sizes(40, 2)) < 40 / 3  # fewer hand-offs than one task per plan
+    with pytest.raises(ValueError):
+        chunk_sizes(4, 0)
+
+
+def test_a_failing_job_keeps_its_place_in_its_chunk() -> None:
+    jobs = [_job(i, r) for i, r in enumerate(_requests())]
+    results = run_chunk(_raises_on_index_1, jobs)
+    assert [r.index for r in results] == [0, 1, 2, 3]
+    assert results[1].error_type == "RuntimeError" and "bug" in (results[1].error or "")
+    assert results[0].record is not None and results[3].record is not None
+    assert results[2].error_type == "InfeasiblePlanError"
+
+
+def test_a_long_batch_in_chunks_keeps_order_and_failures_in_place(pool: PlanPool) -> None:
+    requests = _requests() * 4  # 16 requests: chunks of several, failures inside them
+    assert max(chunk_sizes(len(requests), pool.workers)) > 1
+    seen: list[int] = []
+    outcomes = plan_many(
+        requests, pool=pool, progress=False, on_result=lambda o: seen.append(o.index)
+    )
+    assert sorted(seen) == list(range(16)) and [o.index for o in outcomes] == list(range(16))
+    for k in range(4):
+        _check_outcomes(outcomes[4 * k : 4 * k + 4])
+
+
+def test_a_worker_dying_inside_a_chunk_fails_only_its_request() -> None:
+    requests = _requests() * 3
+    jobs = [_job(i, r) for i, r in enumerate(requests)]
+    assert chunk_sizes(len(jobs), 2)[0] > 2  # request 1 shares its chunk with others
+    with PlanPool(workers=2) as own:
+        results: dict[int, JobResult] = {}
+        own.run(jobs, lambda r: results.__setitem__(r.index, r), job=_dies_on_index_1)
+    assert sorted(results) == list(range(12))
+    assert results[1].error_type == "BrokenProcessPool"
+    assert [k for k, r in results.items() if r.record is not None] == [0, 3, 4, 7, 8, 11]
 
 
 def test_wire_types_pickle_and_rebuild_the_plan() -> None:
