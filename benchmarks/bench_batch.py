@@ -79,13 +79,18 @@ def _pooled(
     requests: list[PlanRequest],
     pool: PlanPool,
     worker_cpu: list[list[float]] | None = None,
+    caller_cpu: list[float] | None = None,
 ) -> float:
-    """Wall time (s) of ``plan_many``; each worker's CPU time for it goes to ``worker_cpu``."""
+    """Wall time (s) of ``plan_many``; each worker's CPU time for it goes to ``worker_cpu``,
+    this process's (sending the requests, rebuilding and re-checking the plans) to
+    ``caller_cpu``."""
     pids = [w.pid for w in pool.worker_info]
     before = [_cpu_seconds(pid) for pid in pids]
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     out = plan_many(requests, robot, pool=pool, progress=False)
     elapsed = time.perf_counter() - t0
+    if caller_cpu is not None:
+        caller_cpu.append(time.process_time() - c0)
     if worker_cpu is not None:
         worker_cpu.append([_cpu_seconds(pid) - b for pid, b in zip(pids, before, strict=True)])
     assert all(o.ok for o in out), [o.error for o in out if not o.ok]
@@ -103,10 +108,10 @@ def main() -> int:
         started = time.perf_counter() - t0
         warm = ", ".join(f"{w.warm_up_seconds:.1f} s" for w in pool.worker_info)
         print(f"pool start: {started:.1f} s once (warm-up per worker {warm})")
-        ratios, walls, cpus, pooled_walls, worker_cpu = [], [], [], [], []
+        ratios, walls, cpus, pooled_walls, worker_cpu, caller_cpu = [], [], [], [], [], []
         for _ in range(ROUNDS):
             serial = _serial(robot, requests, cpus)
-            pooled = _pooled(robot, requests, pool, worker_cpu)
+            pooled = _pooled(robot, requests, pool, worker_cpu, caller_cpu)
             walls.append(serial)
             pooled_walls.append(pooled)
             ratios.append(serial / pooled)
@@ -129,6 +134,10 @@ def main() -> int:
             f"  plan_many: the workers used {statistics.median(total) / BATCH * 1e3:.1f} ms CPU "
             f"per plan and got {got:.2f} cores of {WORKERS}; with a core each (a quiet "
             f"machine) the ratio would be about {estimate:.2f} (serial CPU / busiest worker's CPU)"
+        )
+        print(
+            f"  the caller: {statistics.median(caller_cpu) / BATCH * 1e3:.2f} ms CPU per plan "
+            "(sending the requests, rebuilding and re-checking the plans)"
         )
         faster = []
         print("batch size | serial ms | plan_many ms | ratio")
