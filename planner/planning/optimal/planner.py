@@ -49,7 +49,7 @@ from planner.planning.optimal.problem import FORCE_TIGHTENING, Problem, cached_p
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 
-__all__ = ["DEFAULT_INTERVALS", "LINEAR_ALGEBRA", "plan_time_optimal"]
+__all__ = ["DEFAULT_INTERVALS", "plan_time_optimal"]
 
 logger = logging.getLogger(__name__)
 
@@ -67,12 +67,6 @@ ROOM_SAMPLES = 16
 """Interior samples per interval when looking for forces that peak between nodes."""
 ROOM_ROUNDS = 3
 """Re-solves with tighter force bounds where a force peaked between nodes."""
-LINEAR_ALGEBRA = (("limited_memory_aug_solver", "extended"),)
-"""IPOPT options of every solve here: the limited-memory Hessian's low-rank terms as
-extra rows of the one augmented system that is factored per iteration (about three
-back-solves per iteration) instead of Sherman-Morrison on the system without them
-(one back-solve per stored pair and side, about twelve: ``limited_memory_max_history``
-is 6). The same iterates, 17-27 % less CPU per plan (``docs/planning.md``)."""
 # IPOPT options of the fine problem, started close to its solution.
 _WARM_START = (
     ("warm_start_bound_push", 1e-5),
@@ -395,7 +389,7 @@ def plan_time_optimal(
         }
         if guess.duals is not None:
             args["lam_g0"], args["lam_x0"] = guess.duals
-        solver = problem.solver((("max_cpu_time", float(max_cpu_time)), *LINEAR_ALGEBRA, *warm))
+        solver = problem.solver((("max_cpu_time", float(max_cpu_time)), *warm))
         t1 = _time.perf_counter()
         result = solver(**args)
         stats = solver.stats()

@@ -87,25 +87,6 @@ def test_a_failed_warm_start_falls_back_to_the_cold_solve(monkeypatch) -> None:
     assert cold.duration == pytest.approx(warm.duration, rel=1e-4)
 
 
-def test_the_extended_augmented_system_reaches_the_sherman_morrison_optimum(
-    monkeypatch,
-) -> None:
-    """IPOPT's limited-memory terms as rows of the factored system (the default here)
-    and by Sherman-Morrison (IPOPT's default) are one algorithm: the same plan."""
-    import planner.planning.optimal.planner as optimal
-
-    robot = Robot.paper()
-    a, b = BENCHMARK_MOVES["yaw -40 to +40 deg"]
-    assert ("limited_memory_aug_solver", "extended") in optimal.LINEAR_ALGEBRA
-    extended = plan_time_optimal(robot, a, b)
-    monkeypatch.setattr(optimal, "LINEAR_ALGEBRA", ())
-    sherman_morrison = plan_time_optimal(robot, a, b)
-    assert extended.method == sherman_morrison.method == "optimal"
-    assert extended.duration == pytest.approx(sherman_morrison.duration, rel=1e-7)
-    np.testing.assert_allclose(extended.positions, sherman_morrison.positions, atol=1e-6)
-    validate(extended.resample(4000.0), robot, Limits())
-
-
 @pytest.mark.slow
 def test_spherical_at_motor_and_a_via_point() -> None:
     robot = Robot.paper("spherical_at_motor")
