@@ -10,7 +10,8 @@ In one process:
   of the built problem (the strictest baseline: no build in it).
 * ``plan_time_optimal`` on the issue's three benchmark moves: **cold** (the
   first plan in a fresh process, each move in its own child process, imports
-  excluded) and **warm** (median of repeats), as ratios to the baseline, and
+  excluded) and **warm** (median of repeats), as ratios to the baseline (warm
+  also as a ratio of CPU times, which a loaded machine skews less), and
   how the model was evaluated (``compiled C`` once a library of the problem
   is on disk, else ``SX``: the default compiles it in the background for the
   next process; ``--compile`` compiles first and waits);
@@ -87,15 +88,18 @@ class DoubleIntegratorOcp:
         return float(self.opti.solve().value(self.duration))
 
 
-def baseline_time(repeats: int = 15) -> float:
-    """Median wall time of the baseline solve, s."""
+def baseline_time(repeats: int = 15, cpu: list[float] | None = None) -> float:
+    """Median wall time of the baseline solve, s; its median CPU time goes to ``cpu``."""
     ocp = DoubleIntegratorOcp()
     ocp.solve()
-    times = []
+    times, cpus = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         ocp.solve()
         times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    if cpu is not None:
+        cpu.append(statistics.median(cpus))
     return statistics.median(times)
 
 
@@ -130,10 +134,19 @@ def cold_time(name: str) -> tuple[float, str]:
     return float(wall), model.strip("'")
 
 
-def warm_time(robot: Robot, name: str, repeats: int = 3) -> tuple[float, Plan]:
-    """Median wall time of repeated plans (after one), s, and the last plan."""
+def warm_time(
+    robot: Robot, name: str, repeats: int = 3, cpu: list[float] | None = None
+) -> tuple[float, Plan]:
+    """Median wall time of repeated plans (after one), s, and the last plan; their median
+    CPU time goes to ``cpu``."""
     _plan(robot, name)
-    results = [_plan(robot, name) for _ in range(repeats)]
+    results, cpus = [], []
+    for _ in range(repeats):
+        c0 = time.process_time()
+        results.append(_plan(robot, name))
+        cpus.append(time.process_time() - c0)
+    if cpu is not None:
+        cpu.append(statistics.median(cpus))
     return statistics.median(r[0] for r in results), results[-1][1]
 
 
@@ -156,13 +169,16 @@ def sizes(robot: Robot, counts: list[int]) -> None:
 
 def against_baseline(robot: Robot, cold: bool = True) -> None:
     """The baseline OCP's time, and each move's warm (and cold) plan as a ratio to it."""
-    base = baseline_time()
+    base_cpu: list[float] = []
+    base = baseline_time(cpu=base_cpu)
     print(f"baseline OCP (6-DOF double integrator, 40 intervals, exact Hessian): "
-          f"{base * 1e3:.1f} ms")  # fmt: skip
+          f"{base * 1e3:.1f} ms ({base_cpu[0] * 1e3:.1f} ms CPU); load average "
+          "{:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))  # fmt: skip
     for name in MOVES:
-        wall, plan = warm_time(robot, name)
+        cpu: list[float] = []
+        wall, plan = warm_time(robot, name, cpu=cpu)
         line = (f"plan_time_optimal {name:20s}: warm {wall * 1e3:7.1f} ms = {wall / base:5.1f}x "
-                f"(<= 5x, goal 2x)")  # fmt: skip
+                f"(<= 5x, goal 2x; CPU time {cpu[0] / base_cpu[0]:5.1f}x)")  # fmt: skip
         if cold:
             first, model = cold_time(name)
             line += f"; cold {first * 1e3:7.1f} ms = {first / base:5.1f}x (<= 20x, {model})"
@@ -172,7 +188,8 @@ def against_baseline(robot: Robot, cold: bool = True) -> None:
               f"{s.get('coarse_iterations', 0)} coarse iterations, {s['model']}",
               flush=True)  # fmt: skip
     base2 = baseline_time()
-    print(f"baseline again: {base2 * 1e3:.1f} ms (drift {base2 / base:.2f})")
+    print(f"baseline again: {base2 * 1e3:.1f} ms (drift {base2 / base:.2f}); load average "
+          "{:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))  # fmt: skip
 
 
 def default_against_finest(robot: Robot) -> None:

@@ -67,11 +67,15 @@ ROOM_SAMPLES = 16
 """Interior samples per interval when looking for forces that peak between nodes."""
 ROOM_ROUNDS = 3
 """Re-solves with tighter force bounds where a force peaked between nodes."""
-# IPOPT options of the fine problem, started close to its solution.
+# IPOPT options of the fine problem, started close to its solution. The start is
+# pushed 1e-3 (relative) off the bounds: at 1e-5 the iterates stayed against them for
+# tens of short steps (alpha_pr 1e-3..1e-1). On the three benchmark moves, the
+# suite's translation and 8 seeded random moves, 1e-3 took 19 % fewer fine iterations
+# (511 -> 412) to the same durations (1e-7); 1e-2 took more (docs/planning.md).
 _WARM_START = (
-    ("warm_start_bound_push", 1e-5),
+    ("warm_start_bound_push", 1e-3),
     ("warm_start_init_point", "yes"),
-    ("warm_start_mult_bound_push", 1e-5),
+    ("warm_start_mult_bound_push", 1e-3),
 )
 
 
