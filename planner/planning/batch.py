@@ -146,7 +146,10 @@ def plan_many(
     progress : bool
         Show a progress bar (tqdm) on stderr.
     on_result : callable, optional
-        Called with each outcome as it completes (in completion order).
+        Called with each outcome as it completes (in completion order; the
+        local workers take requests in chunks, see
+        :func:`~planner.planning.workers.chunk_sizes`, and a chunk's outcomes
+        come together, in request order).
 
     Returns
     -------
