@@ -163,7 +163,7 @@ def test_a_worker_dying_inside_a_chunk_fails_only_its_request() -> None:
         own.run(jobs, lambda r: results.__setitem__(r.index, r), job=_dies_on_index_1)
     assert sorted(results) == list(range(12))
     assert results[1].error_type == "BrokenProcessPool"
-    assert [k for k, r in results.items() if r.record is not None] == [0, 3, 4, 7, 8, 11]
+    assert sorted(k for k, r in results.items() if r.record is not None) == [0, 3, 4, 7, 8, 11]
 
 
 def test_wire_types_pickle_and_rebuild_the_plan() -> None:
