@@ -5,9 +5,10 @@
     mock                                     the simulator in-process ("sim" is the same)
     tcp://HOST:PORT,tcp://HOST:PORT,...      three line-protocol controllers, motor 0, 1, 2
     serial:///dev/ttyX,serial:///dev/ttyY,...
-    canopen://INTERFACE/CHANNEL?nodes=1,2,3[&bitrate=1000000][&rate_hz=500][&mode=csp|ip]
-              [&counts_per_m=1e7][&velocity_offset=0|1][&heartbeat_ms=50][&host_id=127]
-              [&homing_method=N][&ip_buffer=generic][&eds=/path/drive.eds][&simulate=1]
+    canopen://INTERFACE/CHANNEL?nodes=1,2,3[&bitrate=1000000][&mode=ip|csp][&rate_hz=250]
+              [&counts_per_m=1e7][&force_offset_per_n=N][&velocity_offset=0|1]
+              [&heartbeat_ms=50][&host_id=127][&homing_method=N][&ip_buffer=generic]
+              [&eds=/path/drive.eds][&simulate=1]
 
 Line-protocol lists have three comma-separated items; an item without a
 scheme takes the previous item's (``tcp://h:4001,h:4002,h:4003``).
@@ -17,10 +18,18 @@ CANopen: ``INTERFACE`` is a python-can interface name (``socketcan``,
 (``can0``; percent-encoded if it holds ``?`` or ``&``; ``slcan//dev/ttyACM0``
 for a device path). ``nodes`` names the three motors' drives in motor
 order: ``N`` is one two-axis node (x on axis A, y on axis B at +0x800),
-``N:M`` two single-axis nodes (x on ``N``, y on ``M``). ``mode=csp`` streams
-LIVE executions in cyclic synchronous position, ``mode=ip`` BUFFERED ones in
-interpolated position; ``rate_hz`` is the SYNC rate, which is also the
-executions' set-point rate; ``ip_buffer`` names the drive family's
+``N:M`` two single-axis nodes (x on ``N``, y on ``M``). ``mode=ip``, the
+default, streams BUFFERED executions in interpolated position (records are
+queued ahead of the drives, so a stalled execution loop does not starve them);
+``mode=csp`` streams LIVE ones in cyclic synchronous position (one target
+per SYNC), for drives or cells that need it. ``rate_hz`` is the SYNC rate,
+which is also the executions' set-point rate: 250 Hz by default in ``ip``,
+500 Hz in ``csp`` (three two-axis nodes with the force feed-forward then load
+a 1 Mbit/s bus 42 % and 61 % worst case). ``counts_per_m`` is the position
+unit (1e7 per metre, 0.1 um). ``force_offset_per_n`` is the unit of the force
+feed-forward 0x60B2 per newton: by default CiA 402's per mille of each
+axis's rated force 0x6076 as the drive reports it; ``0`` maps no force
+feed-forward. ``ip_buffer`` names the drive family's
 interpolation-buffer plug-in (:mod:`hw_adapter.canopen.ip`). ``simulate=1``
 (``virtual`` only) starts the project's simulated CiA 402 drives in-process on that channel. A
 configuration that would load the bus beyond 70 % is refused
@@ -216,6 +225,9 @@ def _parse_line(url: str, text: str) -> LineAddress:
     return LineAddress(endpoints=tuple(endpoints))
 
 
+DEFAULT_RATE_HZ = {"ip": 250.0, "csp": 500.0}
+"""The SYNC rate by mode when the URL gives none, Hz (what fits the bus with room: the
+module docstring)."""
 _NODE = re.compile(r"^(\d{1,3})(?::(\d{1,3}))?$")
 _PARAMS = (
     "nodes",
@@ -223,6 +235,7 @@ _PARAMS = (
     "rate_hz",
     "mode",
     "counts_per_m",
+    "force_offset_per_n",
     "velocity_offset",
     "heartbeat_ms",
     "host_id",
@@ -316,12 +329,12 @@ def _parse_canopen(url: str, text: str) -> CanopenAddress:
     if bitrate not in CAN_BITRATES:
         rates = ", ".join(map(str, CAN_BITRATES))
         raise ControllerUrlError(url, f"bitrate={bitrate}", f"not a CiA 301 bit rate: {rates}")
-    mode_raw = params.get("mode", "csp")
+    mode_raw = params.get("mode", CycleMode.IP.value)
     try:
         mode = CycleMode(mode_raw)
     except ValueError:
         raise ControllerUrlError(url, f"mode={mode_raw}", "must be csp or ip") from None
-    rate = number("rate_hz", 500.0, 1.0, 8000.0)
+    rate = number("rate_hz", DEFAULT_RATE_HZ[mode], 1.0, 8000.0)
     if abs(1e6 / rate - round(1e6 / rate)) > 1e-6:
         raise ControllerUrlError(
             url, f"rate_hz={params['rate_hz']}", "the period must be a whole number of us"
@@ -341,6 +354,8 @@ def _parse_canopen(url: str, text: str) -> CanopenAddress:
             url, "simulate=1", "simulated drives run on python-can's in-process virtual bus only"
         )
     velocity_offset = flag("velocity_offset")
+    force_raw = params.get("force_offset_per_n")
+    force_offset_per_n = None if force_raw is None else number("force_offset_per_n", 0.0, 0.0, 1e6)
     plugin = params.get("ip_buffer", "generic")
     if plugin not in IP_BUFFERS:
         raise ControllerUrlError(
@@ -354,6 +369,7 @@ def _parse_canopen(url: str, text: str) -> CanopenAddress:
         heartbeat_ms / 1000.0,
         velocity_offset,
         IP_BUFFERS[plugin].status,
+        force_offset=force_offset_per_n != 0,
     )
     return CanopenAddress(
         interface=interface,
@@ -364,6 +380,7 @@ def _parse_canopen(url: str, text: str) -> CanopenAddress:
         mode=mode,
         counts_per_m=number("counts_per_m", 1e7, 1.0, 1e12),
         velocity_offset=velocity_offset,
+        force_offset_per_n=force_offset_per_n,
         heartbeat_ms=heartbeat_ms,
         host_id=host_id,
         homing_method=homing_method,

@@ -147,6 +147,7 @@ def axis() -> list:
             ],
         ),
         (0x60B1, "Velocity offset", INT32, "rw", "0", True),
+        (0x60B2, "Torque offset", INT16, "rw", "0", True),
         (0x60C0, "Interpolation sub mode select", INT16, "rw", "0", False),
         (
             0x60C1,

@@ -190,6 +190,7 @@ def node_specs(
     rate_hz: float,
     velocity_offset: bool,
     ip_status: tuple[int, int] | None,
+    force_offset: bool = False,
 ) -> list[tuple[int, tuple[PdoSpec, ...]]]:
     """``(node, PDO specs)`` of every node the controllers use, in node order."""
     slots: dict[int, list[int]] = {}
@@ -197,7 +198,7 @@ def node_specs(
         for a in c.axes:
             slots.setdefault(a.node, []).append(a.slot)
     return [
-        (n, node_pdos(tuple(sorted(s)), rate_hz, velocity_offset, ip_status))
+        (n, node_pdos(tuple(sorted(s)), rate_hz, velocity_offset, ip_status, force_offset))
         for n, s in sorted(slots.items())
     ]
 
@@ -211,6 +212,7 @@ def check_bus(
     velocity_offset: bool = False,
     ip_status: tuple[int, int] | None = IP_STATUS,
     limit: float = MAX_LOAD,
+    force_offset: bool = False,
 ) -> BusLoad:
     """The load of a configuration; refused above ``limit`` with the alternatives that fit.
 
@@ -218,10 +220,16 @@ def check_bus(
     ------
     BusLoadError
         The worst-case load exceeds ``limit``; ``alternatives`` name a lower
-        rate, the interpolated-position mode and one bus per controller, each
-        with its load.
+        rate, the interpolated-position mode, no force offset and one bus per
+        controller, each with its load.
     """
-    specs = node_specs(controllers, rate_hz, velocity_offset, ip_status)
+
+    def specs_at(
+        rate: float, some: Sequence[ControllerLayout] = controllers, offsets: bool = force_offset
+    ) -> list[tuple[int, tuple[PdoSpec, ...]]]:
+        return node_specs(some, rate, velocity_offset, ip_status, offsets)
+
+    specs = specs_at(rate_hz)
     load = bus_load(specs, mode, rate_hz, bitrate, heartbeat_s)
     if load.worst_case <= limit:
         return load
@@ -229,34 +237,20 @@ def check_bus(
     top = math.floor(max_rate(specs, mode, bitrate, heartbeat_s, limit))
     while top >= 1:
         # The PDOs sent every n-th SYNC take another n at another rate: step down to fit.
-        lower = bus_load(
-            node_specs(controllers, top, velocity_offset, ip_status),
-            mode,
-            top,
-            bitrate,
-            heartbeat_s,
-        )
+        lower = bus_load(specs_at(top), mode, top, bitrate, heartbeat_s)
         if lower.worst_case <= limit:
             alternatives.append(f"rate_hz={top} or lower ({lower.describe()})")
             break
         top -= 1
     if mode is CycleMode.CSP and ip_status is not None:
         ip_rate = min(rate_hz, 100.0)
-        ip = bus_load(
-            node_specs(controllers, ip_rate, False, ip_status),
-            CycleMode.IP,
-            ip_rate,
-            bitrate,
-            heartbeat_s,
-        )
+        ip = bus_load(specs_at(ip_rate), CycleMode.IP, ip_rate, bitrate, heartbeat_s)
         alternatives.append(f"buffered mode, mode=ip&rate_hz={ip_rate:g} ({ip.describe()})")
+    if force_offset:
+        bare = bus_load(specs_at(rate_hz, offsets=False), mode, rate_hz, bitrate, heartbeat_s)
+        if bare.worst_case <= limit:
+            alternatives.append(f"no force feed-forward, force_offset_per_n=0 ({bare.describe()})")
     if len(controllers) > 1:
-        one = bus_load(
-            node_specs(controllers[:1], rate_hz, velocity_offset, ip_status),
-            mode,
-            rate_hz,
-            bitrate,
-            heartbeat_s,
-        )
+        one = bus_load(specs_at(rate_hz, controllers[:1]), mode, rate_hz, bitrate, heartbeat_s)
         alternatives.append(f"one bus per controller ({one.describe()} each)")
     raise BusLoadError(load, limit, tuple(alternatives))

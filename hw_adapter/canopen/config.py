@@ -31,11 +31,16 @@ class CanopenAddress:
     cycle_hz : float
         SYNC rate, Hz (the executions' set-point rate).
     mode : CycleMode
-        ``csp`` (LIVE executions) or ``ip`` (BUFFERED).
+        ``ip`` (BUFFERED executions, the default) or ``csp`` (LIVE).
     counts_per_m : float
         Position units per metre on every axis.
     velocity_offset : bool
         Map the velocity feed-forward 0x60B1 (CSP).
+    force_offset_per_n : float or None
+        Units of the force feed-forward 0x60B2 per newton. None (the default):
+        CiA 402's own unit, per mille of each axis's rated force 0x6076 as the
+        drive reports it (``1000 / rated`` per N); 0: no force feed-forward is
+        mapped (drives without 0x60B2, or a bus without room for it).
     heartbeat_ms : int
         Heartbeat period of the host and of every drive, ms.
     host_id : int
@@ -56,10 +61,11 @@ class CanopenAddress:
     channel: str = ""
     controllers: tuple[ControllerLayout, ...] = ()
     bitrate: int = 1_000_000
-    cycle_hz: float = 500.0
-    mode: CycleMode = CycleMode.CSP
+    cycle_hz: float = 250.0
+    mode: CycleMode = CycleMode.IP
     counts_per_m: float = 1e7
     velocity_offset: bool = False
+    force_offset_per_n: float | None = None
     heartbeat_ms: int = 50
     host_id: int = 127
     homing_method: int | None = None
@@ -67,6 +73,11 @@ class CanopenAddress:
     eds: str | None = None
     simulate: bool = False
     load: BusLoad | None = None
+
+    @property
+    def force_offset(self) -> bool:
+        """The force feed-forward 0x60B2 is mapped."""
+        return self.force_offset_per_n != 0
 
     @property
     def simulated(self) -> bool:

@@ -17,11 +17,18 @@ CANopen through the robot's shared :class:`~hw_adapter.canopen.bus.CanopenBus`:
   within :attr:`~Cia402Controller.state_timeout` is refused, naming the state
   it stayed in.
 * LIVE (cyclic synchronous position): ``send_live`` writes the process image;
-  the bus's cycle sends it (RPDO1, and RPDO3 with the velocity offset when
-  mapped) before the SYNC that latches it. BUFFERED (interpolated position):
-  set-points wait on the host (:class:`~hw_adapter.canopen.ipqueue.IpQueue`)
-  and go to the drive's buffer through the IP plug-in a few cycles ahead;
-  ``run`` starts every drive on the bus at the same SYNC.
+  the bus's cycle sends it (RPDO1, RPDO3 with the velocity offset when
+  mapped, the force offset beside the target or in RPDO4) before the SYNC
+  that latches it. BUFFERED (interpolated position): set-points wait on the
+  host (:class:`~hw_adapter.canopen.ipqueue.IpQueue`) and go to the drive's
+  buffer through the IP plug-in a few cycles ahead; ``run`` starts every
+  drive on the bus at the same SYNC; each SYNC carries the force offset of
+  the record the drives take at it (RPDO1).
+* Force feed-forward: the set-point's force (N, the plan's inverse dynamics
+  less its static part) as the torque/force offset 0x60B2, CiA 402's
+  feed-forward input, scaled by the URL's ``force_offset_per_n`` or by
+  default in per mille of each axis's rated force 0x6076; the offset is
+  zeroed by SDO before every enable, so a stale one never acts.
 * Faults: EMCY messages become named faults (:mod:`~hw_adapter.canopen.emcy`);
   a node whose heartbeat stops, or that boots again, breaks the link
   (:class:`~hw_adapter.errors.TransportError` from ``check`` and every
@@ -62,8 +69,8 @@ from hw_adapter.canopen.ip import IpBuffer, ip_buffer
 from hw_adapter.canopen.ipqueue import IpQueue, Record
 from hw_adapter.canopen.layout import ControllerLayout, CycleMode, node_pdos
 from hw_adapter.canopen.node import AxisView, CanStats, DriveNode
-from hw_adapter.canopen.objects import EDS_PATH, Comm, Obj, OpMode
-from hw_adapter.canopen.scaling import Scale, ScaleError
+from hw_adapter.canopen.objects import AXIS_OFFSET, EDS_PATH, Comm, Obj, OpMode
+from hw_adapter.canopen.scaling import Scale, ScaleError, force_offset, per_mille_per_n
 from hw_adapter.controller import Controller, StreamMode
 from hw_adapter.errors import (
     CommandRejectedError,
@@ -218,6 +225,7 @@ class Cia402Controller(Controller):
                 self.address.cycle_hz,
                 self.address.velocity_offset,
                 self.ip.status,
+                self.address.force_offset,
             )
             node = DriveNode(node_id, remote, self.name, pdos, self._stats)
             node.axes = [a for a in self._axes if a.ref.node == node_id]
@@ -236,6 +244,8 @@ class Cia402Controller(Controller):
                 )
         for node in self._nodes.values():
             node.check_device(self.layout.slots(node.id), self._op_mode())
+            if self.address.force_offset:
+                self._check_force_offset(node)
             a = self.address
             node.configure_comm(self.period, a.heartbeat_ms, a.host_id, self.heartbeat_misses)
             node.configure_pdos(self.cycle_mode, functools.partial(self._on_tpdo, node))
@@ -289,6 +299,10 @@ class Cia402Controller(Controller):
         if rated > 0:
             force = Scale.per_mille(lim.force, rated / 1000.0)
             node.write(ref.index(Obj.MAX_TORQUE), 0, force)
+        ax.force_per_n = 0.0
+        if self.address.force_offset:
+            ax.force_per_n = self._force_per_n(ax, rated)
+            node.write(ref.index(Obj.TORQUE_OFFSET), 0, 0)
         node.write(ref.index(Obj.QUICK_STOP_OPTION), 0, 2)  # ramp, then SWITCH ON DISABLED
         if lim.acceleration is not None:
             decel = self.scale.unsigned(lim.acceleration, "quick stop deceleration")
@@ -296,6 +310,38 @@ class Cia402Controller(Controller):
         if self.address.homing_method is not None:
             node.write(ref.index(Obj.HOMING_METHOD), 0, self.address.homing_method)
         node.write(ref.index(Obj.MODES_OF_OPERATION), 0, int(self._op_mode()))
+
+    def _check_force_offset(self, node: DriveNode) -> None:
+        """Every axis of ``node`` has the force offset 0x60B2 (it is mapped)."""
+        for ax in node.axes:
+            index = ax.ref.index(Obj.TORQUE_OFFSET)
+            try:
+                node.read(index)
+            except CommandRejectedError:
+                raise CommandRejectedError(
+                    self.name,
+                    "HELLO",
+                    "FORCE_OFFSET",
+                    f"{ax.ref.label} has no torque/force offset 0x{index:04X} for the force "
+                    "feed-forward; give force_offset_per_n=0 in the controller URL to go "
+                    "without it",
+                ) from None
+
+    def _force_per_n(self, ax: AxisView, rated_mn: int) -> float:
+        """0x60B2 units per newton of ``ax``: the URL's factor, or per mille of 0x6076."""
+        if self.address.force_offset_per_n is not None:
+            return self.address.force_offset_per_n
+        try:
+            return per_mille_per_n(rated_mn)
+        except ScaleError:
+            raise CommandRejectedError(
+                self.name,
+                "HELLO",
+                "FORCE_OFFSET",
+                f"{ax.ref.label} reports no rated force (0x{ax.ref.index(Obj.RATED_TORQUE):04X} "
+                f"= {rated_mn}) to scale the force offset by: give force_offset_per_n=<units "
+                "per N> (or 0 for none) in the controller URL",
+            ) from None
 
     def _op_mode(self) -> OpMode:
         if self.cycle_mode is CycleMode.IP:
@@ -429,14 +475,12 @@ class Cia402Controller(Controller):
             if not self._connected or self._error is not None:
                 return
             if self.cycle_mode is CycleMode.CSP and self._dirty:
-                for node in self._nodes.values():
-                    sends.append(self._fill(node, 1, [a.target for a in node.axes_by_slot()]))
-                    if self.address.velocity_offset:
-                        offsets = [a.velocity_offset for a in node.axes_by_slot()]
-                        sends.append(self._fill(node, 3, offsets))
+                sends += self._images()
                 self._dirty = False
             elif self.cycle_mode is CycleMode.IP:
                 sends += self._ip_records()
+                if self.address.force_offset:
+                    sends += self._ip_offsets(cycle)
             if self._cw_scheduled is not None and self._cw_scheduled[0] <= cycle:
                 bits = self._cw_scheduled[1]
                 self._cw_scheduled = None
@@ -471,6 +515,39 @@ class Cia402Controller(Controller):
             for node in self._nodes.values():
                 if node.heartbeat_at is not None:
                     node.heartbeat_at = min(now, node.heartbeat_at + lost)
+
+    def _images(self) -> list[tuple[int, bytes]]:
+        """Every synchronous RPDO of the mode, from the process image (the axes' values)."""
+        sends = []
+        for node in self._nodes.values():
+            by_slot = {ax.ref.slot: ax for ax in node.axes}
+            for spec in node.pdos:
+                if spec.direction != "rx" or spec.trans_type != 1:
+                    continue
+                if self.cycle_mode not in spec.modes:
+                    continue
+                values = []
+                for index, _, _ in spec.entries:
+                    ax = by_slot[1 if index & AXIS_OFFSET else 0]
+                    values.append(ax.image(index - ax.ref.slot * AXIS_OFFSET))
+                sends.append(self._fill(node, spec.number, values))
+        return sends
+
+    def _ip_offsets(self, cycle: int) -> list[tuple[int, bytes]]:
+        """The force offsets of the record the drives take at SYNC ``cycle`` (IP, RPDO1).
+
+        Sent every cycle while a trajectory runs, and once more when they change
+        (the zero after its end).
+        """
+        fx, fy = self._ipq.offsets_for(cycle)
+        changed = False
+        for ax in self._axes:
+            value = (fx, fy)[ax.component]
+            changed |= value != ax.force_offset
+            ax.force_offset = value
+        if not (changed or self._ipq.start_cycle is not None):
+            return []
+        return self._images()
 
     def _fill(self, node: DriveNode, number: int, values: list[int]) -> tuple[int, bytes]:
         """RPDO ``number`` of ``node`` carrying ``values``: its (COB-ID, data)."""
@@ -606,8 +683,10 @@ class Cia402Controller(Controller):
             for ax in node.axes:
                 actual = int(node.read(ax.ref.index(Obj.POSITION_ACTUAL)))
                 node.write(ax.ref.index(Obj.TARGET_POSITION), 0, actual)
+                if ax.force_per_n:
+                    node.write(ax.ref.index(Obj.TORQUE_OFFSET), 0, 0)
                 with self._lock:
-                    ax.target, ax.velocity_offset = actual, 0
+                    ax.target, ax.velocity_offset, ax.force_offset = actual, 0, 0
         with self._lock:
             self._streaming = self._dirty = False
         self._drive_to(State402.OPERATION_ENABLED, "ENABLE")
@@ -807,8 +886,8 @@ class Cia402Controller(Controller):
     ) -> int:
         """Write the process image (the next cycle sends it); see :meth:`Controller.send_live`.
 
-        The force feed-forward is not mapped (the PDO layout carries no torque
-        offset 0x60B2 yet): ignored.
+        ``force`` (N) becomes the force offset 0x60B2 when it is mapped (zero
+        when None); without it, it is ignored.
 
         Raises
         ------
@@ -821,6 +900,7 @@ class Cia402Controller(Controller):
         try:
             target = [self.scale.counts(position[i], "target position") for i in range(2)]
             offset = [self.scale.counts(velocity[i], "velocity offset") for i in range(2)]
+            forces = self._force_offsets(force)
         except ScaleError as exc:
             self._stats.setpoint_errors += 1
             raise CommandRejectedError(self.name, "LSP", "ARG", str(exc)) from exc
@@ -830,6 +910,7 @@ class Cia402Controller(Controller):
             for ax in self._axes:
                 ax.target = target[ax.component]
                 ax.velocity_offset = offset[ax.component]
+                ax.force_offset = forces[ax.component]
             self._dirty = self._streaming = True
             self._seq += 1
             return self._seq
@@ -837,7 +918,7 @@ class Cia402Controller(Controller):
     def send_buffered(
         self, t: float, position: np.ndarray, velocity: np.ndarray, force: np.ndarray | None = None
     ) -> int:
-        """Queue the record of trajectory time ``t`` (the next cycle's time); ``force`` is ignored.
+        """Queue the record of trajectory time ``t`` (the next cycle's time) with its force (N).
 
         Raises
         ------
@@ -857,11 +938,25 @@ class Cia402Controller(Controller):
                 )
             try:
                 x, y = (self.scale.counts(position[i], "interpolation record") for i in range(2))
+                fx, fy = self._force_offsets(force)
             except ScaleError as exc:
                 self._stats.setpoint_errors += 1
                 raise CommandRejectedError(self.name, "SP", "ARG", str(exc)) from exc
-            self._ipq.push(Record(j, x, y))
+            self._ipq.push(Record(j, x, y, fx, fy))
             return j
+
+    def _force_offsets(self, force: np.ndarray | None) -> tuple[int, int]:
+        """``force`` (2,) N in each axis's 0x60B2 units; zeros when None or not mapped.
+
+        Raises
+        ------
+        ScaleError
+            Not finite, or beyond INT16.
+        """
+        x, y = self._axes
+        if force is None or not x.force_per_n:
+            return (0, 0)
+        return (force_offset(force[0], x.force_per_n), force_offset(force[1], y.force_per_n))
 
     def _ip_records(self) -> list[tuple[int, bytes]]:
         """Records for the drives' buffers this cycle (within the depth and the burst)."""

@@ -12,6 +12,12 @@ drives are: a drive that took its first record at SYNC ``s0`` reaches record
 where ``taken`` is the number of records handed over before the report's SYNC
 minus those still waiting. A buffer that runs dry before :meth:`IpQueue.end`
 is an underrun.
+
+The force feed-forward of a record (0x60B2) is not buffered by the drives:
+it goes with every SYNC, the one of the record the drives take at that
+SYNC. :meth:`IpQueue.offsets_for` keeps the host's model of that: from the
+start, each SYNC takes the next record handed over before it, if any (a
+drive's FIFO, whose content the host knows because it filled it).
 """
 
 from __future__ import annotations
@@ -32,11 +38,15 @@ class Record:
         Index: due at ``j * period`` of trajectory time.
     x, y : int
         Positions, position units.
+    fx, fy : int
+        Force feed-forward, 0x60B2 units.
     """
 
     j: int
     x: int
     y: int
+    fx: int = 0
+    fy: int = 0
 
 
 class IpQueue:
@@ -56,6 +66,9 @@ class IpQueue:
         self.underruns = 0
         self._dry = False
         self._sent_at: dict[int, int] = {}
+        self._offsets: dict[int, tuple[int, int]] = {}  # handed over, not yet taken
+        self.begun = 0
+        """Records the drives have taken, in the host's model (:meth:`offsets_for`)."""
 
     def push(self, record: Record) -> None:
         """Queue the next record (``record.j`` must be :attr:`next_j`)."""
@@ -83,7 +96,21 @@ class IpQueue:
             out.append(self.waiting.popleft())
         if out:
             self.sent = out[-1].j + 1
+        for rec in out:
+            self._offsets[rec.j] = (rec.fx, rec.fy)
         return out
+
+    def offsets_for(self, cycle: int) -> tuple[int, int]:
+        """The force offsets ``(x, y)`` for SYNC ``cycle``: the record the drives take at it.
+
+        Called once per cycle after :meth:`take`; zero before the start and
+        when no record is there for the drives to take.
+        """
+        if self.start_cycle is None or cycle < self.start_cycle or self.begun >= self.sent:
+            return (0, 0)
+        j = self.begun
+        self.begun += 1
+        return self._offsets.pop(j, (0, 0))
 
     def traj_t(self, waiting: int | None, cycle: int, period: float) -> float | None:
         """Trajectory time the drives are at, s, from a buffer report (None before the start)."""

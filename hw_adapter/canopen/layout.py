@@ -9,14 +9,26 @@ PDO):
 PDO       objects (per axis)                  transmission           sent
 ========  ==================================  =====================  ===================
 RPDO1     target position 0x607A              synchronous (1)        every cycle, CSP
+          (+ force offset 0x60B2 if it fits)
+RPDO1     force offset 0x60B2                 synchronous (1)        every cycle, IP
 RPDO2     controlword 0x6040                  asynchronous (255)     on change
 RPDO3     velocity offset 0x60B1              synchronous (1)        every cycle, CSP, if mapped
+RPDO4     force offset 0x60B2                 synchronous (1)        every cycle, CSP, if it
+                                                                     does not fit in RPDO1
 RPDO4     interpolation record 0x60C1:01      asynchronous (255)     one per cycle, IP
 TPDO1     position actual 0x6064              synchronous (1)        every SYNC
 TPDO2     statusword 0x6041                   on change (255)        on change, 100 ms refresh
 TPDO3     following error 0x60F4              every n-th SYNC        about 50 Hz
 TPDO4     IP plug-in status (0x60C4:02)       synchronous (1)        every SYNC, IP only
 ========  ==================================  =====================  ===================
+
+The force (torque) offset 0x60B2 is an INT16 per axis, mapped unless the URL
+says ``force_offset_per_n=0``. A single-axis node carries it beside its target
+in RPDO1 (4 + 2 bytes); a two-axis node's targets fill RPDO1, so its two
+offsets (4 bytes) take RPDO4, free in CSP. In IP the records go ahead of time
+(RPDO4) while the offset is the one of the record the drive takes at the
+next SYNC, so it travels synchronously in RPDO1, free in IP. No PDO exceeds
+8 bytes.
 
 The same table feeds the SDO configuration (:mod:`~hw_adapter.canopen.setup`)
 and the bus-load check (:mod:`~hw_adapter.canopen.busload`), so the load
@@ -34,6 +46,7 @@ from hw_adapter.canopen.objects import AXIS_OFFSET, AxisRef, Obj
 __all__ = [
     "FOLLOWING_ERROR_RATE_HZ",
     "IP_STATUS",
+    "PDO_BITS",
     "STATUS_EVENT_TIMER_MS",
     "STATUS_INHIBIT_100US",
     "ControllerLayout",
@@ -42,6 +55,8 @@ __all__ = [
     "node_pdos",
 ]
 
+PDO_BITS = 64
+"""A classical CAN frame, hence a PDO, carries at most 8 bytes."""
 STATUS_EVENT_TIMER_MS = 100
 """TPDO2 (statuswords) is sent on every change and at least this often, ms."""
 STATUS_INHIBIT_100US = 10
@@ -158,6 +173,7 @@ def node_pdos(
     rate_hz: float,
     velocity_offset: bool = False,
     ip_status: tuple[int, int] | None = IP_STATUS,
+    force_offset: bool = False,
 ) -> tuple[PdoSpec, ...]:
     """The PDO set of a node whose axis slots ``slots`` (e.g. ``(0, 1)``) are in use.
 
@@ -172,6 +188,8 @@ def node_pdos(
     ip_status : (index, subindex) or None
         The interpolation buffer status object of axis A (the IP plug-in's), or
         None when the plug-in reports none.
+    force_offset : bool
+        Map the force feed-forward 0x60B2 (CSP and IP; see the module docstring).
     """
 
     def per_axis(obj: int, sub: int = 0, bits: int = 32) -> tuple[tuple[int, int, int], ...]:
@@ -181,8 +199,11 @@ def node_pdos(
     status_rate = 1000.0 / STATUS_EVENT_TIMER_MS
     csp = frozenset({CycleMode.CSP})
     ip = frozenset({CycleMode.IP})
+    targets = per_axis(Obj.TARGET_POSITION)
+    offsets = per_axis(Obj.TORQUE_OFFSET, bits=16) if force_offset else ()
+    beside = sum(bits for *_, bits in targets + offsets) <= PDO_BITS
     pdos = [
-        PdoSpec("rx", 1, per_axis(Obj.TARGET_POSITION), 1, 1.0, 0.0, csp),
+        PdoSpec("rx", 1, targets + offsets if beside else targets, 1, 1.0, 0.0, csp),
         PdoSpec("rx", 2, per_axis(Obj.CONTROLWORD, bits=16), 255, 0.0, status_rate, _BOTH),
         PdoSpec("rx", 4, per_axis(Obj.IP_DATA_RECORD, 1), 255, 1.0, 0.0, ip),
         PdoSpec("tx", 1, per_axis(Obj.POSITION_ACTUAL), 1, 1.0, 0.0, _BOTH),
@@ -201,6 +222,10 @@ def node_pdos(
     ]
     if velocity_offset:
         pdos.append(PdoSpec("rx", 3, per_axis(Obj.VELOCITY_OFFSET), 1, 1.0, 0.0, csp))
+    if offsets:
+        if not beside:
+            pdos.append(PdoSpec("rx", 4, offsets, 1, 1.0, 0.0, csp))
+        pdos.append(PdoSpec("rx", 1, offsets, 1, 1.0, 0.0, ip))
     if ip_status is not None:
         pdos.append(PdoSpec("tx", 4, per_axis(ip_status[0], ip_status[1]), 1, 1.0, 0.0, ip))
-    return tuple(sorted(pdos, key=lambda p: (p.direction, p.number)))
+    return tuple(sorted(pdos, key=lambda p: (p.direction, p.number, sorted(p.modes))))

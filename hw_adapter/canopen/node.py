@@ -86,8 +86,10 @@ class AxisView:
         Last following error 0x60F4, position units.
     ip_waiting, ip_waiting_cycle : int or None, int
         Records waiting in the drive's interpolation buffer, and the cycle of that report.
-    controlword, target, velocity_offset : int
-        The process image: what the next RPDOs carry.
+    controlword, target, velocity_offset, force_offset : int
+        The process image: what the next RPDOs carry (drive units).
+    force_per_n : float
+        0x60B2 units per newton of this axis (0: no force offset mapped).
     """
 
     ref: AxisRef
@@ -104,6 +106,18 @@ class AxisView:
     controlword: int = 0
     target: int = 0
     velocity_offset: int = 0
+    force_offset: int = 0
+    force_per_n: float = 0.0
+
+    def image(self, obj: int) -> int:
+        """The process-image value of profile object ``obj`` (axis A's index) for this axis."""
+        if obj == Obj.TARGET_POSITION:
+            return self.target
+        if obj == Obj.VELOCITY_OFFSET:
+            return self.velocity_offset
+        if obj == Obj.TORQUE_OFFSET:
+            return self.force_offset
+        raise KeyError(f"0x{obj:04X} is not in the set-point process image")
 
     def forget(self) -> None:
         """Nothing received yet (a new connection)."""
@@ -319,7 +333,7 @@ class DriveNode:
                 self.write(comm, 1, cob | 0x80000000)  # bit 31: not valid
                 maps[number].enabled = False
         for spec in self.pdos:
-            if (spec.direction, spec.number) not in used:
+            if mode not in spec.modes:
                 continue
             pdo = (self.remote.rpdo if spec.direction == "rx" else self.remote.tpdo)[spec.number]
             pdo.clear()

@@ -83,6 +83,8 @@ class Obj(enum.IntEnum):
     HOMING_METHOD = 0x6098
     HOMING_SPEEDS = 0x6099
     VELOCITY_OFFSET = 0x60B1
+    TORQUE_OFFSET = 0x60B2
+    """Torque (force) feed-forward of cyclic synchronous position, INT16 per mille of 0x6076."""
     IP_SUBMODE = 0x60C0
     IP_DATA_RECORD = 0x60C1
     IP_TIME_PERIOD = 0x60C2

@@ -20,7 +20,7 @@ from hw_adapter.protocol import DriveState, Fault
 from tests.support.canopen import Rig, wait_for
 
 S = State402
-MANUAL = "nodes=1,2,3&rate_hz=250&heartbeat_ms=1000"
+MANUAL = "nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=1000"
 
 
 def enabled(rig: Rig, watchdog: float) -> None:
@@ -31,7 +31,7 @@ def enabled(rig: Rig, watchdog: float) -> None:
 
 
 def test_boot_and_sdo_configuration():
-    with Rig("nodes=1,2,3&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
         params = rig.robot.params
         for motor in range(3):
             d = rig.drive(motor)
@@ -58,6 +58,11 @@ def test_boot_and_sdo_configuration():
             assert [d.value(0x1601, i) for i in (1, 2)] == [0x60400010, 0x68400010]
             assert [d.value(0x1A00, i) for i in (1, 2)] == [0x60640020, 0x68640020]
             assert [d.value(0x1A01, i) for i in (1, 2)] == [0x60410010, 0x68410010]
+            # The force offsets (INT16 each) do not fit beside two targets: RPDO4, synchronous.
+            assert d.value(0x1603, 0) == 2
+            assert [d.value(0x1603, i) for i in (1, 2)] == [0x60B20010, 0x68B20010]
+            assert d.value(0x1403, 1) == 0x500 + d.id and d.value(0x1403, 2) == 1
+            assert d.value(0x60B2) == 0 and d.value(0x68B2) == 0
             assert d.value(0x1400, 1) == 0x200 + d.id and d.value(0x1400, 2) == 1
             assert d.value(0x1800, 1) == 0x180 + d.id and d.value(0x1800, 2) == 1
             assert d.value(0x1801, 2) == 255 and d.value(0x1801, 5) == 100
@@ -69,20 +74,45 @@ def test_boot_and_sdo_configuration():
 
 
 def test_single_axis_nodes_and_the_scale():
-    with Rig("nodes=1:2,3:4,5:6&rate_hz=250&counts_per_m=1e6") as rig:
+    with Rig("nodes=1:2,3:4,5:6&mode=csp&rate_hz=250&counts_per_m=1e6") as rig:
         x, y = rig.drive(1, 0), rig.drive(1, 1)
         assert (x.id, y.id) == (3, 4)
         assert x.value(0x6092, 1) == 1_000_000
-        assert x.value(0x1600, 0) == 1 and x.value(0x1600, 1) == 0x607A0020
+        # One axis: the force offset rides beside the target (6 bytes), RPDO4 stays unused.
+        assert x.value(0x1600, 0) == 2
+        assert [x.value(0x1600, i) for i in (1, 2)] == [0x607A0020, 0x60B20010]
+        assert x.value(0x1403, 1) & 0x80000000
         rig.driver.home()
         rig.driver.disable()
         home = rig.robot.inverse_kinematics(rig.robot.home_pose())
         assert np.abs(rig.driver.status().positions - home).max() < 2e-6  # 1 um counts
 
 
+def test_the_default_mode_is_interpolated_position_at_250_hz():
+    # No mode= in the URL: BUFFERED executions in interpolated position (issue 12).
+    with Rig("nodes=1,2,3") as rig:
+        assert rig.address.stream_mode is StreamMode.BUFFERED
+        for motor in range(3):
+            d = rig.drive(motor)
+            assert d.value(Comm.COMM_CYCLE_PERIOD) == 4000
+            assert d.value(0x6060) == 7 and d.value(0x6860) == 7
+            # RPDO1: the force offsets of the record taken at each SYNC; RPDO4: the records.
+            assert [d.value(0x1600, i) for i in (0, 1, 2)] == [2, 0x60B20010, 0x68B20010]
+            assert [d.value(0x1603, i) for i in (0, 1, 2)] == [2, 0x60C10120, 0x68C10120]
+            assert d.value(0x1400, 2) == 1 and d.value(0x1403, 2) == 255
+        with pytest.raises(CommandRejectedError, match="needs mode=csp"):
+            rig.driver.configure(StreamMode.LIVE, 0.1)
+
+
+def test_force_offset_per_n_0_maps_no_force_offset():
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250&force_offset_per_n=0") as rig:
+        d = rig.drive(0)
+        assert d.value(0x1600, 0) == 2 and d.value(0x1403, 1) & 0x80000000
+
+
 def test_a_missing_node_does_not_boot():
     with pytest.raises(TransportError, match="node 3 sent no boot-up message"):
-        rig = Rig("nodes=1,2,3&rate_hz=250")
+        rig = Rig("nodes=1,2,3&mode=csp&rate_hz=250")
         del rig.drives.drives[3]
         rig.controllers[2].boot_timeout = 0.3
         with rig:
@@ -91,7 +121,7 @@ def test_a_missing_node_does_not_boot():
 
 def test_a_node_that_is_not_a_cia_402_drive_is_refused():
     # The test's own node on the channel: connect does not claim it.
-    rig = Rig("nodes=1,2,3&rate_hz=250")
+    rig = Rig("nodes=1,2,3&mode=csp&rate_hz=250")
     od = canopen.import_od(EDS_PATH, 3)
     od[0x1000].default = 0x00000191  # an I/O module (CiA 401)
     del rig.drives.drives[3]
@@ -254,7 +284,7 @@ def test_a_persisting_fault_refuses_the_reset():
 
 
 def test_a_drive_whose_heartbeat_stops_is_lost_and_quick_stopped():
-    with Rig("nodes=1,2,3&rate_hz=250&heartbeat_ms=100") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=100") as rig:
         enabled(rig, 1.0)
         c, d = rig.controllers[1], rig.drive(1)
         d.mute_heartbeat()
@@ -267,7 +297,7 @@ def test_a_drive_whose_heartbeat_stops_is_lost_and_quick_stopped():
 
 
 def test_the_host_heartbeat_lost_faults_a_powered_drive():
-    with Rig("nodes=1,2,3&rate_hz=250&heartbeat_ms=100") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=100") as rig:
         enabled(rig, 1.0)
         c, d = rig.controllers[0], rig.drive(0)
         d.drop_host_heartbeat(1.0)
@@ -278,7 +308,7 @@ def test_the_host_heartbeat_lost_faults_a_powered_drive():
 
 
 def test_sync_lost_faults_the_drive():
-    with Rig("nodes=1,2,3&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
         enabled(rig, 0.03)
         c, d = rig.controllers[2], rig.drive(2)
         d.drop_sync(1.0)
@@ -289,7 +319,7 @@ def test_sync_lost_faults_the_drive():
 
 
 def test_set_points_that_stop_coming_trip_the_drives_deadline():
-    with Rig("nodes=1,2,3&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
         rig.driver.home()
         rig.driver.configure(StreamMode.LIVE, 0.1)
         assert rig.drive(0).value(0x1400, 5) == 100  # ms
@@ -302,7 +332,7 @@ def test_set_points_that_stop_coming_trip_the_drives_deadline():
 
 
 def test_dropped_tpdos_are_counted_and_age_the_feedback():
-    with Rig("nodes=1,2,3&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
         c, d = rig.controllers[0], rig.drive(0)
         wait_for(lambda: c.feedback())
         d.drop_tpdo(0.2)
@@ -313,10 +343,10 @@ def test_dropped_tpdos_are_counted_and_age_the_feedback():
 
 def test_homing_goes_to_the_switches():
     robot_home = None
-    with Rig("nodes=1,2,3&rate_hz=250") as probe:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as probe:
         robot_home = probe.robot.inverse_kinematics(probe.robot.home_pose())
     start = robot_home + np.array([[0.01, -0.02], [0.0, 0.01], [-0.01, 0.0]])
-    with Rig("nodes=1,2,3&rate_hz=250", motors=start, home=robot_home) as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250", motors=start, home=robot_home) as rig:
         rig.driver.home()
         assert all(c._homed for c in rig.controllers)
         assert np.abs(rig.driver.status().positions - robot_home).max() < 2e-7
@@ -325,7 +355,7 @@ def test_homing_goes_to_the_switches():
 
 
 def test_homing_fails_when_a_drive_faults():
-    with Rig("nodes=1,2,3&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
         rig.drive(0).homing_time = 5.0
         c = rig.controllers[0]
 

@@ -9,6 +9,7 @@ ends in a controlled stop with its reason named.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 
@@ -30,6 +31,9 @@ from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
 from hw_adapter.safety import plan_track
 from hw_adapter.states import EndReason, ExecutionState
+from planner.model.limits import Limits
+from planner.model.pose import Pose
+from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 from tests.support.canopen import Rig, fresh_channel, wait_for
 from tests.support.realtime import TIMEOUT, realtime_threads
@@ -42,6 +46,8 @@ pytestmark = pytest.mark.realtime
 # injected faults last seconds, so they are still told from the noise.
 SAFETY = SafetyConfig(watchdog=0.25, feedback_timeout=0.6, following_error_window=0.1)
 RATE = "rate_hz=100&heartbeat_ms=200"
+CSP = f"mode=csp&{RATE}"
+"""LIVE executions need the URL's mode=csp (the default is ip, BUFFERED)."""
 UM = 1e-6
 TRACKING = 0.005
 """Bound on a drive's following error on the demo plan, m (as in test_execution.py)."""
@@ -138,7 +144,8 @@ def test_connect_and_the_execution_manager_complete_a_plan():
     # The simulated drives of simulate=1 move the digital twin.
     robot = Robot.paper()
     plan = demo_plan()
-    config = ExecutionConfig(rate_hz=100.0, mode=StreamMode.LIVE, safety=SAFETY)
+    # No mode= in the URL: interpolated position, BUFFERED executions (issue 12's default).
+    config = ExecutionConfig(rate_hz=100.0, mode=StreamMode.BUFFERED, safety=SAFETY)
     url = f"canopen://virtual/{fresh_channel()}?nodes=1,2,3&simulate=1&{RATE}"
     driver = hw_adapter.connect(url, robot, DEMO_LIMITS)
     with ExecutionManager(driver, robot, DEMO_LIMITS, InMemoryRecorder(), config) as m:
@@ -152,7 +159,7 @@ def test_connect_and_the_execution_manager_complete_a_plan():
 @pytest.mark.parametrize("query", ["nodes=1,2,3", "nodes=1:2,3:4,5:6&velocity_offset=1"])
 def test_live_frames_are_the_plans_set_points(query):
     plan = demo_plan()
-    with at_plan_start(f"{query}&{RATE}") as rig, manager(rig) as m:
+    with at_plan_start(f"{query}&{CSP}") as rig, manager(rig) as m:
         m.home()
         st = run(m, plan, before=rig.frames.clear)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
@@ -190,7 +197,7 @@ def test_buffered_records_are_every_set_point_once_in_order():
 
 
 @pytest.mark.parametrize(
-    ("query", "mode"), [("", StreamMode.LIVE), ("&mode=ip", StreamMode.BUFFERED)]
+    ("query", "mode"), [("&mode=csp", StreamMode.LIVE), ("&mode=ip", StreamMode.BUFFERED)]
 )
 def test_a_stop_is_controlled(query, mode):
     # Buffered: the generic IP buffer cannot drop what the drives hold, so the
@@ -209,7 +216,7 @@ def test_a_stop_is_controlled(query, mode):
 
 
 @pytest.mark.parametrize(
-    ("query", "mode"), [("", StreamMode.LIVE), ("&mode=ip", StreamMode.BUFFERED)]
+    ("query", "mode"), [("&mode=csp", StreamMode.LIVE), ("&mode=ip", StreamMode.BUFFERED)]
 )
 def test_a_plan_completes_on_the_digital_twin(query, mode):
     # The three nodes move one twin of the robot: its dynamics under force-limited
@@ -233,7 +240,7 @@ def test_a_plan_completes_on_the_digital_twin(query, mode):
 
 def test_a_jammed_axis_trips_the_following_error():
     plan = demo_plan(3)
-    with at_plan_start(RATE, 3, twin=True) as rig, manager(rig) as m:
+    with at_plan_start(CSP, 3, twin=True) as rig, manager(rig) as m:
         m.home()
 
         def jam(eid: str) -> None:
@@ -304,7 +311,7 @@ FAULTS: list[tuple[str, Inject, EndReason, str]] = [
 @pytest.mark.parametrize(("name", "inject", "reason", "detail"), FAULTS, ids=[f[0] for f in FAULTS])
 def test_every_fault_ends_in_a_controlled_stop_with_the_reason_named(name, inject, reason, detail):
     plan = demo_plan(6)
-    with at_plan_start(RATE, 6) as rig, manager(rig) as m:
+    with at_plan_start(CSP, 6) as rig, manager(rig) as m:
         m.home()
 
         def fault(eid: str) -> None:
@@ -320,7 +327,7 @@ def test_every_fault_ends_in_a_controlled_stop_with_the_reason_named(name, injec
 
 def test_a_drive_that_refuses_to_enable_stops_the_start_naming_it():
     plan = demo_plan()
-    with at_plan_start(RATE) as rig, manager(rig) as m:
+    with at_plan_start(CSP) as rig, manager(rig) as m:
         m.home()
         rig.drive(1).refuse_enable = True
         rig.controllers[1].state_timeout = 0.3
@@ -333,10 +340,160 @@ def test_a_drive_that_refuses_to_enable_stops_the_start_naming_it():
 
 def test_after_an_estop_the_reset_clears_and_a_plan_runs_again():
     plan = demo_plan()
-    with at_plan_start(RATE) as rig, manager(rig) as m:
+    with at_plan_start(CSP) as rig, manager(rig) as m:
         m.home()
         m.estop("operator")
         assert m.controller_status().faults == {0: ["ESTOP"], 1: ["ESTOP"], 2: ["ESTOP"]}
         m.reset()
         st = run(m, plan)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
+
+
+# The force feed-forward (0x60B2) ------------------------------------------------
+
+
+def feed_forward_of(plan, t: np.ndarray) -> np.ndarray:
+    """The plan's stored motor forces less their static part at times ``t``, (N, 3, 2) N.
+
+    From the plan's stored columns (forces and poses at its sample times, linear
+    between them), the static part being the planner's own inverse dynamics of the
+    same poses at rest: nothing of the adapter's set-point code.
+    """
+    rest = np.zeros((len(plan.times), 6))
+    static = plan.robot_model().inverse_dynamics(plan.poses, rest, rest)
+    ff = plan.motor_force - static
+    cols = [[np.interp(t, plan.times, ff[:, m, c]) for c in range(2)] for m in range(3)]
+    return np.array(cols).transpose(2, 0, 1)
+
+
+def raw_frames(rig: Rig, number: int) -> dict[int, list[dict[int, int]]]:
+    """Every RPDO ``number`` frame of every node: node -> frames, each {object index: value}."""
+    out = {}
+    for node_id, drive in rig.drives.drives.items():
+        od = canopen.import_od(EDS_PATH, node_id)
+        mapping = 0x1600 + number - 1
+        entries = [drive.value(mapping, i) for i in range(1, drive.value(mapping, 0) + 1)]
+        rows = []
+        for data in rig.frames.of(0x200 + (number - 1) * 0x100 + node_id):
+            offset, row = 0, {}
+            for entry in entries:
+                index, sub, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+                obj = (
+                    od[index]
+                    if isinstance(od[index], canopen.objectdictionary.ODVariable)
+                    else od[index][sub]
+                )
+                row[index] = obj.decode_raw(data[offset : offset + bits // 8])
+                offset += bits // 8
+            rows.append(row)
+        out[node_id] = rows
+    return out
+
+
+def units_per_n(rig: Rig, motor: int, axis: int) -> float:
+    """0x60B2 units per newton of an axis: per mille of its rated force 0x6076 (mN)."""
+    ref = rig.address.controllers[motor].axes[axis]
+    return 1e6 / rig.drives.drives[ref.node].value(0x6076 + ref.slot * AXIS_OFFSET)
+
+
+def axis_values(rig: Rig, frames: dict, motor: int, obj: int) -> np.ndarray:
+    """Object ``obj`` (axis A's index) of a motor's x and y axes in each frame, (F, 2)."""
+    refs = rig.address.controllers[motor].axes
+    cols = [[f[obj + r.slot * AXIS_OFFSET] for f in frames[r.node]] for r in refs]
+    n = min(len(c) for c in cols)
+    return np.array([c[:n] for c in cols]).T
+
+
+@pytest.mark.parametrize("nodes", ["nodes=1,2,3", "nodes=1:2,3:4,5:6"])
+def test_live_force_offsets_are_the_plans_feed_forward(nodes):
+    # Two-axis nodes: targets in RPDO1, offsets in RPDO4 (one frame each per cycle);
+    # single-axis nodes: the offset beside the target in RPDO1.
+    plan = demo_plan()
+    with at_plan_start(f"{nodes}&{CSP}") as rig, manager(rig) as m:
+        m.home()
+        st = run(m, plan, before=rig.frames.clear)
+        assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
+        track = plan_track(plan, rig.address.cycle_hz)
+        expected = feed_forward_of(plan, track.plan_t)
+        targets = raw_frames(rig, 1)
+        two_axis = len(rig.address.controllers[0].nodes) == 1
+        offsets = raw_frames(rig, 4) if two_axis else targets
+        checked = 0
+        for motor in range(3):
+            got_p = axis_values(rig, targets, motor, 0x607A) / 1e7
+            got_f = axis_values(rig, offsets, motor, 0x60B2)
+            assert len(got_p) == len(got_f) > 0.5 * len(track)
+            per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
+            ks = match_in_order(got_p, track.positions[:, motor])
+            for i, k in enumerate(ks):
+                if k == len(track) - 1:
+                    continue  # the last set-point: at rest, no feed-forward
+                assert np.abs(got_f[i] - expected[k, motor] * per_n).max() <= 1.0, (i, k)
+                checked += 1
+        assert checked > 1.5 * len(track)
+        assert np.abs(expected).max() * per_n.min() > 100  # the offsets are not all ~0
+
+
+def test_buffered_force_offsets_go_with_the_record_the_drives_take():
+    # The records go ahead of time (RPDO4); each SYNC carries in RPDO1 the offset of
+    # the record the drives take at it: the plan's feed-forward, every sample once,
+    # in order, zero before and after.
+    plan = demo_plan()
+    with (
+        at_plan_start(f"{RATE}&mode=ip") as rig,
+        manager(rig, StreamMode.BUFFERED) as m,
+    ):
+        m.home()
+        st = run(m, plan, before=rig.frames.clear)
+        assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
+        assert st.underruns == 0
+        track = plan_track(plan, rig.address.cycle_hz)
+        expected = feed_forward_of(plan, track.plan_t)
+        frames = raw_frames(rig, 1)
+        n = len(track)
+        for motor in range(3):
+            got = axis_values(rig, frames, motor, 0x60B2)
+            per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
+            want = np.round(expected[:, motor] * per_n)
+            errors = [np.abs(got[s : s + n] - want).max() for s in range(len(got) - n + 1)]
+            s = int(np.argmin(errors))
+            assert errors[s] <= 1.0, (motor, errors[s])
+            assert not got[:s].any() and not got[s + n :].any()
+        assert np.abs(want).max() > 100
+
+
+@functools.cache
+def fast_plan():
+    """The fastest plan of an 8 cm move: an axis at the 13 N limit most of the time."""
+    robot = Robot.paper()
+    home = robot.home_pose()
+    way = [home, Pose(home.position + np.array([0.08, 0.04, 0.0]), np.eye(3))]
+    return plan_path(robot, way, Limits())
+
+
+@pytest.mark.parametrize("mode", [StreamMode.BUFFERED, StreamMode.LIVE])
+def test_the_force_feed_forward_makes_the_twin_track_better(mode):
+    # The same plan at the force limit twice on the digital twin, with and without the
+    # force offsets: with them the position loop only corrects; without, it must build
+    # the force from following error (as the line-protocol simulator shows, test_sim.py).
+    # The figure is the drives' own following error (the twin's, not the host's view).
+    plan = fast_plan()
+    cycle = "ip" if mode is StreamMode.BUFFERED else "csp"
+    query = f"nodes=1,2,3&rate_hz=250&heartbeat_ms=200&mode={cycle}"
+    peak, slack = {}, 0.0
+    for offsets in ("", "&force_offset_per_n=0"):
+        rig = Rig(query + offsets, motors=plan.motors[0], connect=False, twin=True, limits=Limits())
+        config = ExecutionConfig(rate_hz=rig.address.cycle_hz, mode=mode, safety=SAFETY)
+        with (
+            rig,
+            ExecutionManager(rig.driver, rig.robot, Limits(), InMemoryRecorder(), config) as m,
+        ):
+            m.home()
+            st = run(m, plan)
+            assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
+            twin = rig.drives.plant
+            peak[offsets] = max(
+                float(np.abs(twin.motor(i).tracking().peak_following_error).max()) for i in range(3)
+            )
+            slack += late_cycle_error(st, mode)
+    assert peak[""] < 0.5 * peak["&force_offset_per_n=0"] + slack, (peak, slack)

@@ -1,14 +1,15 @@
 """One motor's two axes shared by the drive axes that move them.
 
-A motor is driven by one two-axis node or by two single-axis nodes; either
-way each drive axis commands one component and the motor's port gets both.
+A motor is driven by one two-axis node or by two single-axis nodes; either way
+each drive axis commands one component and the motor's port gets both.
 :class:`MotorAxes` keeps the latest command of each component (a target and
-its slope at a time, or "unpowered, held where it stopped") and sends the
-port the pair, the other component extrapolated to now, so that one axis's
-command never disturbs the other's. (The port extrapolates a pair from one
-time, so a component re-sent this way is extrapolated by its slope for up to
-the horizon plus the time since its own command: the few microseconds between
-the two axes' commands of one SYNC, normally.)
+its slope at a time, with a force feed-forward and its slope, or "unpowered,
+held where it stopped") and sends the port the pair, the other component
+extrapolated to now, so that one axis's command never disturbs the other's.
+(The port extrapolates a pair from one time, so a component re-sent this way
+is extrapolated by its slope for up to the horizon plus the time since its own
+command: the few microseconds between the two axes' commands of one SYNC,
+normally.)
 """
 
 from __future__ import annotations
@@ -40,22 +41,39 @@ class MotorAxes:
         self._clock = clock
         self.horizon = horizon
         self._lock = threading.RLock()
-        self._cmd: list[tuple[float, float, float] | None] = [None, None]
+        self._cmd: list[tuple[float, float, float, float, float] | None] = [None, None]
         start = np.asarray(port.read().position, dtype=float)
         self._held = [float(start[0]), float(start[1])]
 
-    def _component(self, axis: int, now: float) -> tuple[float, float]:
+    def _component(self, axis: int, now: float) -> tuple[float, float, float, float]:
         c = self._cmd[axis]
         if c is None:
-            return self._held[axis], 0.0
-        p, v, at = c
-        return p + v * min(max(now - at, 0.0), self.horizon), v
+            return self._held[axis], 0.0, 0.0, 0.0
+        p, v, f, df, at = c
+        ahead = min(max(now - at, 0.0), self.horizon)
+        return p + v * ahead, v, f + df * ahead, df
 
-    def command(self, axis: int, position: float, velocity: float) -> None:
-        """Axis ``axis`` (0 x, 1 y) follows ``position + velocity (t - now)``, m and m/s."""
+    def command(
+        self,
+        axis: int,
+        position: float,
+        velocity: float,
+        force: float = 0.0,
+        force_rate: float = 0.0,
+    ) -> None:
+        """Axis ``axis`` (0 x, 1 y) follows ``position + velocity (t - now)``, m and m/s.
+
+        ``force + force_rate (t - now)`` (N, N/s) is its force feed-forward.
+        """
         with self._lock:
             now = self._clock()
-            self._cmd[axis] = (float(position), float(velocity), now)
+            self._cmd[axis] = (
+                float(position),
+                float(velocity),
+                float(force),
+                float(force_rate),
+                now,
+            )
             self._push(now)
 
     def hold(self, axis: int) -> None:
@@ -71,14 +89,20 @@ class MotorAxes:
         if self._cmd[0] is None and self._cmd[1] is None:
             self.port.hold()
             return
-        p0, v0 = self._component(0, now)
-        p1, v1 = self._component(1, now)
-        self.port.command_position(np.array([p0, p1]), np.array([v0, v1]))
+        p0, v0, f0, df0 = self._component(0, now)
+        p1, v1, f1, df1 = self._component(1, now)
+        self.port.command_position(
+            np.array([p0, p1]),
+            np.array([v0, v1]),
+            force=np.array([f0, f1]),
+            force_rate=np.array([df0, df1]),
+        )
 
     def reference(self, axis: int) -> tuple[float, float]:
         """What axis ``axis`` is told to be at now, and its slope (m, m/s)."""
         with self._lock:
-            return self._component(axis, self._clock())
+            p, v, _, _ = self._component(axis, self._clock())
+            return p, v
 
     def powered(self, axis: int) -> bool:
         """Axis ``axis`` follows a command."""

@@ -13,10 +13,14 @@ local node stores objects and answers SDO; the drive logic is here:
   FAULT).
 * Cyclic synchronous position (mode 8): the target received before a SYNC
   is latched at that SYNC (with the velocity offset 0x60B1 as slope, or the
-  backward difference of the targets); interpolated position (mode 7): each
-  SYNC takes the next record of a FIFO filled by 0x60C1:01 and interpolates
-  linearly to it; homing (mode 6): a move to the home switch at 0x6099:01,
-  after which the position reads the home offset 0x607C there.
+  backward difference of the targets) and the force offset 0x60B2 with it,
+  held over the period; interpolated position (mode 7): each SYNC takes the
+  next record of a FIFO filled by 0x60C1:01 and interpolates linearly to it,
+  and the force offset latched at that SYNC (the record's) linearly from the
+  previous one (as the line-protocol simulator does: held in LIVE, linear
+  between set-points in BUFFERED). The offset is per mille of the rated force
+  0x6076 and is added to the position loop's output; homing (mode 6): a
+  move to the home switch at 0x6099:01, after which the position reads the home offset 0x607C there.
 * Per SYNC: the plant is brought up to time, its position (0x6064), the
   following error (0x60F4) and the IP buffer fill (0x60C4:02) are sampled and
   the synchronous TPDOs sent. The statusword TPDO goes out on change.
@@ -170,6 +174,8 @@ class _Axis:
     ip_access: bool = False
     fifo: deque[int] = field(default_factory=deque)
     ip_last: float | None = None
+    ip_force: float = 0.0
+    """Force offset latched with the last record taken, N."""
     over_since: float | None = None
     fault_code: int = 0
     statusword: int = 0
@@ -505,6 +511,7 @@ class SimulatedDrive:
         ax.over_since = None
         ax.ip_active = False
         ax.ip_last = None
+        ax.ip_force = 0.0
         if self._last_sync is None or now - self._last_sync > self._sync_timeout():
             self._last_sync = now  # the SYNC watchdog starts now
 
@@ -518,6 +525,7 @@ class SimulatedDrive:
             active = bool(word & 0x10)
             if active and not ax.ip_active:
                 ax.ip_last = self.motors[ax.slot].reference(ax.motor_axis)[0]
+                ax.ip_force = 0.0
             ax.ip_active = active
 
     def _begin_ramp(self, ax: _Axis, now: float) -> None:
@@ -611,7 +619,7 @@ class SimulatedDrive:
             else:
                 v = (p - ax.latched) / period if ax.latched is not None else 0.0
             ax.latched = p
-            motors.command(ax.motor_axis, p, v)
+            motors.command(ax.motor_axis, p, v, self._force_offset(ax))
         elif ax.mode == OpMode.INTERPOLATED_POSITION and ax.ip_active:
             if not ax.fifo:
                 return  # nothing queued: hold (the host counts the underrun)
@@ -621,8 +629,15 @@ class SimulatedDrive:
             p = self._to_metres(ax, counts)
             start = ax.ip_last if ax.ip_last is not None else motors.reference(ax.motor_axis)[0]
             period = self._sync_period() or 1e-3
-            motors.command(ax.motor_axis, start, (p - start) / period)
-            ax.ip_last = p
+            force = self._force_offset(ax)
+            slope = (force - ax.ip_force) / period
+            motors.command(ax.motor_axis, start, (p - start) / period, ax.ip_force, slope)
+            ax.ip_last, ax.ip_force = p, force
+
+    def _force_offset(self, ax: _Axis) -> float:
+        """The force offset 0x60B2 now, N (per mille of the rated force 0x6076)."""
+        offset = self.value(ax.index(Obj.TORQUE_OFFSET))
+        return offset * self.value(ax.index(Obj.RATED_TORQUE)) * 1e-6 if offset else 0.0
 
     def _within_limits(self, ax: _Axis, counts: int, now: float) -> bool:
         lo = self.value(ax.index(Obj.SOFTWARE_POSITION_LIMIT), 1)

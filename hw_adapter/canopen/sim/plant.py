@@ -2,13 +2,14 @@
 
 A simulated drive sees the robot through a :class:`MotorPort` per motor, the
 subset of :class:`hw_adapter.sim.twin.RobotTwin`'s ports it needs:
-``command_position(p, v)`` (the position loop's target at now and its
-feed-forward slope), ``hold()`` (power off, brake on) and ``read()`` (the
-measured motor centre and velocity). A :class:`Plant` hands out the three
-ports and advances time (``advance()``); the digital twin is one, and
-:class:`LoopbackPlant` is the other: a perfect position loop whose motor is
-where it is told (LinuxCNC's ``motor-pos-cmd => motor-pos-fb``), for tests of
-the protocol that must not depend on dynamics.
+``command_position(p, v, force=f, force_rate=df)`` (the position loop's target
+at now, its feed-forward slope, and the force feed-forward), ``hold()`` (power
+off, brake on) and ``read()`` (the measured motor centre and velocity). A
+:class:`Plant` hands out the three ports and advances time (``advance()``);
+the digital twin is one, and :class:`LoopbackPlant` is the other: a perfect
+position loop whose motor is where it is told (LinuxCNC's ``motor-pos-cmd =>
+motor-pos-fb``; a force feed-forward changes nothing there), for tests of the
+protocol that must not depend on dynamics.
 """
 
 from __future__ import annotations
@@ -40,8 +41,18 @@ class MotorReading(Protocol):
 class MotorPort(Protocol):
     """One motor's two axes as a drive sees them."""
 
-    def command_position(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
-        """Follow ``position + velocity (t - now)``: target (2,) m, feed-forward (2,) m/s."""
+    def command_position(
+        self,
+        position: np.ndarray,
+        velocity: np.ndarray | None = None,
+        *,
+        force: np.ndarray | None = None,
+        force_rate: np.ndarray | None = None,
+    ) -> None:
+        """Follow ``position + velocity (t - now)``: target (2,) m, feed-forward (2,) m/s.
+
+        ``force + force_rate (t - now)``, (2,) N and N/s, is added to the loop's output.
+        """
 
     def hold(self) -> None:
         """Power off; the brake holds the motor where it is."""
@@ -82,7 +93,14 @@ class _LoopbackPort:
         self._at = plant.now()
         self._powered = False
 
-    def command_position(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
+    def command_position(
+        self,
+        position: np.ndarray,
+        velocity: np.ndarray | None = None,
+        *,
+        force: np.ndarray | None = None,
+        force_rate: np.ndarray | None = None,
+    ) -> None:
         p = np.asarray(position, dtype=float).reshape(2)
         v = np.zeros(2) if velocity is None else np.asarray(velocity, dtype=float).reshape(2)
         if not (np.isfinite(p).all() and np.isfinite(v).all()):
