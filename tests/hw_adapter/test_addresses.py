@@ -87,15 +87,22 @@ def test_bad_urls_are_refused_naming_the_part(url, message):
 def test_canopen_defaults_and_parameters():
     a = parse_controller_url("canopen://virtual/bench?nodes=1,2,3&simulate=1")
     assert isinstance(a, CanopenAddress)
-    assert (a.interface, a.channel, a.bitrate, a.cycle_hz) == ("virtual", "bench", 1_000_000, 500)
-    assert a.mode is CycleMode.CSP and a.stream_mode is StreamMode.LIVE and a.rate_hz == 500
+    # Buffered (interpolated position) by default, at 250 Hz; the force feed-forward mapped.
+    assert (a.interface, a.channel, a.bitrate, a.cycle_hz) == ("virtual", "bench", 1_000_000, 250)
+    assert a.mode is CycleMode.IP and a.stream_mode is StreamMode.BUFFERED and a.rate_hz == 250
+    assert a.force_offset and a.force_offset_per_n is None
     assert a.counts_per_m == 1e7 and a.simulate and a.simulated
     assert [c.axes for c in a.controllers] == [(AxisRef(n, 0), AxisRef(n, 1)) for n in (1, 2, 3)]
     assert a.load is not None and a.load.worst_case < 0.7
     b = parse_controller_url(
         "canopen://slcan//dev/ttyACM0?nodes=1:2,3:4,5:6&bitrate=500000&rate_hz=100&mode=ip"
         "&counts_per_m=1e6&velocity_offset=1&heartbeat_ms=20&host_id=100&homing_method=35"
+        "&force_offset_per_n=0"
     )
+    assert not b.force_offset
+    csp = parse_controller_url("canopen://virtual/x?nodes=1,2,3&mode=csp&force_offset_per_n=50")
+    assert csp.stream_mode is StreamMode.LIVE and csp.cycle_hz == 500
+    assert csp.force_offset_per_n == 50
     assert b.channel == "/dev/ttyACM0" and not b.simulated
     assert b.stream_mode is StreamMode.BUFFERED and b.cycle_hz == 100 and b.bitrate == 500_000
     assert b.controllers[1].axes == (AxisRef(3, 0), AxisRef(4, 0))
@@ -112,7 +119,9 @@ def test_a_bus_beyond_70_percent_is_refused_with_the_figure():
     with pytest.raises(
         BusLoadError, match=r"loaded \d\d\.\d % worst case \(7\d\.\d % nominal\).* beyond the 70 %"
     ):
-        parse_controller_url("canopen://virtual/x?nodes=1,2,3&rate_hz=1000")
+        parse_controller_url(
+            "canopen://virtual/x?nodes=1,2,3&mode=csp&rate_hz=1000&force_offset_per_n=0"
+        )
 
 
 @pytest.mark.parametrize(

@@ -16,7 +16,7 @@ from hw_adapter.canopen.busload import (
     max_rate,
     node_specs,
 )
-from hw_adapter.canopen.layout import IP_STATUS, ControllerLayout, CycleMode, PdoSpec
+from hw_adapter.canopen.layout import IP_STATUS, ControllerLayout, CycleMode, PdoSpec, node_pdos
 
 
 def crc15(bits):
@@ -136,3 +136,50 @@ def test_max_rate_is_where_the_load_meets_the_limit():
     assert bus_load(specs, CycleMode.CSP, top, 1_000_000, 0.05).worst_case == pytest.approx(
         MAX_LOAD
     )
+
+
+@pytest.mark.parametrize("mode", list(CycleMode))
+@pytest.mark.parametrize("slots", [(0,), (0, 1)])
+@pytest.mark.parametrize("velocity_offset", [False, True])
+def test_every_pdo_fits_a_frame_and_the_force_offsets_go_every_cycle(mode, slots, velocity_offset):
+    pdos = [p for p in node_pdos(slots, 500.0, velocity_offset, IP_STATUS, True) if mode in p.modes]
+    assert all(p.data_bytes <= 8 for p in pdos)
+    numbers = [(p.direction, p.number) for p in pdos]
+    assert len(numbers) == len(set(numbers)), "one mapping per PDO in a mode"
+    carrying = [p for p in pdos if any(e[0] & ~0x800 == 0x60B2 for e in p.entries)]
+    assert len(carrying) == 1
+    ff = carrying[0]
+    assert ff.direction == "rx" and ff.trans_type == 1 and ff.per_cycle == 1.0
+    assert sorted(e[0] for e in ff.entries if e[0] & ~0x800 == 0x60B2) == [
+        0x60B2 + s * 0x800 for s in slots
+    ]
+    assert all(e[2] == 16 for e in ff.entries if e[0] & ~0x800 == 0x60B2)  # INT16
+    if mode is CycleMode.CSP and slots == (0,):
+        assert ff.number == 1 and ff.entries[0][0] == 0x607A  # beside the target
+    elif mode is CycleMode.CSP:
+        assert ff.number == 4  # two targets fill RPDO1
+    else:
+        assert ff.number == 1  # IP: RPDO4 carries the records, sent ahead
+
+
+def test_the_force_offsets_load_what_their_frames_take():
+    # Three two-axis nodes: one more 4-byte frame per node per cycle, in either mode.
+    for mode in CycleMode:
+        bare = bus_load(node_specs(_robot(), 250.0, False, IP_STATUS), mode, 250.0, 1_000_000, 0.05)
+        ff = bus_load(
+            node_specs(_robot(), 250.0, False, IP_STATUS, True), mode, 250.0, 1_000_000, 0.05
+        )
+        assert ff.nominal - bare.nominal == pytest.approx(3 * 250 * frame_bits(4) / 1e6)
+        assert ff.worst_case - bare.worst_case == pytest.approx(
+            3 * 250 * frame_bits(4, worst_case=True) / 1e6
+        )
+
+
+def test_the_default_configuration_fits_and_ip_at_500_hz_is_refused_naming_the_way_out():
+    # The URL's defaults: ip at 250 Hz with the force offsets (42 % worst case).
+    load = check_bus(_robot(), CycleMode.IP, 250.0, 1_000_000, 0.05, force_offset=True)
+    assert 0.3 < load.worst_case < 0.5
+    with pytest.raises(BusLoadError) as info:
+        check_bus(_robot(), CycleMode.IP, 500.0, 1_000_000, 0.05, force_offset=True)
+    text = str(info.value)
+    assert "force_offset_per_n=0" in text and "rate_hz=" in text

@@ -3,8 +3,11 @@
 The frames every execution puts on the bus are recorded by the test's own bus on the
 channel and decoded with canopen's object dictionary and the PDO mapping the drives
 hold; they must be the plan's motor set-points, sampled independently here
-(``plan_track``), within 1 um. Every fault the simulated drives can be made to have
-ends in a controlled stop with its reason named.
+(``plan_track``), within 1 um; their force offsets 0x60B2 must be the plan's stored
+force columns less their static part, within one unit. Every fault the simulated drives
+can be made to have ends in a controlled stop with its reason named. The tracking
+comparisons with and without the force feed-forward run on virtual time (one fake clock
+for the host, the bus, the drives and the twin), free of the wall clock.
 """
 
 from __future__ import annotations
@@ -25,11 +28,17 @@ from hw_adapter import (
     InMemoryRecorder,
     SafetyConfig,
 )
+from hw_adapter.addresses import parse_controller_url
+from hw_adapter.canopen.bus import CanopenBus
 from hw_adapter.canopen.cia402 import State402
+from hw_adapter.canopen.controller import Cia402Controller
 from hw_adapter.canopen.objects import AXIS_OFFSET, EDS_PATH
+from hw_adapter.canopen.sim.drives import SimulatedDrives, twin_gains
 from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
+from hw_adapter.driver import RobotDriver
 from hw_adapter.safety import plan_track
+from hw_adapter.sim.twin import RobotTwin
 from hw_adapter.states import EndReason, ExecutionState
 from planner.model.limits import Limits
 from planner.model.pose import Pose
@@ -463,37 +472,105 @@ def test_buffered_force_offsets_go_with_the_record_the_drives_take():
 
 
 @functools.cache
-def fast_plan():
-    """The fastest plan of an 8 cm move: an axis at the 13 N limit most of the time."""
+def brisk_plan():
+    """An 8 cm move at 4 m/s^2: inertial forces of a few newtons, within the 13 N limit."""
     robot = Robot.paper()
     home = robot.home_pose()
     way = [home, Pose(home.position + np.array([0.08, 0.04, 0.0]), np.eye(3))]
-    return plan_path(robot, way, Limits())
+    return plan_path(robot, way, Limits(velocity=0.5, acceleration=4.0))
 
 
-@pytest.mark.parametrize("mode", [StreamMode.BUFFERED, StreamMode.LIVE])
-def test_the_force_feed_forward_makes_the_twin_track_better(mode):
-    # The same plan at the force limit twice on the digital twin, with and without the
-    # force offsets: with them the position loop only corrects; without, it must build
-    # the force from following error (as the line-protocol simulator shows, test_sim.py).
-    # The figure is the drives' own following error (the twin's, not the host's view).
-    plan = fast_plan()
-    cycle = "ip" if mode is StreamMode.BUFFERED else "csp"
-    query = f"nodes=1,2,3&rate_hz=250&heartbeat_ms=200&mode={cycle}"
-    peak, slack = {}, 0.0
-    for offsets in ("", "&force_offset_per_n=0"):
-        rig = Rig(query + offsets, motors=plan.motors[0], connect=False, twin=True, limits=Limits())
-        config = ExecutionConfig(rate_hz=rig.address.cycle_hz, mode=mode, safety=SAFETY)
-        with (
-            rig,
-            ExecutionManager(rig.driver, rig.robot, Limits(), InMemoryRecorder(), config) as m,
-        ):
-            m.home()
-            st = run(m, plan)
-            assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
-            twin = rig.drives.plant
-            peak[offsets] = max(
-                float(np.abs(twin.motor(i).tracking().peak_following_error).max()) for i in range(3)
-            )
-            slack += late_cycle_error(st, mode)
-    assert peak[""] < 0.5 * peak["&force_offset_per_n=0"] + slack, (peak, slack)
+class FakeClock:
+    """A clock the test moves: the bus, the drives and the twin share it."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def tracking_on_virtual_time(query: str, plan, mode: StreamMode) -> float:
+    """``plan`` run on the twin, SYNC by SYNC on a clock the test moves.
+
+    The host's controllers, the bus, the simulated drives and the twin share one
+    fake clock, advanced one period per cycle: no wall-clock timing enters the
+    motion, so two runs differ only by what their URLs configure. BUFFERED: the
+    whole plan queued, then run; LIVE: one set-point written before each cycle.
+    Returns the drives' peak following error (the twin's), m.
+    """
+    robot = Robot.paper()
+    clock = FakeClock()
+    address = parse_controller_url(f"canopen://virtual/{fresh_channel()}?{query}&simulate=1")
+    start = plan.motors[0]
+    twin = RobotTwin(robot, start, clock=clock, gains=twin_gains(address, Limits().force))
+    drives = SimulatedDrives(address, start, plant=twin, clock=clock, thread=False)
+    bus = CanopenBus(address, clock=clock, thread=False, simulator=drives.start)
+    controllers = [
+        Cia402Controller(bus, layout, f"motor{i}", robot.params, Limits())
+        for i, layout in enumerate(address.controllers)
+    ]
+    driver = RobotDriver(controllers)
+
+    def cycle() -> None:
+        clock.t += bus.period
+        bus.cycle()
+        at = bus.last_sync_at
+        wait_for(
+            lambda: all((fb := c.feedback()) is not None and fb[1] >= at for c in controllers),
+            what="the position TPDOs of the cycle",
+        )
+        drives.watch()
+
+    track = plan_track(plan, address.cycle_hz)
+    with driver:
+        for drive in drives.drives.values():
+            for ax in drive.axes:
+                ax.zero = 0.0  # what homing to the switches sets: counts from the table centre
+        driver.configure(mode, 1.0)
+        driver.enable()
+        cycle()
+        for i in range(3):
+            twin.motor(i).reset_tracking()
+        if mode is StreamMode.BUFFERED:
+            for j in range(len(track)):
+                p, v, f = track.positions[j], track.velocities[j], track.forces[j]
+                driver.send_buffered(j * track.dt, p, v, f)
+            driver.end()
+            driver.run(2 * bus.period)
+            for _ in range(len(track) + 25):
+                cycle()
+            assert all(c._ipq.underruns == 0 for c in controllers)
+        else:
+            for j in range(len(track)):
+                driver.send_live(track.positions[j], track.velocities[j], track.forces[j])
+                cycle()
+            for _ in range(25):
+                cycle()
+        assert np.abs(twin.motors - plan.motors[-1]).max() < 1e-3, twin.motors - plan.motors[-1]
+        return max(
+            float(np.abs(twin.motor(i).tracking().peak_following_error).max()) for i in range(3)
+        )
+
+
+@pytest.mark.parametrize(
+    ("query", "mode", "gain"),
+    [
+        ("nodes=1,2,3", StreamMode.BUFFERED, 0.6),
+        ("nodes=1:2,3:4,5:6", StreamMode.BUFFERED, 0.6),
+        ("nodes=1,2,3&mode=csp&rate_hz=250", StreamMode.LIVE, 0.9),
+        ("nodes=1:2,3:4,5:6&mode=csp&rate_hz=250&velocity_offset=1", StreamMode.LIVE, 0.9),
+    ],
+)
+def test_the_force_feed_forward_makes_the_twin_track_better(query, mode, gain):
+    # The same plan twice on the digital twin, with and without the force offsets, on
+    # virtual time: with them the position loop only corrects; without, it must build
+    # the inertial force from following error. Measured (peak following error): ip
+    # at 250 Hz, the default, 0.037 mm against 0.080 mm; csp at 250 Hz 0.18 against
+    # 0.22 mm (0.12 against 0.15 with the velocity offset): there the drive's reference,
+    # extrapolated from each target over the SYNC period, jumps at every SYNC, and that
+    # error the force feed-forward cannot remove.
+    plan = brisk_plan()
+    with_ff = tracking_on_virtual_time(query, plan, mode)
+    without = tracking_on_virtual_time(f"{query}&force_offset_per_n=0", plan, mode)
+    assert with_ff < gain * without, (with_ff, without)
