@@ -9,9 +9,9 @@
    against the line-protocol mock (the simulator in-process, 1 ms clock) in the
    same process as the baseline.
 3. Executions of the demo plan (looped) on simulated drives, LIVE (CSP) and
-   BUFFERED (IP): how many completed, the host cycle thread's wake-up lateness
-   (the SYNC jitter as produced), set-points the cycle replaced, the largest
-   tracking error.
+   BUFFERED (IP, the URL's default; with and without the force offsets): how
+   many completed, the host cycle thread's wake-up lateness (the SYNC jitter
+   as produced), set-points the cycle replaced, the largest tracking error.
 
 The simulated drives share this process (python-can's virtual bus works within
 one process only), so the figures include their cost. Prints figures; asserts
@@ -42,20 +42,30 @@ def load_table() -> None:
     two = [ControllerLayout.two_axis(n) for n in (1, 2, 3)]
     one = [ControllerLayout.single_axis(2 * n + 1, 2 * n + 2) for n in range(3)]
     rows = [
-        ("3 two-axis nodes, CSP", two, CycleMode.CSP, False),
-        ("3 two-axis nodes, CSP + velocity offset", two, CycleMode.CSP, True),
-        ("6 single-axis nodes, CSP", one, CycleMode.CSP, False),
-        ("3 two-axis nodes, IP", two, CycleMode.IP, False),
-        ("1 two-axis node (one bus per controller), CSP", two[:1], CycleMode.CSP, False),
+        (
+            "3 two-axis nodes, IP + force offsets (the URL's default)",
+            two,
+            CycleMode.IP,
+            False,
+            True,
+        ),
+        ("3 two-axis nodes, IP", two, CycleMode.IP, False, False),
+        ("6 single-axis nodes, IP + force offsets", one, CycleMode.IP, False, True),
+        ("3 two-axis nodes, CSP + force offsets", two, CycleMode.CSP, False, True),
+        ("3 two-axis nodes, CSP", two, CycleMode.CSP, False, False),
+        ("3 two-axis nodes, CSP + velocity + force offsets", two, CycleMode.CSP, True, True),
+        ("3 two-axis nodes, CSP + velocity offset", two, CycleMode.CSP, True, False),
+        ("6 single-axis nodes, CSP + force offsets", one, CycleMode.CSP, False, True),
+        ("1 two-axis node (one bus per controller), CSP", two[:1], CycleMode.CSP, False, False),
     ]
     rates = (100, 250, 500, 1000)
     print("bus load, nominal / worst-case stuffing, % (x: refused above 70 % worst case)")
     print("| kbit/s | configuration | " + " | ".join(f"{r} Hz" for r in rates) + " |")
     for bitrate in (1_000_000, 500_000):
-        for name, layouts, mode, offsets in rows:
+        for name, layouts, mode, velocity, force in rows:
             cells = []
             for r in rates:
-                specs = node_specs(layouts, r, offsets, IP_STATUS)
+                specs = node_specs(layouts, r, velocity, IP_STATUS, force)
                 load = bus_load(specs, mode, r, bitrate, 0.05)
                 mark = "" if load.worst_case <= 0.7 else " x"
                 cells.append(f"{load.nominal * 100:.0f} / {load.worst_case * 100:.0f}{mark}")
@@ -83,11 +93,12 @@ def cpu_cost(seconds: float) -> None:
     base = cpu_fraction(mock_driver(robot), seconds)
     print(f"\nCPU of this process, connected and idle ({seconds:g} s each)")
     print(f"  line-protocol mock (baseline): {base * 100:.1f} % of a core")
-    for rate in (100, 250, 500):
-        a = address(f"nodes=1,2,3&rate_hz={rate}")
+    for mode, rate in (("csp", 100), ("csp", 250), ("csp", 500), ("ip", 250)):
+        a = address(f"nodes=1,2,3&mode={mode}&rate_hz={rate}")
         frac = cpu_fraction(canopen_driver(a, robot, DEMO_LIMITS), seconds)
         print(
-            f"  CiA 402, 3 simulated drives at {rate} Hz: {frac * 100:.1f} % ({frac / base:.1f}x)"
+            f"  CiA 402, 3 simulated drives, {mode} at {rate} Hz: {frac * 100:.1f} % "
+            f"({frac / base:.1f}x)"
         )
 
 
@@ -97,9 +108,10 @@ def executions(runs: int) -> None:
     safety = SafetyConfig(watchdog=0.2, feedback_timeout=0.5, following_error_window=0.1)
     print(f"\nexecutions of the demo plan ({plan.duration:.2f} s), {runs} each")
     for query, mode in (
-        ("nodes=1,2,3&rate_hz=250&heartbeat_ms=100", StreamMode.LIVE),
-        ("nodes=1,2,3&rate_hz=500&heartbeat_ms=100", StreamMode.LIVE),
-        ("nodes=1,2,3&rate_hz=250&heartbeat_ms=100&mode=ip", StreamMode.BUFFERED),
+        ("nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=100", StreamMode.LIVE),
+        ("nodes=1,2,3&mode=csp&rate_hz=500&heartbeat_ms=100", StreamMode.LIVE),
+        ("nodes=1,2,3&heartbeat_ms=100", StreamMode.BUFFERED),
+        ("nodes=1,2,3&heartbeat_ms=100&force_offset_per_n=0", StreamMode.BUFFERED),
     ):
         a = address(query)
         driver = canopen_driver(a, robot, DEMO_LIMITS, motors=plan.motors[0])
@@ -121,8 +133,10 @@ def executions(runs: int) -> None:
                 worst = max(worst, st.max_tracking_error)
                 replaced = max(replaced, st.link[0].get("replaced", 0))
             timing = bus.timing()
+        ff = "with" if a.force_offset else "without"
         print(
-            f"  {mode.value} at {a.cycle_hz:g} Hz: {done}/{runs} completed; host cycle "
+            f"  {mode.value} at {a.cycle_hz:g} Hz, {ff} force offsets: {done}/{runs} completed; "
+            "host cycle "
             f"{timing.describe()}; max tracking error {worst * 1e3:.2f} mm; "
             f"set-points replaced before a cycle (motor 0, largest run) {replaced}"
         )
