@@ -33,6 +33,7 @@ from hw_adapter.canopen.layout import IP_STATUS, ControllerLayout, CycleMode
 from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
 from hw_adapter.driver import RobotDriver
+from hw_adapter.errors import HardwareError
 from hw_adapter.mock import mock_driver
 from hw_adapter.states import ExecutionState
 from planner.robot import Robot
@@ -128,8 +129,12 @@ def executions(runs: int) -> None:
                     done += 1
                 else:
                     reasons.append(f"{st.reason}: {st.detail}")
-                    m.reset()
-                    m.home()  # the simulated switches are at the plan's start
+                    try:
+                        m.reset()
+                        m.home()  # the simulated switches are at the plan's start
+                    except HardwareError as exc:  # a drive still faulted: this row ends
+                        reasons.append(f"not homed again ({exc}): the other runs skipped")
+                        break
                 worst = max(worst, st.max_tracking_error)
                 replaced = max(replaced, st.link[0].get("replaced", 0))
             timing = bus.timing()
