@@ -131,7 +131,7 @@ class Settings(BaseSettings):
         "as comma-separated tcp://host:port or serial:///dev/ttyX addresses (one per "
         "motor, in motor order); or CiA 402 drives on a CAN bus, "
         "canopen://<python-can interface>/<channel>?nodes=1,2,3[&bitrate=1000000]"
-        "[&rate_hz=500][&mode=csp|ip][&counts_per_m=1e7][&simulate=1].",
+        "[&mode=ip|csp][&rate_hz=250][&counts_per_m=1e7][&simulate=1] (ip, buffered, by default).",
     )
     execution_mode: Literal["buffered", "live"] = Field(
         "buffered",
