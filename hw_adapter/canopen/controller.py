@@ -848,7 +848,10 @@ class Cia402Controller(Controller):
         """The streaming mode (it must be the bus's) and the set-point deadline, s.
 
         LIVE: mode 8 and the set-point RPDO's deadline (0x1400:05) ``watchdog``.
-        BUFFERED: mode 7 and the IP plug-in's set-up; the host's queue empty.
+        BUFFERED: mode 7 and the IP plug-in's set-up; the host's queue empty; with
+        the force offsets, RPDO1 (which then carries them every SYNC) gets the
+        same deadline, so the drives' wait for a late SYNC is the execution's
+        watchdog in both modes, not three periods.
 
         Raises
         ------
@@ -871,8 +874,9 @@ class Cia402Controller(Controller):
             self._cw_scheduled = None
         self._set_mode(self._op_mode())
         for node in self._nodes.values():
-            if wanted is CycleMode.CSP:
+            if wanted is CycleMode.CSP or self.address.force_offset:
                 node.write(Comm.RPDO_COMM, 5, max(1, math.ceil(watchdog * 1e3)))
+            if wanted is CycleMode.CSP:
                 continue
             for ax in node.axes:
                 self._ip_capacity = self.ip.configure(ax.ref, self.period, node.read, node.write)

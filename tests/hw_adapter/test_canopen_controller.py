@@ -102,6 +102,10 @@ def test_the_default_mode_is_interpolated_position_at_250_hz():
             assert d.value(0x1400, 2) == 1 and d.value(0x1403, 2) == 255
         with pytest.raises(CommandRejectedError, match="needs mode=csp"):
             rig.driver.configure(StreamMode.LIVE, 0.1)
+        # RPDO1 carries the force offsets every SYNC: the set-point deadline, which
+        # the drives' wait for a late SYNC follows, is the watchdog as in CSP.
+        rig.driver.configure(StreamMode.BUFFERED, 0.2)
+        assert all(rig.drive(m).value(0x1400, 5) == 200 for m in range(3))
 
 
 def test_force_offset_per_n_0_maps_no_force_offset():

@@ -501,7 +501,10 @@ def tracking_on_virtual_time(query: str, plan, mode: StreamMode) -> float:
     """
     robot = Robot.paper()
     clock = FakeClock()
-    address = parse_controller_url(f"canopen://virtual/{fresh_channel()}?{query}&simulate=1")
+    # The drives' heartbeats are python-canopen's wall-clock timers: 10 s apart (watched
+    # for 30 s of virtual time), they never age against the fake clock.
+    url = f"canopen://virtual/{fresh_channel()}?{query}&heartbeat_ms=10000&simulate=1"
+    address = parse_controller_url(url)
     start = plan.motors[0]
     twin = RobotTwin(robot, start, clock=clock, gains=twin_gains(address, Limits().force))
     drives = SimulatedDrives(address, start, plant=twin, clock=clock, thread=False)
