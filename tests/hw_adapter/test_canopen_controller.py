@@ -226,7 +226,8 @@ def test_quick_stop_ramps_then_disables():
             rig.step()
         c.stop()
         wait_for(lambda: d.state(0) is S.QUICK_STOP_ACTIVE, what="quick stop")
-        assert c.feedback()[0].state is DriveState.STOPPING
+        # The host sees it once the statusword TPDO (inhibit time 1 ms) has come.
+        wait_for(lambda: c.feedback()[0].state is DriveState.STOPPING, what="the statusword")
         samples = []
         deadline = time.monotonic() + 3.0
         while d.state(0) is not S.SWITCH_ON_DISABLED and time.monotonic() < deadline:
