@@ -11,8 +11,11 @@ as it was, and a motion goes on while no worker runs at all.
 The adapter is started in a session of its own (a signal to the web server's
 process group does not reach it); ``planar-robot serve`` stops it when it
 stops; otherwise it exits ``adapter_linger_s`` after the last worker went
-away with nothing moving. ``python -m api.adapter`` reads its
-:class:`AdapterConfig` as JSON on stdin.
+away with nothing moving (long enough for uvicorn to restart a worker).
+SIGTERM or SIGINT stops any motion under control, then it exits; once it
+has stopped serving, nothing (a thread stuck on a dead link) keeps the
+process alive more than :data:`EXIT_GRACE_S`. ``python -m api.adapter`` reads
+its :class:`AdapterConfig` as JSON on stdin.
 
 :func:`build_driver` is the one place a controller setting becomes a driver.
 """
@@ -22,6 +25,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import threading
 import time
 from typing import Literal
 
@@ -44,9 +48,20 @@ from hw_adapter.realtime import set_fifo
 from planner.model.limits import Limits
 from planner.robot import Robot
 
-__all__ = ["AdapterConfig", "adapter_command", "build_driver", "build_manager", "main"]
+__all__ = [
+    "EXIT_GRACE_S",
+    "AdapterConfig",
+    "adapter_command",
+    "build_driver",
+    "build_manager",
+    "main",
+]
 
 logger = logging.getLogger(__name__)
+
+EXIT_GRACE_S = 10.0
+"""Longest an adapter that has stopped serving (its motion stopped, its controllers
+closed) may take to exit before it ends itself at once, s."""
 
 
 class AdapterConfig(BaseModel):
@@ -154,7 +169,7 @@ def main() -> int:
         realtime_priority=prio,
         started_at=time.time(),
     )
-    return run_adapter(
+    code = run_adapter(
         lambda: build_manager(config),
         config.address,
         info,
@@ -162,6 +177,27 @@ def main() -> int:
         home=parse_controller_url(config.controller).simulated,
         linger=config.linger_s,
     )
+    _exit_within(EXIT_GRACE_S, code)
+    return code
+
+
+def _exit_within(grace: float, code: int) -> None:
+    """End the process ``grace`` s from now if the interpreter has not exited by then.
+
+    The interpreter's exit waits for every non-daemon thread (an execution
+    thread, an e-stop sender on a link that never answers): a stopped adapter
+    must not live on (its simulator clock ticking at real-time priority) for it.
+    """
+
+    def force() -> None:
+        names = [t.name for t in threading.enumerate() if t is not threading.current_thread()]
+        logger.error("adapter: still running %.0f s after it stopped (%s): exiting", grace, names)
+        logging.shutdown()
+        os._exit(code)
+
+    timer = threading.Timer(grace, force)
+    timer.daemon = True
+    timer.start()
 
 
 if __name__ == "__main__":

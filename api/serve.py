@@ -8,10 +8,12 @@ after ``make run``'s install output and uvicorn's start-up lines.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import logging
 import os
 import secrets
+import subprocess
 import sys
 import threading
 import time
@@ -26,12 +28,14 @@ from api.adapter import AdapterConfig, adapter_command
 from api.settings import load_settings
 from api.store import make_engine, run_migrations
 from hw_adapter.errors import AdapterUnavailableError
-from hw_adapter.execution.process import connect_or_spawn
+from hw_adapter.execution.process import connect_or_spawn, stop_adapter
 
 __all__ = ["ServeConfigError", "ready_banner", "serve"]
 
 READY_WAIT_S = 600.0
 """Longest the announcer waits for ``/readyz`` before giving up (silently), s."""
+ADAPTER_STOP_S = 30.0
+"""Longest wait for the adapter this server started to exit once it was stopped, s."""
 READY_PROBE = "/readyz?probe=ready-banner"
 """The announcer's readiness probe: left out of uvicorn's access log (it is not traffic)."""
 
@@ -78,9 +82,11 @@ def serve(
     The adapter process (the controllers and the real-time loop) is started
     here, before the workers, and every worker connects to it: a worker that
     uvicorn restarts finds the executions, the e-stop latch and homing as they
-    were. It is stopped (any motion first, under control) when the server
-    stops; if this process is killed instead, it goes on and the next server
-    connects to it again.
+    were. When the server stops (Ctrl-C, SIGTERM), the adapter serving its
+    socket is stopped, any motion first, under control (also one a worker
+    started after the first one died); if this process is killed instead, the
+    adapter goes on and the next server connects to it again, or it exits
+    ``adapter_linger_s`` after the last worker went away with nothing moving.
 
     Parameters
     ----------
@@ -117,7 +123,7 @@ def serve(
     config = AdapterConfig.from_settings(settings)
     os.environ["PLANAR_ADAPTER_SOCKET"] = config.address  # every worker connects to this one
     try:
-        adapter, _ = connect_or_spawn(
+        adapter, started = connect_or_spawn(
             config.address, adapter_command(), config.model_dump_json().encode()
         )
     except AdapterUnavailableError as exc:
@@ -143,12 +149,13 @@ def serve(
             log_config=_log_config(),
         )
     finally:
-        logger.info("stopping the adapter (any motion first, under control)")
-        try:
-            adapter.shutdown()
-        except AdapterUnavailableError as exc:
-            logger.warning("the adapter did not answer its shutdown: %s", exc)
         adapter.close()
+        logger.info("stopping the adapter (any motion first, under control)")
+        pid = stop_adapter(config.address)
+        logger.info("adapter %s stopped", pid if pid is not None else "(none running)")
+        if started is not None:  # reap it (it exited, or another one served the socket)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                started.wait(ADAPTER_STOP_S)
 
 
 def _browsable(host: str) -> str:

@@ -95,15 +95,19 @@ class Server:
         raise RuntimeError("the server did not become ready")
 
     def stop(self) -> None:
-        if self.proc is None:
-            return
-        self.proc.send_signal(signal.SIGTERM)  # serve stops its adapter after uvicorn
-        try:
-            self.proc.wait(30)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(10)
-        self.proc = None
+        """Stop the server, then make sure its adapter process is gone too (also on failure)."""
+        from hw_adapter.execution.process import stop_adapter
+
+        if self.proc is not None:
+            self.proc.send_signal(signal.SIGTERM)  # serve stops its adapter after uvicorn
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(10)
+            self.proc = None
+        # serve stopped it, unless serve was killed: then it is stopped here
+        stop_adapter(self.env["PLANAR_ADAPTER_SOCKET"])
 
 
 def server_env(folder: Path, priority: int, **extra: str) -> dict[str, str]:
@@ -266,8 +270,8 @@ def run_case(
     """One server, its plans, then ``executions`` executions (under load when ``loaded``)."""
     env = server_env(folder, priority)
     server = Server(folder, env)
-    server.start()
     try:
+        server.start()
         plan_id = plan_and_seed(server.url, env["PLANAR_DATABASE_URL"])
         load = Load(server.url)
         if loaded:

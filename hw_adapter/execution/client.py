@@ -237,10 +237,17 @@ class AdapterClient:
         return snap
 
     def execution(self, execution_id: str) -> ExecutionStatus | None:
-        """The status of an execution in the newest snapshot (or as launched here), or None."""
+        """The status of an execution in the newest snapshot (or as launched here), or None.
+
+        None as well when the newest snapshot is older than :data:`STALE_AFTER`
+        (the adapter stopped or died): then the store has the last word, not
+        what the adapter last showed.
+        """
         with self._cond:
             snap = self._latest
             launched = self._launched.get(execution_id)
+            if time.monotonic() - self._latest_at > STALE_AFTER:
+                return None
         for status in () if snap is None else snap.executions:
             if status.execution_id == execution_id:
                 return status

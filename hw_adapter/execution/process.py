@@ -20,6 +20,12 @@ and the service processes talk to it through
 to the adapter if one runs, otherwise start one (in its own session, so that
 it outlives the process that started it) and connect. An adapter whose
 services all went away exits after ``linger`` seconds with nothing moving.
+
+Its lifecycle is a motion daemon's: SIGTERM or SIGINT (also while it is still
+connecting or homing) stops any motion under control, then it exits, logging
+both. :func:`stop_adapter` is how whatever started a service ends the adapter
+serving it (whichever process that is by then: a service restarts an adapter
+that died), also when the service itself was killed.
 """
 
 from __future__ import annotations
@@ -52,7 +58,9 @@ __all__ = [
     "connect",
     "connect_or_spawn",
     "default_address",
+    "process_alive",
     "run_adapter",
+    "stop_adapter",
 ]
 
 log = logging.getLogger(__name__)
@@ -154,6 +162,22 @@ def run_adapter(
     int
         The exit status: 0, or :data:`ALREADY_RUNNING`.
     """
+    stopping = threading.Event()
+    server: AdapterServer | None = None
+
+    def stop(signum: int, frame: FrameType | None) -> None:
+        # Never more than setting a flag and waking accept(): the motion is
+        # stopped by the main thread once serve_forever returns.
+        log.warning("adapter: signal %d: stopping any motion, then exiting", signum)
+        stopping.set()
+        if server is not None:
+            server.shutdown()
+
+    if threading.current_thread() is threading.main_thread():
+        # First of all: a signal while the controllers connect or home is not
+        # lost (nor, by the default action, a kill with the drives enabled).
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)
     with _flock(address + ".lock", blocking=False) as owned:
         if not owned:
             log.info("an adapter already serves %s", address)
@@ -164,18 +188,11 @@ def run_adapter(
         manager = build()
         manager.open()
         try:
-            if home:
+            if home and not stopping.is_set():
                 manager.home()
             server = AdapterServer(manager, address, _write_key(address), info, linger=linger)
-
-            def stop(signum: int, frame: FrameType | None) -> None:
-                log.warning("adapter: signal %d: stopping any motion, then exiting", signum)
-                server.shutdown()
-
-            if threading.current_thread() is threading.main_thread():
-                signal.signal(signal.SIGTERM, stop)
-                signal.signal(signal.SIGINT, stop)
-            server.serve_forever(ready)
+            if not stopping.is_set():
+                server.serve_forever(ready)
         finally:
             manager.close()  # any motion stops under control first
             for path in (address, address + ".key"):
@@ -268,3 +285,63 @@ def connect_or_spawn(
         raise AdapterUnavailableError(
             address, f"the adapter did not listen within {timeout:.0f} s ({last})"
         )
+
+
+def process_alive(pid: int) -> bool:
+    """The process ``pid`` exists and has not exited (a zombie waiting to be reaped has)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            # "pid (comm) state ...": comm may hold spaces and parentheses
+            return f.read().rsplit(b")", 1)[1].split()[0] != b"Z"
+    except FileNotFoundError:
+        return False
+    except (OSError, IndexError):  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+
+def _gone_within(pid: int, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while process_alive(pid):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def stop_adapter(address: str, timeout: float = 30.0) -> int | None:
+    """End the adapter serving ``address``, any motion first, under control; its pid.
+
+    It is asked to shut down over the channel (a controlled stop of any
+    motion, then its exit) and waited for. One that does not answer, or is
+    still there after ``timeout`` s, gets SIGTERM (the same controlled stop),
+    then, ``timeout`` s later, SIGKILL (its controllers' watchdogs stop them).
+
+    Returns
+    -------
+    int or None
+        The pid of the adapter that was ended; None when none served ``address``.
+    """
+    try:
+        client = connect(address, timeout=min(timeout, 5.0))
+    except AdapterUnavailableError:
+        return None
+    with client:
+        pid = client.telemetry().info.pid
+        try:
+            client.shutdown(timeout)
+        except AdapterUnavailableError as exc:  # it may have exited before answering
+            log.info("adapter %d: shutdown not answered (%s)", pid, exc)
+    for sig in (None, signal.SIGTERM, signal.SIGKILL):
+        if sig is not None:
+            log.warning("adapter %d still runs: %s", pid, signal.Signals(sig).name)
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, sig)
+        if _gone_within(pid, timeout):
+            return pid
+    return pid

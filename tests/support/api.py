@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import time
+import uuid
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -33,6 +34,7 @@ with warnings.catch_warnings():  # starlette's notice about httpx2
 from api.main import create_app
 from api.planning.jobs import poses_of
 from api.settings import Scope, Settings, TokenConfig
+from hw_adapter.execution.process import default_address
 from planner.errors import Infeasibility, InfeasiblePlanError
 from planner.model.limits import Limits
 from planner.plan.build import plan_from_states
@@ -182,8 +184,11 @@ class LiveServer:
             "PLANAR_QUEUE_SIZE": "64",
             "PLANAR_LEASE_S": "1.0",
             "PLANAR_ADAPTER_LINGER_S": "0",
+            # An adapter of its own (a short path: a Unix socket's is at most 107 bytes).
+            "PLANAR_ADAPTER_SOCKET": default_address(f"live-server {uuid.uuid4()}"),
             **env,
         }
+        self.adapter_socket = self.env["PLANAR_ADAPTER_SOCKET"]
         self.process: Any = None
 
     def start(self, timeout: float = 120.0) -> None:
@@ -222,16 +227,19 @@ class LiveServer:
         self.process = None
 
     def stop(self) -> None:
+        """Stop the server, then its adapter process (which a kill of the server leaves)."""
         import signal
 
-        if self.process is None:
-            return
-        self.process.send_signal(signal.SIGTERM)
-        try:
-            self.process.wait(15)
-        except Exception:
-            pass
-        self.kill()
+        from hw_adapter.execution.process import stop_adapter
+
+        if self.process is not None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(15)
+            except Exception:
+                pass
+            self.kill()
+        stop_adapter(self.adapter_socket)
 
 
 @contextmanager

@@ -89,9 +89,8 @@ def test_acknowledged_plans_survive_sigkill(tmp_path):
             for plan_id in sample:
                 r = client.get(f"/v1/plans/{plan_id}/trajectory")
                 assert r.status_code == 200 and len(r.json()["times"]) == 41
-        server.stop()
     finally:
-        server.kill()
+        server.stop()  # the server, and its adapter process
 
     conn = sqlite3.connect(db)
     try:

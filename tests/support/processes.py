@@ -1,0 +1,51 @@
+"""Adapter processes (``python -m api.adapter``) a test run leaves behind.
+
+An adapter outlives the server that started it by design (a restart of the
+web workers keeps it), so a test harness that starts a server must also end
+its adapter (:func:`hw_adapter.execution.process.stop_adapter`). The session
+of ``tests/conftest.py`` notes every adapter that appears during a test and
+fails, naming the pids and the tests, when one is still running at the end.
+Only its own: the adapters whose environment carries the session's tag
+(:data:`SESSION_ENV`, inherited through every server a test starts), not those
+of another test run on the same machine.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from hw_adapter.execution.process import process_alive
+
+SESSION_ENV = "PYTEST_PLANAR_SESSION"
+"""Environment variable tagging the processes a test session starts (not ``PLANAR_*``:
+the start-up tests hand their servers an environment without those)."""
+
+ADAPTER_MODULE = b"api.adapter"
+"""What an adapter's command line holds (``python -m api.adapter``)."""
+
+EXIT_SLACK_S = 15.0
+"""Longest wait at the end of the session for adapters still stopping, s (a liveness
+bound: an adapter asked to stop ends its motion, closes its controllers and exits)."""
+
+
+def adapter_pids(tag: str) -> set[int]:
+    """Pids of the running adapter processes (as ``pgrep -f api.adapter``) tagged ``tag``."""
+    mark = f"{SESSION_ENV}={tag}".encode()
+    out = set()
+    uid = os.getuid()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if entry.stat().st_uid != uid:
+                continue
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+            if ADAPTER_MODULE not in argv:
+                continue
+            environ = (entry / "environ").read_bytes().split(b"\0")
+        except OSError:  # it exited meanwhile
+            continue
+        if mark in environ and process_alive(int(entry.name)):
+            out.add(int(entry.name))
+    return out

@@ -1,0 +1,140 @@
+"""The adapter process's lifecycle, as a motion daemon's: it outlives its server, then ends.
+
+A server killed outright leaves its adapter running (a restart of the web
+workers finds it: ``tests/api/test_executions.py``); the adapter ends by
+itself ``adapter_linger_s`` after the last server went away, once nothing
+moves. SIGTERM stops any motion under control, then the process exits. The
+only wall-clock bound is the liveness slack
+:data:`tests.support.processes.EXIT_SLACK_S`; what is asserted is the state
+things end in.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
+from hw_adapter.protocol import DriveState
+from tests.api.test_executions import execute, long_plan, store_plan, wait_progress
+from tests.support.api import ADMIN, LiveServer, auth, sqlite_url
+from tests.support.processes import EXIT_SLACK_S, process_alive
+from tests.system.test_hw_process import controller_status, start_sim, stop
+
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
+
+GRACE_S = 1.0
+"""The adapters' idle grace here (``PLANAR_ADAPTER_LINGER_S``; the default is 30 s)."""
+
+
+def _gone(pid: int, bound: float) -> bool:
+    """Whether the process ``pid`` has exited within ``bound`` s (a liveness bound)."""
+    deadline = time.monotonic() + bound
+    while process_alive(pid):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _stored(url: str) -> str:
+    engine = make_engine(url)
+    run_migrations(engine)
+    plan_id = store_plan(PlanStore(engine), long_plan())
+    engine.dispose()
+    return plan_id
+
+
+def _recorded(url: str, eid: str):
+    engine = make_engine(url)
+    try:
+        return ExecutionStore(engine).get(eid)
+    finally:
+        engine.dispose()
+
+
+def _moving(server: LiveServer, plan_id: str) -> tuple[str, int]:
+    """Start the plan, wait until a tenth of it is done; its id and the adapter's pid."""
+    with httpx.Client(base_url=server.url, timeout=10.0) as http:
+        controller = http.get("/v1/controller", headers=auth()).json()
+        if controller["homing_required"] or not controller["homed"]:
+            assert http.post("/v1/controller/home", headers=auth(ADMIN)).status_code == 200
+        r = execute(http, plan_id)
+        assert r.status_code == 202, r.text
+        eid = r.json()["id"]
+        wait_progress(http, eid, 0.1)
+        return eid, http.get("/v1/controller", headers=auth()).json()["adapter"]["pid"]
+
+
+def test_an_adapter_whose_server_was_killed_finishes_the_motion_then_ends(tmp_path: Path) -> None:
+    """SIGKILL of the server mid-move: the motion goes on to its end; then, idle past its
+    grace, the adapter exits (logged) and leaves no socket behind."""
+    url = sqlite_url(tmp_path / "store.sqlite3")
+    plan_id = _stored(url)
+    log = tmp_path / "server.log"
+    server = LiveServer(url, log, PLANAR_ADAPTER_LINGER_S=str(GRACE_S))
+    try:
+        server.start()
+        eid, pid = _moving(server, plan_id)
+        server.kill()  # the web server and its workers: nothing is attached any more
+        duration = long_plan().duration
+        assert _gone(pid, duration + GRACE_S + EXIT_SLACK_S), f"adapter {pid} still runs"
+        row = _recorded(url, eid)
+        assert row is not None and (row.state, row.reason) == ("completed", "completed"), row
+        assert not Path(server.adapter_socket).exists()
+        text = log.read_text()
+        assert f"adapter[{pid}]" in text and "no service connected for" in text, text[-3000:]
+    finally:
+        server.stop()
+
+
+@pytest.fixture
+def tcp_sim():
+    proc, addrs = start_sim("--tcp", "127.0.0.1:0")
+    yield addrs
+    stop(proc)
+
+
+def test_sigterm_mid_execution_stops_the_drives_and_ends_the_adapter(
+    tcp_sim: list[str], tmp_path: Path
+) -> None:
+    """SIGTERM to the adapter mid-move (its server gone): a controlled stop of the drives,
+    the execution recorded ``stopped`` (reason ``shutdown``), the process gone."""
+    url = sqlite_url(tmp_path / "store.sqlite3")
+    plan_id = _stored(url)
+    log = tmp_path / "server.log"
+    server = LiveServer(
+        url,
+        log,
+        PLANAR_CONTROLLER=",".join(tcp_sim),
+        PLANAR_ADAPTER_LINGER_S="60",  # it must not end by itself first
+        # The simulator process has no real-time priority beside the suite
+        # (as in test_hw_process.py); the watchdogs are tested elsewhere.
+        PLANAR_FEEDBACK_TIMEOUT_S="0.2",
+        PLANAR_CONTROLLER_WATCHDOG_S="0.05",
+    )
+    try:
+        server.start()
+        eid, pid = _moving(server, plan_id)
+        server.kill()  # no worker left to start a new adapter when this one exits
+        os.kill(pid, signal.SIGTERM)
+        assert _gone(pid, EXIT_SLACK_S), f"adapter {pid} still runs after SIGTERM"
+        row = _recorded(url, eid)
+        assert row is not None and (row.state, row.reason) == ("stopped", "shutdown"), row
+        assert "shutting down" in row.detail
+        for addr in tcp_sim:
+            st = controller_status(addr)
+            # Stopped by the host (no watchdog fault), at rest, disabled.
+            assert st.feedback.state is DriveState.DISABLED and not st.feedback.faults, st
+            assert np.abs(st.feedback.velocity).max() < 1e-3
+        text = log.read_text()
+        assert f"adapter[{pid}]" in text and "signal 15: stopping any motion" in text
+        assert f"adapter[{pid}] hw_adapter.execution.process: adapter at" in text  # stopped
+    finally:
+        server.stop()
