@@ -14,6 +14,12 @@ Homes, runs the demo plan (an approach move first if needed), prints the
 status, exits. SIGTERM stops the motion under control before exiting. On start,
 executions a previous crash left unfinished are marked aborted and homing is
 done again before any motion.
+
+The loop runs under SCHED_FIFO ``--realtime-priority`` (50, as the service's
+``PLANAR_REALTIME_PRIORITY``; its other threads one below) where the process
+may have it, and says so once when it may not: a host at ordinary priority on
+a loaded machine stalls for hundreds of ms, and its controllers' watchdogs
+then stop the motion.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
 from hw_adapter.drivers import driver_for
 from hw_adapter.execution import ExecutionConfig, ExecutionManager
+from hw_adapter.realtime import set_fifo
 from hw_adapter.recorder import JsonlRecorder
 from hw_adapter.safety import SafetyConfig
 from planner.robot import Robot
@@ -56,6 +63,14 @@ def main(argv: list[str] | None = None) -> int:
         default=defaults.feedback_timeout,
         help=f"host's watchdog on feedback, s (default {defaults.feedback_timeout})",
     )
+    ap.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=50,
+        choices=range(0, 100),
+        metavar="0-99",
+        help="SCHED_FIFO priority of the loop, where permitted (default 50; 0: none)",
+    )
     args = ap.parse_args(argv)
     try:
         address = parse_controller_url(args.controllers)
@@ -68,13 +83,22 @@ def main(argv: list[str] | None = None) -> int:
         )
     safety = SafetyConfig(watchdog=args.watchdog, feedback_timeout=args.feedback_timeout)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    prio = args.realtime_priority or None
+    # The threads the driver starts (the links' receive threads) inherit this
+    # thread's policy, one step below the loop's (as in the service's adapter).
+    refused = set_fifo(None if prio is None else max(1, prio - 1))
+    if refused is not None:
+        logging.getLogger(__name__).warning("no real-time priority (%s)", refused)
+        prio = None
     robot = Robot.paper()
     manager = ExecutionManager(
         driver_for(address, robot, DEMO_LIMITS),
         robot,
         DEMO_LIMITS,
         JsonlRecorder(args.record),
-        ExecutionConfig(rate_hz=address.rate_hz or 1000.0, mode=mode, safety=safety),
+        ExecutionConfig(
+            rate_hz=address.rate_hz or 1000.0, mode=mode, safety=safety, realtime_priority=prio
+        ),
     )
     plan = demo_plan(args.loops)
     manager.install_signal_handlers()
