@@ -193,12 +193,6 @@ def wait_stopped(addr: str, timeout: float):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 12, open: the fault reaction is now waited for and the watchdog is fed only "
-    "by traffic, but the test passed only 2 of 7 looped runs under load 11-15 (a starved "
-    "simulator process without priority), not yet 20 in a row",
-)
 def test_kill_9_leaves_the_sim_stopped_by_its_watchdog_and_the_execution_aborted(
     tcp_sim, tmp_path: Path
 ) -> None:
