@@ -33,9 +33,12 @@ def _bench():
 
 @pytest.mark.xfail(
     strict=False,
-    reason="issue 12, open: with the force feed-forward 7 of 7 runs passed on the branch, but "
-    "on merged main one run of 2026-12-16 had 9 of 10 complete (one following-error abort "
-    "after a 100 ms stall of the adapter loop, cause not found)",
+    reason="issue 12, open: 23 of 26 looped runs passed on 2026-12-16 (load 3-8, no adapter "
+    "left after any run), 3 failed with following errors: once the in-process simulator's "
+    "motors stayed still for 0.33 s after RUN while the loop ran (then a 102 ms loop gap); "
+    "once 8 of 10 aborted, every execution after the first abort (the drives' own "
+    "following-error fault, 41-64 mm on all three) ending at about 15 mm for 20 ms; cause "
+    "not found (docs/hw_adapter.md, Measured under load)",
 )
 def test_ten_executions_under_cpu_and_read_load_all_complete(tmp_path) -> None:
     bench = _bench()
