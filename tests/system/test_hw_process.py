@@ -62,13 +62,16 @@ def _rest(proc: subprocess.Popen, timeout: float) -> str:
             return "\n".join(out)
 
 
-SIM_PRIORITY = 60
+SIM_PRIORITY = 40
 """SCHED_FIFO priority of the simulator process, where permitted: it stands for the
-controllers' own hardware clocks, which no load on the host delays (above the
-host's loop, ``hw_adapter.run``'s default 50). With neither process under
-SCHED_FIFO, beside a loaded machine (load 7-8 on two cores), 2 of 19 looped runs of
-the kill -9 test failed: one with gaps of 219 ms between the host's cycles (47
-replies unanswered, the controllers' watchdog fault), one with a following error."""
+controllers' own hardware clocks, which no load on the host delays. Below the
+host's loop (``hw_adapter.run``'s and the adapters' 50, their threads 49): a
+simulator that fell behind works off its backlog back to back, and at a higher
+priority it would starve the host it is there to test. With neither process
+under SCHED_FIFO, beside a loaded machine (load 7-8 on two cores), 2 of 20
+looped runs of the kill -9 test failed: one with gaps of 219 ms between the
+host's cycles (47 replies unanswered, the controllers' watchdog fault), one with
+a following error."""
 
 
 def start_sim(*args: str) -> tuple[subprocess.Popen, list[str]]:
