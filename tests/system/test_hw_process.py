@@ -62,9 +62,24 @@ def _rest(proc: subprocess.Popen, timeout: float) -> str:
             return "\n".join(out)
 
 
+SIM_PRIORITY = 40
+"""SCHED_FIFO priority of the simulator process, where permitted: it stands for the
+controllers' own hardware clocks, which no load on the host delays. Below the
+host's loop (``hw_adapter.run``'s and the adapters' 50, their threads 49): a
+simulator that fell behind works off its backlog back to back, and at a higher
+priority it would starve the host it is there to test. With neither process
+under SCHED_FIFO, beside a loaded machine (load 7-8 on two cores), 2 of 20
+looped runs of the kill -9 test failed: one with gaps of 219 ms between the
+host's cycles (47 replies unanswered, the controllers' watchdog fault), one with
+a following error."""
+
+
 def start_sim(*args: str) -> tuple[subprocess.Popen, list[str]]:
     proc = subprocess.Popen(
-        [PY, "-m", "hw_adapter.sim", *args], cwd=ROOT, stdout=subprocess.PIPE, text=True
+        [PY, "-m", "hw_adapter.sim", *args, "--rt", str(SIM_PRIORITY)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
     )
     addrs = []
     while True:
@@ -181,12 +196,6 @@ def wait_stopped(addr: str, timeout: float):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 12, open: the fault reaction is now waited for and the watchdog is fed only "
-    "by traffic, but the test passed only 2 of 7 looped runs under load 11-15 (a starved "
-    "simulator process without priority), not yet 20 in a row",
-)
 def test_kill_9_leaves_the_sim_stopped_by_its_watchdog_and_the_execution_aborted(
     tcp_sim, tmp_path: Path
 ) -> None:
