@@ -740,6 +740,25 @@ class SimController:
         elif now - self._dry_since > self.watchdog:
             self._fault(Fault.UNDERRUN, "queue_empty")
 
+    def idle(self) -> bool:
+        """Whether the passing of time changes nothing this drive does (see :meth:`SimRack.tick`).
+
+        True when it is disabled or faulted with no stop under way, or enabled
+        and holding with no set-point queued or streaming, no start pending and
+        no homing under way.
+        """
+        with self.lock:
+            if self._stop is not None or self._homing_until is not None:
+                return False
+            if self.state in (DriveState.DISABLED, DriveState.FAULT):
+                return True
+            return (
+                self.state is DriveState.ENABLED
+                and not self._queue_t
+                and self._run_at is None
+                and self._live is None
+            )
+
     def snapshot(self) -> SimSnapshot:
         """The current state (a copy)."""
         with self.lock:

@@ -95,9 +95,13 @@ class SimRack:
         Longest backlog replayed cycle by cycle (0.25 s); an older part is
         covered by the first cycle replayed (a process too starved to keep up
         stays current, at the cost of a straight-line reference over the gap).
+    idle_skip : int
+        A backlog of more cycles than this is skipped, not replayed, while
+        every drive is idle (:meth:`SimController.idle`) and every motor is
+        slower than ``rest_speed`` (m/s): a robot at rest stays at rest.
     merged, skipped : int
         Drive cycles covered by a later one, and skipped with the robot at rest
-        (a rack that was not running).
+        (a rack that was not running, or a backlog while idle).
     """
 
     tick_period = 0.001
@@ -105,6 +109,8 @@ class SimRack:
     replay = 250
     yield_time = 1e-4
     max_lag = 0.5
+    idle_skip = 5
+    rest_speed = 1e-4
 
     def __init__(
         self,
@@ -175,6 +181,16 @@ class SimRack:
         """
         now = self.twin.now()
         due = math.floor(now / self.tick_period + 1e-9)
+        if due - self._cycle > self.idle_skip and self._at_rest():
+            # Nothing moves and nothing is due to: the missed cycles would only
+            # hold the robot where it stands, so the clock skips them. Replayed
+            # instead (at a few times real time), they would leave the drives
+            # answering from the past when the next motion starts: feedback that
+            # lags the set-points by the backlog, which the host takes for a
+            # following error.
+            self.skipped += due - self._cycle - 1
+            self._cycle = due - 1
+            self.twin.skip(self._cycle * self.tick_period)
         if due - self._cycle > self.max_lag / self.tick_period:
             if self._cycle:
                 log.warning(
@@ -199,6 +215,12 @@ class SimRack:
             for c in self.controllers:
                 c.supervise(t)
         return last < due
+
+    def _at_rest(self) -> bool:
+        """Every drive idle and every motor slower than :attr:`rest_speed`."""
+        if not all(c.idle() for c in self.controllers):
+            return False
+        return float(np.abs(self.twin.motor_velocities).max()) < self.rest_speed
 
     # Clock ------------------------------------------------------------------
 

@@ -563,3 +563,35 @@ def test_the_mock_of_make_run_drives_the_twin_and_reports_tracking() -> None:
             report = controller.tracking()
         assert isinstance(report, TrackingReport) and report.window > 0  # since power-up
         assert report.saturated_time.max() == 0.0 and report.peak_force.max() < 13.0
+
+
+def test_a_stall_while_every_drive_is_idle_is_skipped_not_replayed() -> None:
+    """200 ms without a cycle while the robot stands enabled (a host busy between motions).
+
+    Nothing moves and nothing is due, so the rack skips the missed cycles: the
+    drives' next cycle is of now. Replayed at a few times real time instead,
+    they left the drives answering from the past when the next motion started
+    (feedback ~0.1 s old, which the host took for a following error).
+    """
+    b = Bench()
+    b.ready("LIVE")
+    before, skipped = b.positions(), b.rack.skipped
+    b.clock.t += 0.2
+    assert not b.rack.tick()  # no backlog left
+    assert b.rack.skipped - skipped == pytest.approx(200, abs=1)
+    assert b.rack.twin.now() - b.rack.twin.time < PERIOD
+    assert np.abs(b.positions() - before).max() < 1e-9  # at rest it stayed at rest
+    b.translate(np.array([0.002, 0.0]), np.array([0.0, 0.0]))  # and a motion follows
+    b.run(0.1)
+    assert b.travel() == pytest.approx(0.002, abs=2e-4)
+
+
+def test_a_stall_while_homing_or_moving_is_replayed_not_skipped() -> None:
+    b = Bench()
+    for i in range(3):
+        b.ok(i, Op.HOME)
+    b.clock.t += 0.05
+    while b.rack.tick():
+        pass
+    assert b.rack.skipped == 0  # every cycle of the homing ran
+    assert all(c.state is DriveState.ENABLED and c.homed for c in b.rack.controllers)
