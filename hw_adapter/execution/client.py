@@ -61,7 +61,11 @@ def _open(address: str, authkey: bytes, role: Role) -> Connection:
         raise AdapterUnavailableError(address, f"cannot connect: {exc}") from None
     except Exception as exc:  # multiprocessing.AuthenticationError
         raise AdapterUnavailableError(address, f"refused: {exc}") from None
-    conn.send(Hello(role, os.getpid()))
+    try:
+        conn.send(Hello(role, os.getpid()))
+    except (OSError, EOFError) as exc:  # it closed on us: exiting, or gone
+        conn.close()
+        raise AdapterUnavailableError(address, f"connection closed at hello: {exc}") from None
     return conn
 
 
