@@ -33,7 +33,7 @@ from api.store import ExecutionStore, PlanStore
 from hw_adapter import AdapterUnavailableError, EStopOutcome, ExecutionStatus
 from hw_adapter.execution.channel import AdapterInfo
 from hw_adapter.execution.client import AdapterClient
-from hw_adapter.execution.process import connect_or_spawn
+from hw_adapter.execution.process import ADAPTER_START_S, connect_or_spawn
 from hw_adapter.execution.status import ControllerSummary
 from planner.model.limits import Limits
 from planner.model.payload import Payload, describe_payload, payload_differences
@@ -46,10 +46,6 @@ logger = logging.getLogger(__name__)
 
 RECORD_WAIT_S = 2.0
 """Longest wait for the adapter to record the end of an execution that has just ended."""
-
-ADAPTER_START_S = 300.0
-"""Longest wait for a started adapter to listen, s (it imports the planner and builds the
-simulator, whose numba kernels compile on the first start of a fresh checkout)."""
 
 WATCH_PERIOD_S = 1.0
 """How often the service checks that its adapter answers (and starts one when none does), s."""

@@ -53,6 +53,7 @@ from hw_adapter.execution.manager import ExecutionManager
 from hw_adapter.execution.server import AdapterServer
 
 __all__ = [
+    "ADAPTER_START_S",
     "ALREADY_RUNNING",
     "SWITCH_INTERVAL",
     "connect",
@@ -67,6 +68,17 @@ log = logging.getLogger(__name__)
 
 ALREADY_RUNNING = 3
 """Exit status of an adapter that found another one holding its address."""
+
+ADAPTER_START_S = 300.0
+"""Longest wait for a started adapter to listen, s.
+
+It imports the planner, builds the simulator and homes it first; on the first
+start in a fresh checkout the simulator's numba kernels compile, about a
+minute of one core on a quiet machine and several on a loaded one.
+"""
+
+START_NOTICE_S = 10.0
+"""After this long a starting adapter's wait is logged once (why it takes long), s."""
 
 SWITCH_INTERVAL = 5e-4
 """The adapter's interpreter switch interval, s (Python's default is 5 ms).
@@ -218,7 +230,7 @@ def connect_or_spawn(
     address: str,
     command: Sequence[str],
     payload: bytes = b"",
-    timeout: float = 60.0,
+    timeout: float = ADAPTER_START_S,
     env: dict[str, str] | None = None,
 ) -> tuple[AdapterClient, subprocess.Popen[bytes] | None]:
     """Connect to the adapter at ``address``, starting it first when none runs.
@@ -231,8 +243,9 @@ def connect_or_spawn(
     payload : bytes
         Its configuration.
     timeout : float
-        Longest wait for a started adapter to listen, s (it imports the
-        planner and homes the simulator first).
+        Longest wait for a started adapter to listen, s (see
+        :data:`ADAPTER_START_S`); it ends sooner, with the exit status, if the
+        adapter exits.
     env : dict, optional
         Its environment (this process's by default).
 
@@ -272,7 +285,15 @@ def connect_or_spawn(
         assert proc.stdin is not None
         proc.stdin.write(payload)
         proc.stdin.close()
+        notice = time.monotonic() + START_NOTICE_S
         while time.monotonic() < deadline:
+            if notice is not None and time.monotonic() > notice:
+                notice = None
+                log.info(
+                    "waiting for the adapter (pid %d) to listen: its first start in a checkout "
+                    "compiles the simulator's kernels (about a minute)",
+                    proc.pid,
+                )
             code = proc.poll()
             if code is not None and code != ALREADY_RUNNING:
                 raise AdapterUnavailableError(address, f"the adapter exited with status {code}")
