@@ -14,6 +14,7 @@ from collections.abc import Iterator
 
 import pytest
 
+from hw_adapter.execution.process import wait_gone
 from planner import Robot
 from planner.planning.optimal.compiled import CODEGEN_ENV
 from tests.support.poses import VARIANTS
@@ -73,8 +74,8 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     for pid in adapter_pids(session.stash[SESSION_TAG]):
         seen.setdefault(pid, "the last test (seen at the end of the session)")
     deadline = time.monotonic() + EXIT_SLACK_S
-    while any(process_alive(p) for p in seen) and time.monotonic() < deadline:
-        time.sleep(0.2)
+    for pid in seen:  # one slack for all of them
+        wait_gone(pid, max(0.0, deadline - time.monotonic()))
     leaked = {pid: test for pid, test in seen.items() if process_alive(pid)}
     if not leaked:
         return

@@ -62,6 +62,7 @@ __all__ = [
     "process_alive",
     "run_adapter",
     "stop_adapter",
+    "wait_gone",
 ]
 
 log = logging.getLogger(__name__)
@@ -326,7 +327,11 @@ def process_alive(pid: int) -> bool:
         return True
 
 
-def _gone_within(pid: int, timeout: float) -> bool:
+def wait_gone(pid: int, timeout: float) -> bool:
+    """Wait until the process ``pid`` has exited, at most ``timeout`` s; whether it has.
+
+    Polls :func:`process_alive` every 50 ms (a liveness bound, not a timing).
+    """
     deadline = time.monotonic() + timeout
     while process_alive(pid):
         if time.monotonic() > deadline:
@@ -363,6 +368,6 @@ def stop_adapter(address: str, timeout: float = 30.0) -> int | None:
             log.warning("adapter %d still runs: %s", pid, signal.Signals(sig).name)
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, sig)
-        if _gone_within(pid, timeout):
+        if wait_gone(pid, timeout):
             return pid
     return pid

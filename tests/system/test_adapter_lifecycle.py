@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 from pathlib import Path
 
 import httpx
@@ -21,26 +20,17 @@ import numpy as np
 import pytest
 
 from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
+from hw_adapter.execution.process import wait_gone
 from hw_adapter.protocol import DriveState
 from tests.api.test_executions import execute, long_plan, store_plan, wait_progress
 from tests.support.api import ADMIN, LiveServer, auth, sqlite_url
-from tests.support.processes import EXIT_SLACK_S, process_alive
+from tests.support.processes import EXIT_SLACK_S
 from tests.system.test_hw_process import controller_status, start_sim, stop
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 GRACE_S = 1.0
 """The adapters' idle grace here (``PLANAR_ADAPTER_LINGER_S``; the default is 30 s)."""
-
-
-def _gone(pid: int, bound: float) -> bool:
-    """Whether the process ``pid`` has exited within ``bound`` s (a liveness bound)."""
-    deadline = time.monotonic() + bound
-    while process_alive(pid):
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def _stored(url: str) -> str:
@@ -84,7 +74,7 @@ def test_an_adapter_whose_server_was_killed_finishes_the_motion_then_ends(tmp_pa
         eid, pid = _moving(server, plan_id)
         server.kill()  # the web server and its workers: nothing is attached any more
         duration = long_plan().duration
-        assert _gone(pid, duration + GRACE_S + EXIT_SLACK_S), f"adapter {pid} still runs"
+        assert wait_gone(pid, duration + GRACE_S + EXIT_SLACK_S), f"adapter {pid} still runs"
         row = _recorded(url, eid)
         assert row is not None and (row.state, row.reason) == ("completed", "completed"), row
         assert not Path(server.adapter_socket).exists()
@@ -124,7 +114,7 @@ def test_sigterm_mid_execution_stops_the_drives_and_ends_the_adapter(
         eid, pid = _moving(server, plan_id)
         server.kill()  # no worker left to start a new adapter when this one exits
         os.kill(pid, signal.SIGTERM)
-        assert _gone(pid, EXIT_SLACK_S), f"adapter {pid} still runs after SIGTERM"
+        assert wait_gone(pid, EXIT_SLACK_S), f"adapter {pid} still runs after SIGTERM"
         row = _recorded(url, eid)
         assert row is not None and (row.state, row.reason) == ("stopped", "shutdown"), row
         assert "shutting down" in row.detail
