@@ -286,7 +286,7 @@ def connect_or_spawn(
         assert proc.stdin is not None
         proc.stdin.write(payload)
         proc.stdin.close()
-        notice = time.monotonic() + START_NOTICE_S
+        notice: float | None = time.monotonic() + START_NOTICE_S
         while time.monotonic() < deadline:
             if notice is not None and time.monotonic() > notice:
                 notice = None
