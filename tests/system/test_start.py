@@ -108,9 +108,14 @@ def _env(**extra: str) -> dict[str, str]:
     return {**env, "PATH": os.pathsep.join(path), **extra}
 
 
+START_S = 360.0
+"""Liveness bound on a command's first start in the scratch copy, s: a fresh checkout
+compiles the numba kernels there (about a minute of one core; several under the suite's load)."""
+
+
 def _check_ready_banner(output: Output, port: int) -> str:
     """The banner is there, last, and its link's token opens the API; the token."""
-    link = output.wait_for(rf"web page\s+(http://127\.0\.0\.1:{port}/ui/#token=(\S+))", 240)
+    link = output.wait_for(rf"web page\s+(http://127\.0\.0\.1:{port}/ui/#token=(\S+))", START_S)
     token = link.group(2)
     output.settle()
     tail = [line for line in output.lines if line.strip()][-10:]
@@ -198,7 +203,7 @@ def test_readme_command_lines_work_as_written(tmp_path):
             process = _start(argv, scratch, env)
             try:
                 output = Output(process)
-                addresses = [output.wait_for(r"^\S+ (tcp://127\.0\.0\.1:\d+)$", 120)]
+                addresses = [output.wait_for(r"^\S+ (tcp://127\.0\.0\.1:\d+)$", START_S)]
                 output.wait_for(r"^ready$", 60)
                 assert addresses
             finally:
