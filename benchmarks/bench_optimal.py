@@ -15,6 +15,11 @@ In one process:
   how the model was evaluated (``compiled C`` once a library of the problem
   is on disk, else ``SX``: the default compiles it in the background for the
   next process; ``--compile`` compiles first and waits);
+* with ``--random N``: ``N`` seeded random reachable moves (numpy seed 7, pairs
+  of :func:`tests.support.poses.reachable_poses` whose straight path plans),
+  each planned as before the work-volume room (the room re-solves tighten
+  only forces) and with it, in one process: method (and why a plan fell
+  back), duration, iterations and room re-solves;
 * with ``--sizes``: the solve on interval counts from 20 to 200 (a sample by
   default, every size with ``--all-sizes``): method, duration and its excess
   over the 200-interval solution; and the default refined to 160 intervals.
@@ -22,7 +27,7 @@ In one process:
 Ratios only: the machine's absolute times vary.
 
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--sizes | --all-sizes] [--no-cold]
-[--compile]``.
+[--compile] [--random N] [--no-baseline]``.
 """
 
 from __future__ import annotations
@@ -34,16 +39,20 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from unittest import mock
 
 import casadi as ca
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner import Plan, Robot
+from planner import Plan, Pose, Robot
+from planner.errors import PlanningError
+from planner.planning.optimal import planner as optimal_planner
 from planner.planning.optimal.compiled import CODEGEN_ENV
 from planner.planning.optimal.planner import DEFAULT_INTERVALS, plan_time_optimal
-from tests.support.poses import OPTIMAL_BENCHMARK_MOVES
+from planner.planning.toppra.planner import plan_path
+from tests.support.poses import OPTIMAL_BENCHMARK_MOVES, reachable_poses
 
 MOVES = OPTIMAL_BENCHMARK_MOVES
 SAMPLE_SIZES = (20, 30, 40, 60, 80, 120, 160, 200)
@@ -204,11 +213,69 @@ def default_against_finest(robot: Robot) -> None:
               f"to {REFINED})", flush=True)  # fmt: skip
 
 
+def random_moves(robot: Robot, count: int, seed: int = 7) -> list[tuple[Pose, Pose]]:
+    """``count`` seeded random moves between reachable poses whose straight path plans."""
+    poses = reachable_poses(robot, np.random.default_rng(seed), 8 * count)
+    moves = []
+    for i in range(0, len(poses) - 1, 2):
+        try:
+            plan_path(robot, [poses[i], poses[i + 1]])
+        except PlanningError:
+            continue  # no path plan to start from (or fall back to)
+        moves.append((poses[i], poses[i + 1]))
+        if len(moves) == count:
+            break
+    return moves
+
+
+def _no_work_volume_room(*_args: object) -> None:
+    """The work-volume room switched off: the room re-solves tighten only forces."""
+    return None
+
+
+def _room_line(plan: Plan, cpu: float) -> str:
+    s = plan.stats
+    line = (f"{plan.method:22s} {plan.duration:.7f} s, {s.get('iterations')} + "
+            f"{s.get('coarse_iterations', 0)} coarse iterations, room "
+            f"{s.get('room_rounds', 0)} ({', '.join(s.get('room_tightened', [])) or '-'}; "
+            f"{s.get('room_iterations', 0)} iterations), CPU {cpu:.2f} s")  # fmt: skip
+    if "optimal_failure" in s:
+        line += f"\n        fell back: {s['optimal_failure'][:300]}"
+    return line
+
+
+def work_volume_room(robot: Robot, count: int) -> None:
+    """Random moves without and with the work-volume room re-solves, in one process."""
+    totals = {"before": [0, 0.0, 0], "after": [0, 0.0, 0]}  # optimal, CPU s, iterations
+    for k, (a, b) in enumerate(random_moves(robot, count)):
+        for label in ("before", "after"):
+            c0 = time.process_time()
+            if label == "before":
+                with mock.patch.object(optimal_planner, "work_volume_room", _no_work_volume_room):
+                    plan = plan_time_optimal(robot, a, b)
+            else:
+                plan = plan_time_optimal(robot, a, b)
+            cpu = time.process_time() - c0
+            s = plan.stats
+            totals[label][0] += plan.method == "optimal"
+            totals[label][1] += cpu
+            totals[label][2] += (int(s.get("iterations", 0)) + int(s.get("coarse_iterations", 0))
+                                 + int(s.get("room_iterations", 0)))  # fmt: skip
+            print(f"  move {k:2d} {label:6s}: {_room_line(plan, cpu)}", flush=True)
+    for label, (optimal, cpu, iterations) in totals.items():
+        print(f"  {label}: {optimal} of {count} optimal, CPU {cpu:.1f} s in all, "
+              f"{iterations} IPOPT iterations in all (last solves + coarse + room)")  # fmt: skip
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", action="store_true", help="sample of sizes 20..200")
     parser.add_argument("--all-sizes", action="store_true", help="every size 20..200")
     parser.add_argument("--no-cold", action="store_true", help="skip the fresh processes")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the baseline ratios")
+    parser.add_argument(
+        "--random", type=int, default=0, metavar="N", help="N random moves, without/with room"
+    )
     parser.add_argument(
         "--compile",
         action="store_true",
@@ -218,7 +285,11 @@ def main() -> int:
     if args.compile:
         os.environ[CODEGEN_ENV] = "1"  # the children inherit it (and find the libraries)
     robot = Robot.paper()
-    against_baseline(robot, cold=not args.no_cold)
+    if not args.no_baseline:
+        against_baseline(robot, cold=not args.no_cold)
+    if args.random:
+        print(f"{args.random} seeded random moves, without and with the work-volume room:")
+        work_volume_room(robot, args.random)
     if args.sizes or args.all_sizes:
         counts = list(range(20, 201)) if args.all_sizes else list(SAMPLE_SIZES)
         sizes(robot, counts)

@@ -67,8 +67,8 @@ from planner.planning.optimal.problem import (
     Bounds,
     Structure,
     _pose_terms,
-    _smooth_bounds,
     _speeds,
+    smooth_bounds,
     speed_bounds,
 )
 
@@ -265,7 +265,7 @@ class JerkProblem:
             if speed_hi:
                 block(len(speed_hi), cols, -_INF, np.array(speed_hi))
         block(6, n, -jt, jt)  # motor jerk at nodes 1..n, incoming side
-        g_lo, g_hi = _smooth_bounds(self.params, self.mode, limits)
+        g_lo, g_hi = smooth_bounds(self.params, self.mode, limits)
         block(self.n_smooth, n + 1, g_lo, g_hi)
         p = np.concatenate([r0.ravel(), [t_ref, limits.jerk]])
         return Bounds(lbx, ubx, np.concatenate(lo), np.concatenate(hi), p)

@@ -45,7 +45,8 @@ from planner.planning.optimal.boundary import (
     twist_or_rest,
 )
 from planner.planning.optimal.jerk_planner import plan_jerk_limited
-from planner.planning.optimal.problem import FORCE_TIGHTENING, Problem, cached_problem
+from planner.planning.optimal.problem import Problem, cached_problem
+from planner.planning.optimal.room import force_room, work_volume_room
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 
@@ -63,10 +64,9 @@ _MODEL_KEYS = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_
                "t_wall_nlp_hess_l")  # fmt: skip
 CPU_TIME_PER_INTERVAL = 0.25
 """IPOPT's default time budget per solve and interval, s (the work grows with the size)."""
-ROOM_SAMPLES = 16
-"""Interior samples per interval when looking for forces that peak between nodes."""
 ROOM_ROUNDS = 3
-"""Re-solves with tighter force bounds where a force peaked between nodes."""
+"""Re-solves with tighter force or work-volume bounds where the motion went over between
+nodes (:mod:`planner.planning.optimal.room`)."""
 # IPOPT options of the fine problem, started close to its solution. The start is
 # pushed 1e-3 (relative) off the bounds: at 1e-5 the iterates stayed against them for
 # tens of short steps (alpha_pr 1e-3..1e-1). On the three benchmark moves, the
@@ -180,35 +180,6 @@ def _resampled_duals(
         t, _resampled_rows(x, m, n), _resampled_rows(u, m, n), _resampled_rows(f, m, n)
     )
     return np.concatenate(g), lam_x_fine
-
-
-def _force_room(
-    robot: Robot, limits: Limits, motion: ControlMotion, scale: np.ndarray
-) -> np.ndarray | None:
-    """Tighter force-bound factors (12, n+1) where a force peaks between nodes, or None.
-
-    Each interval's forces are sampled at :data:`ROOM_SAMPLES` interior
-    points; where an axis goes over the solver's bound (the limit times
-    :data:`~planner.planning.optimal.problem.FORCE_TIGHTENING`), that axis's
-    bound at the interval's two ends (its outgoing force at the first node,
-    its incoming one at the second) shrinks by the excess ratio. A heuristic
-    to steer the solver; the validator stays the judge.
-    """
-    n = motion.segments
-    h = np.diff(motion.knots)
-    frac = (np.arange(ROOM_SAMPLES) + 0.5) / ROOM_SAMPLES
-    seg = np.repeat(np.arange(n), ROOM_SAMPLES)
-    t = motion.knots[seg] + np.tile(frac, n) * h[seg]
-    st = motion.state(t, segment=seg)
-    f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
-    ratio = f.max(axis=1).T / (limits.force * FORCE_TIGHTENING)  # (6, n)
-    if not np.any(ratio > 1.0):
-        return None
-    shrink = np.where(ratio > 1.0, 1.0 / ratio, 1.0)
-    out = scale.copy()
-    out[6:12, :-1] *= shrink  # outgoing force at the interval's first node
-    out[0:6, 1:] *= shrink  # incoming force at its second node
-    return out
 
 
 def _resampled_guess(
@@ -370,6 +341,7 @@ def plan_time_optimal(
         guess: _Guess,
         warm: tuple[tuple[str, object], ...] = (),
         force_scale: np.ndarray | None = None,
+        smooth_room: np.ndarray | None = None,
     ) -> tuple[_Solution | None, dict[str, Any], str | None]:
         """IPOPT on ``m`` intervals from ``guess``: the solution or None, stats, failure."""
         problem = cached_problem(robot.params, robot.mode, limits, m)
@@ -378,7 +350,9 @@ def plan_time_optimal(
             (int(np.clip(round(m * via_times[j]), 1, m - 1)), pose)
             for j, pose in enumerate(via_poses)
         ]
-        bounds = problem.bounds(limits, start_state, goal_state, via_nodes, r0, t_ref, force_scale)
+        bounds = problem.bounds(
+            limits, start_state, goal_state, via_nodes, r0, t_ref, force_scale, smooth_room
+        )
         if moving:
             bounds = problem.with_end_velocities(bounds, *end_speeds)
         x0 = guess.x.copy()
@@ -445,25 +419,61 @@ def plan_time_optimal(
     def settle(
         solution: _Solution, stats: dict[str, Any]
     ) -> tuple[Plan | None, _Solution, dict[str, Any], str | None]:
-        """Accept a solution; where a force peaked between nodes, re-solve with room there."""
+        """Accept a solution; where it went over between nodes, re-solve with room there.
+
+        Over a force bound or out of the work volume inside an interval: the
+        bounds of those rows at the interval's ends are tightened by the
+        excess and IPOPT re-solves warm, at most :data:`ROOM_ROUNDS` times.
+        """
         m = solution.u.shape[1]
+        problem = solution.problem
         scale = np.ones((12, m + 1))
-        rounds = 0
+        room = np.zeros((2, problem.n_smooth, m + 1))
+        tightened: list[str] = []  # what each round tightened
+        room_iterations = 0
         while True:
-            solver = solver_stats(stats, **extra, room_rounds=rounds, intervals=m)
+            room_stats = {
+                "room_rounds": len(tightened),
+                "room_tightened": list(tightened),
+                "room_iterations": room_iterations,
+            }
+            solver = solver_stats(stats, **{**extra, **room_stats, "intervals": m})
             plan, failure = accept(solution, solver)
-            if plan is not None or rounds == ROOM_ROUNDS:
-                return plan, solution, stats, failure
-            tighter = _force_room(robot, limits, motion_of(solution), scale)
-            if tighter is None:
+            if plan is not None:
+                return plan, solution, stats, None
+            extra.update(room_stats)
+            if tightened:
+                failure = (
+                    f"{failure} (after {len(tightened)} re-solve(s) with tighter bounds where "
+                    f"the motion went over between nodes: {', '.join(tightened)})"
+                )
+            if len(tightened) == ROOM_ROUNDS:
                 return None, solution, stats, failure
-            scale, rounds = tighter, rounds + 1
+            motion = motion_of(solution)
+            tighter_forces = force_room(robot, limits, motion, scale)
+            tighter_room = work_volume_room(robot, limits, motion, room)
+            if tighter_forces is None and tighter_room is None:
+                return None, solution, stats, failure
+            kinds = []
+            if tighter_forces is not None:
+                scale = tighter_forces
+                kinds.append("force")
+            if tighter_room is not None:
+                room = tighter_room
+                kinds.append("work volume")
+            tightened.append(" + ".join(kinds))
             guess = _Guess(
                 solution.x, solution.u, solution.forces, solution.duration, solution.duals
             )
-            again, stats, failure = solve(m, guess, _WARM_START, scale)
+            again, stats, failure = solve(m, guess, _WARM_START, scale, room)
+            room_iterations += int(stats.get("iter_count", 0))
             if again is None:
-                return None, solution, stats, failure
+                extra.update(
+                    room_rounds=len(tightened),
+                    room_tightened=list(tightened),
+                    room_iterations=room_iterations,
+                )
+                return None, solution, stats, f"{failure} (room re-solve {len(tightened)})"
             solution = again
 
     def refined(plan: Plan, solution: _Solution, k: int) -> Plan:

@@ -53,6 +53,7 @@ __all__ = [
     "Problem",
     "Structure",
     "cached_problem",
+    "smooth_bounds",
     "speed_bounds",
 ]
 
@@ -264,6 +265,7 @@ class Problem:
         r0: np.ndarray,
         t_ref: float,
         force_scale: np.ndarray | None = None,
+        smooth_room: np.ndarray | None = None,
     ) -> Bounds:
         """Bounds and parameters of one solve.
 
@@ -283,6 +285,11 @@ class Problem:
         force_scale : ndarray, shape (12, n+1), optional
             Factors (<= 1) on the force bound of each force variable: room
             for a force that peaks between the nodes.
+        smooth_room : ndarray, shape (2, n_smooth, n+1), optional
+            How far each node's lower (``[0]``) and upper (``[1]``) bound of
+            every smooth work-volume row is tightened (>= 0, in the row's
+            unit): room for a motion that leaves the work volume between the
+            nodes.
         """
         if Structure.of(limits) != self.structure:
             raise ValueError("the limits do not have this problem's structure")
@@ -313,8 +320,12 @@ class Problem:
             block(12, n + 1, -limits.acceleration, limits.acceleration)
         if speed_hi:
             block(len(speed_hi), n + 1, -_INF, np.array(speed_hi))
-        g_lo, g_hi = _smooth_bounds(self.params, self.mode, limits)
-        block(self.n_smooth, n + 1, g_lo, g_hi)
+        g_lo, g_hi = smooth_bounds(self.params, self.mode, limits)
+        if smooth_room is None:
+            block(self.n_smooth, n + 1, g_lo, g_hi)
+        else:
+            lo.append((g_lo[:, None] + smooth_room[0]).T.ravel())
+            hi.append((g_hi[:, None] - smooth_room[1]).T.ravel())
         for _ in INTERIOR:
             block(6, n, -v, v)
             if speed_hi:
@@ -373,7 +384,7 @@ def speed_bounds(structure: Structure, limits: Limits) -> list[float]:
 
 
 @functools.lru_cache(maxsize=64)
-def _smooth_bounds(
+def smooth_bounds(
     params: RobotParams, mode: tuple[int, ...], limits: Limits
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of the smooth work-volume constraints under ``limits`` (margins)."""
@@ -426,7 +437,7 @@ def _block_shapes(structure: Structure, n: int, n_smooth: int) -> list[tuple[int
 def _build(params: RobotParams, mode: tuple[int, ...], structure: Structure, n: int) -> Problem:
     key = repr((params, mode, structure, n))
     hessian = str(IPOPT_OPTIONS["hessian_approximation"])
-    n_smooth = len(_smooth_bounds(params, mode, Limits())[0])
+    n_smooth = len(smooth_bounds(params, mode, Limits())[0])
     shapes = _block_shapes(structure, n, n_smooth)
     # A library compiled earlier needs none of the expressions (seconds to build).
     source: str | dict[str, Any] | None = cached_library(key, hessian)

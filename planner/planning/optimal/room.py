@@ -1,0 +1,142 @@
+"""Room for limits that peak between the nodes: tighter node bounds where a solution went over.
+
+The optimal-control problem bounds the forces and the smooth work-volume
+constraints at its nodes (:mod:`planner.planning.optimal.problem`); between
+them the motion can go over. When the validator rejects a solution, each
+interval of its motion is sampled at :data:`ROOM_SAMPLES` interior points and,
+where a bound is exceeded there, the bounds of that row at the interval's two
+ends are tightened by the excess, and the planner re-solves warm
+(:func:`planner.planning.optimal.planner.plan_time_optimal`). Heuristics to
+steer the solver: the validator stays the judge.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from planner.kinematics.casadi_form import casadi_inverse_kinematics, smooth_constraints
+from planner.model.limits import Limits
+from planner.model.params import RobotParams
+from planner.plan.control_law import ControlMotion
+from planner.planning.optimal.problem import FORCE_TIGHTENING, smooth_bounds
+from planner.robot import Robot
+
+__all__ = [
+    "ROOM_SAMPLES",
+    "WORK_VOLUME_OVERSHOOT",
+    "force_room",
+    "smooth_values",
+    "work_volume_room",
+]
+
+ROOM_SAMPLES = 16
+"""Interior samples per interval when looking for limits that peak between nodes."""
+WORK_VOLUME_OVERSHOOT = 2.0
+"""A work-volume bound is tightened by this many times the excess found between nodes."""
+
+
+def _interior(motion: ControlMotion) -> tuple[np.ndarray, np.ndarray]:
+    """Times (n * ROOM_SAMPLES,) inside every interval, s, and their interval indices."""
+    n = motion.segments
+    h = np.diff(motion.knots)
+    frac = (np.arange(ROOM_SAMPLES) + 0.5) / ROOM_SAMPLES
+    seg = np.repeat(np.arange(n), ROOM_SAMPLES)
+    return motion.knots[seg] + np.tile(frac, n) * h[seg], seg
+
+
+def force_room(
+    robot: Robot, limits: Limits, motion: ControlMotion, scale: np.ndarray
+) -> np.ndarray | None:
+    """Tighter force-bound factors (12, n+1) where a force peaks between nodes, or None.
+
+    Where an axis goes over the solver's bound (the limit times
+    :data:`~planner.planning.optimal.problem.FORCE_TIGHTENING`) inside an
+    interval, that axis's bound at the interval's two ends (its outgoing
+    force at the first node, its incoming one at the second) shrinks by the
+    excess ratio.
+
+    Parameters
+    ----------
+    scale : ndarray, shape (12, n+1)
+        The factors of the solve that gave ``motion`` (1 where untouched).
+    """
+    n = motion.segments
+    t, seg = _interior(motion)
+    st = motion.state(t, segment=seg)
+    f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
+    ratio = f.max(axis=1).T / (limits.force * FORCE_TIGHTENING)  # (6, n)
+    if not np.any(ratio > 1.0):
+        return None
+    shrink = np.where(ratio > 1.0, 1.0 / ratio, 1.0)
+    out = scale.copy()
+    out[6:12, :-1] *= shrink  # outgoing force at the interval's first node
+    out[0:6, 1:] *= shrink  # incoming force at its second node
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _smooth_function(params: RobotParams, mode: tuple[int, ...]) -> ca.Function:
+    """``g(p (3,), R (3, 3))``: the problem's smooth work-volume expressions of one pose."""
+    p = ca.SX.sym("p", 3)
+    r = ca.SX.sym("R", 3, 3)
+    legs = casadi_inverse_kinematics(params, p, r, mode)  # type: ignore[arg-type]
+    return ca.Function("smooth", [p, r], [smooth_constraints(params, legs, r, Limits())[0]])
+
+
+def smooth_values(robot: Robot, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """The smooth work-volume expressions (rows, m) of ``m`` poses.
+
+    Parameters
+    ----------
+    position : ndarray, shape (m, 3)
+        m.
+    rotation : ndarray, shape (m, 3, 3)
+    """
+    fn = _smooth_function(robot.params, tuple(int(v) for v in robot.mode))
+    rot = np.ascontiguousarray(np.transpose(rotation, (1, 0, 2)).reshape(3, -1))
+    return np.asarray(fn(position.T, rot))
+
+
+def work_volume_room(
+    robot: Robot, limits: Limits, motion: ControlMotion, room: np.ndarray
+) -> np.ndarray | None:
+    """Tighter work-volume bounds (2, rows, n+1) where the motion leaves them between nodes.
+
+    Inside each interval the smooth work-volume expressions (the problem's
+    own, :func:`planner.kinematics.casadi_form.smooth_constraints`, with the
+    margins of ``limits`` in their bounds) are evaluated; where a row goes
+    below its lower or above its upper bound, that row's bound at the
+    interval's two ends is tightened by the excess (in the row's unit: m,
+    a sine or cosine, rad). A node between two such intervals takes the
+    larger excess.
+
+    Parameters
+    ----------
+    room : ndarray, shape (2, rows, n+1)
+        How far the solve that gave ``motion`` had raised each lower bound
+        (``room[0]``) and lowered each upper bound (``room[1]``), per node.
+
+    Returns
+    -------
+    ndarray or None
+        ``room`` plus this motion's excesses, or None where no row went over.
+    """
+    n = motion.segments
+    t, seg = _interior(motion)
+    st = motion.state(t, segment=seg)
+    g = smooth_values(robot, st.pose.position, st.pose.rotation)  # (rows, n * S)
+    lo, hi = smooth_bounds(robot.params, tuple(int(v) for v in robot.mode), limits)
+    rows = len(lo)
+    below = (lo[:, None] - g).reshape(rows, n, ROOM_SAMPLES).max(axis=2)  # (rows, n)
+    above = (g - hi[:, None]).reshape(rows, n, ROOM_SAMPLES).max(axis=2)
+    excess = np.maximum(np.stack([below, above]), 0.0)  # (2, rows, n)
+    if not np.any(excess > 0.0):
+        return None
+    excess *= WORK_VOLUME_OVERSHOOT
+    at_nodes = np.zeros_like(room)
+    at_nodes[:, :, :-1] = excess  # the interval's first node
+    at_nodes[:, :, 1:] = np.maximum(at_nodes[:, :, 1:], excess)  # and its second
+    return room + at_nodes
