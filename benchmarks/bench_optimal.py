@@ -238,7 +238,8 @@ def _room_line(plan: Plan, cpu: float) -> str:
     line = (f"{plan.method:22s} {plan.duration:.7f} s, {s.get('iterations')} + "
             f"{s.get('coarse_iterations', 0)} coarse iterations, room "
             f"{s.get('room_rounds', 0)} ({', '.join(s.get('room_tightened', [])) or '-'}; "
-            f"{s.get('room_iterations', 0)} iterations), CPU {cpu:.2f} s")  # fmt: skip
+            f"{s.get('room_iterations', 0)} iterations), CPU {cpu:.2f} s, "
+            f"{s.get('model')}")  # fmt: skip
     if "optimal_failure" in s:
         line += f"\n        fell back: {s['optimal_failure'][:300]}"
     return line
