@@ -228,6 +228,11 @@ def random_moves(robot: Robot, count: int, seed: int = 7) -> list[tuple[Pose, Po
     return moves
 
 
+ITERATION_KEYS = ("coarse_iterations", "fine_iterations", "room_iterations")
+"""A plan's IPOPT iterations in all: the coarse solve, the fine one, the room re-solves
+(``iterations`` is the last solve's)."""
+
+
 def _no_work_volume_room(*_args: object) -> None:
     """The work-volume room switched off: the room re-solves tighten only forces."""
     return None
@@ -235,7 +240,7 @@ def _no_work_volume_room(*_args: object) -> None:
 
 def _room_line(plan: Plan, cpu: float) -> str:
     s = plan.stats
-    line = (f"{plan.method:22s} {plan.duration:.7f} s, {s.get('iterations')} + "
+    line = (f"{plan.method:22s} {plan.duration:.7f} s, {s.get('fine_iterations')} + "
             f"{s.get('coarse_iterations', 0)} coarse iterations, room "
             f"{s.get('room_rounds', 0)} ({', '.join(s.get('room_tightened', [])) or '-'}; "
             f"{s.get('room_iterations', 0)} iterations), CPU {cpu:.2f} s, "
@@ -260,12 +265,11 @@ def work_volume_room(robot: Robot, count: int) -> None:
             s = plan.stats
             totals[label][0] += plan.method == "optimal"
             totals[label][1] += cpu
-            totals[label][2] += (int(s.get("iterations", 0)) + int(s.get("coarse_iterations", 0))
-                                 + int(s.get("room_iterations", 0)))  # fmt: skip
+            totals[label][2] += sum(int(s.get(key, 0)) for key in ITERATION_KEYS)
             print(f"  move {k:2d} {label:6s}: {_room_line(plan, cpu)}", flush=True)
     for label, (optimal, cpu, iterations) in totals.items():
         print(f"  {label}: {optimal} of {count} optimal, CPU {cpu:.1f} s in all, "
-              f"{iterations} IPOPT iterations in all (last solves + coarse + room)")  # fmt: skip
+              f"{iterations} IPOPT iterations in all (coarse + fine + room)")  # fmt: skip
 
 
 def main() -> int:

@@ -431,8 +431,10 @@ def plan_time_optimal(
         room = np.zeros((2, problem.n_smooth, m + 1))
         tightened: list[str] = []  # what each round tightened
         room_iterations = 0
+        fine_iterations = int(stats.get("iter_count", 0))  # before any room re-solve
         while True:
             room_stats = {
+                "fine_iterations": fine_iterations,
                 "room_rounds": len(tightened),
                 "room_tightened": list(tightened),
                 "room_iterations": room_iterations,
@@ -469,6 +471,7 @@ def plan_time_optimal(
             room_iterations += int(stats.get("iter_count", 0))
             if again is None:
                 extra.update(
+                    fine_iterations=fine_iterations,
                     room_rounds=len(tightened),
                     room_tightened=list(tightened),
                     room_iterations=room_iterations,

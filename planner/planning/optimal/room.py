@@ -109,9 +109,11 @@ def work_volume_room(
     own, :func:`planner.kinematics.casadi_form.smooth_constraints`, with the
     margins of ``limits`` in their bounds) are evaluated; where a row goes
     below its lower or above its upper bound, that row's bound at the
-    interval's two ends is tightened by the excess (in the row's unit: m,
-    a sine or cosine, rad). A node between two such intervals takes the
-    larger excess.
+    interval's two ends is tightened by :data:`WORK_VOLUME_OVERSHOOT` times
+    the excess (in the row's unit: m, a sine or cosine, rad; by the excess
+    alone the peak settles on the tightened bound, round after round). A
+    node between two such intervals takes the larger excess. A link out of
+    reach inside an interval (NaN expressions) gives no room there.
 
     Parameters
     ----------

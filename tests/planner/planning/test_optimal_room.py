@@ -56,7 +56,7 @@ def test_a_move_that_left_the_work_volume_between_nodes_is_optimal(robot, move) 
     assert plan.method == "optimal", plan.stats.get("optimal_failure")
     assert any("work volume" in kind for kind in plan.stats["room_tightened"])
     assert 1 <= plan.stats["room_rounds"] <= optimal_planner.ROOM_ROUNDS
-    assert plan.stats["room_iterations"] > 0
+    assert plan.stats["room_iterations"] > 0 and plan.stats["fine_iterations"] > 0
     assert plan.duration < plan_path(robot, list(move), limits).duration
     validate(plan, robot, limits, rate_hz=1e4)  # raises if rejected
     # Independently: the kernel's margins at every pose of a 50 kHz grid.
