@@ -20,6 +20,10 @@ In one process:
   each planned as before the work-volume room (the room re-solves tighten
   only forces) and with it, in one process: method (and why a plan fell
   back), duration, iterations and room re-solves;
+* with ``--ipopt-variants JSON``: a list of IPOPT option sets (``{}`` is the
+  default), each planning the three moves, the suite's translation at
+  z = 0.1414 and the ``--random`` moves (20 by default), interleaved move by
+  move: durations, iterations (coarse + fine + room) and CPU per variant;
 * with ``--sizes``: the solve on interval counts from 20 to 200 (a sample by
   default, every size with ``--all-sizes``): method, duration and its excess
   over the 200-interval solution; and the default refined to 160 intervals.
@@ -27,12 +31,13 @@ In one process:
 Ratios only: the machine's absolute times vary.
 
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--sizes | --all-sizes] [--no-cold]
-[--compile] [--random N] [--no-baseline]``.
+[--compile] [--random N] [--no-baseline] [--ipopt-variants JSON]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -48,7 +53,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner import Plan, Pose, Robot
 from planner.errors import PlanningError
+from planner.model.limits import Limits
 from planner.planning.optimal import planner as optimal_planner
+from planner.planning.optimal import problem as optimal_problem
 from planner.planning.optimal.compiled import CODEGEN_ENV
 from planner.planning.optimal.planner import DEFAULT_INTERVALS, plan_time_optimal
 from planner.planning.toppra.planner import plan_path
@@ -213,9 +220,17 @@ def default_against_finest(robot: Robot) -> None:
               f"to {REFINED})", flush=True)  # fmt: skip
 
 
+RANDOM_POOL = 160
+"""Poses drawn for the random moves (pairs of them)."""
+
+
 def random_moves(robot: Robot, count: int, seed: int = 7) -> list[tuple[Pose, Pose]]:
-    """``count`` seeded random moves between reachable poses whose straight path plans."""
-    poses = reachable_poses(robot, np.random.default_rng(seed), 8 * count)
+    """``count`` seeded random moves between reachable poses whose straight path plans.
+
+    The first ``count`` of one draw of :data:`RANDOM_POOL` poses (more if asked): the
+    moves do not depend on ``count``.
+    """
+    poses = reachable_poses(robot, np.random.default_rng(seed), max(RANDOM_POOL, 8 * count))
     moves = []
     for i in range(0, len(poses) - 1, 2):
         try:
@@ -272,6 +287,49 @@ def work_volume_room(robot: Robot, count: int) -> None:
               f"{iterations} IPOPT iterations in all (coarse + fine + room)")  # fmt: skip
 
 
+def _use_ipopt_options(robot: Robot, base: dict[str, object], options: dict[str, object]) -> None:
+    """IPOPT's options of the default-size problems set to ``base`` updated by ``options``."""
+    optimal_problem.IPOPT_OPTIONS.clear()
+    optimal_problem.IPOPT_OPTIONS.update({**base, **options})
+    for n in (DEFAULT_INTERVALS // optimal_planner.COARSE_DIVISOR, DEFAULT_INTERVALS):
+        # A problem keeps its solvers by the options passed per solve: drop them so
+        # the next solve builds one with the new defaults.
+        optimal_problem.cached_problem(robot.params, robot.mode, Limits(), n)._solvers.clear()
+
+
+def ipopt_variants(robot: Robot, variants: list[dict[str, object]], count: int) -> None:
+    """Iterations, CPU and durations per IPOPT option set, interleaved move by move."""
+    moves = dict(MOVES)
+    moves["suite x at z 0.1414"] = (
+        Pose(np.array([-0.1, 0.0, 0.1414]), np.eye(3)),
+        Pose(np.array([0.1, 0.0, 0.1414]), np.eye(3)),
+    )
+    moves.update({f"random {k}": m for k, m in enumerate(random_moves(robot, count))})
+    base = dict(optimal_problem.IPOPT_OPTIONS)
+    totals = [[0, 0.0, 0] for _ in variants]  # iterations, CPU s, optimal
+    try:
+        for name, (a, b) in moves.items():
+            cells = []
+            for total, options in zip(totals, variants, strict=True):
+                _use_ipopt_options(robot, base, options)
+                c0 = time.process_time()
+                plan = plan_time_optimal(robot, a, b)
+                cpu = time.process_time() - c0
+                s = plan.stats
+                total[0] += sum(int(s.get(key, 0)) for key in ITERATION_KEYS)
+                total[1] += cpu
+                total[2] += plan.method == "optimal"
+                cells.append(f"{plan.method[:7]} {plan.duration:.7f} s "
+                             f"{s.get('coarse_iterations', 0)}+{s.get('fine_iterations')}+"
+                             f"{s.get('room_iterations', 0)} {cpu:.2f} s")  # fmt: skip
+            print(f"  {name:20s} | " + " | ".join(cells), flush=True)
+    finally:
+        _use_ipopt_options(robot, base, {})
+    for (iterations, cpu, optimal), options in zip(totals, variants, strict=True):
+        print(f"  {json.dumps(options)}: {iterations} iterations (coarse + fine + room), "
+              f"CPU {cpu:.1f} s, {optimal} of {len(moves)} optimal")  # fmt: skip
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", action="store_true", help="sample of sizes 20..200")
@@ -286,13 +344,21 @@ def main() -> int:
         action="store_true",
         help="compile the problems' C first and wait (minutes per size, once per machine)",
     )
+    parser.add_argument(
+        "--ipopt-variants",
+        metavar="JSON",
+        help="IPOPT option sets to compare, e.g. '[{}, {\"obj_scaling_factor\": 10}]'",
+    )
     args = parser.parse_args()
     if args.compile:
         os.environ[CODEGEN_ENV] = "1"  # the children inherit it (and find the libraries)
     robot = Robot.paper()
     if not args.no_baseline:
         against_baseline(robot, cold=not args.no_cold)
-    if args.random:
+    if args.ipopt_variants:
+        print("IPOPT option sets, per move: coarse + fine + room iterations, CPU:")
+        ipopt_variants(robot, json.loads(args.ipopt_variants), args.random or 20)
+    elif args.random:
         print(f"{args.random} seeded random moves, without and with the work-volume room:")
         work_volume_room(robot, args.random)
     if args.sizes or args.all_sizes:
