@@ -32,21 +32,26 @@ log = logging.getLogger(__name__)
 class _Feeder:
     """Adapts a controller-side loopback end to :meth:`SimController.feed`."""
 
-    def __init__(self, sim: SimController) -> None:
+    def __init__(self, rack: SimRack, sim: SimController) -> None:
+        self.rack = rack
         self.sim = sim
 
     def notify(self, data: bytes) -> None:
-        _feed(self.sim, data)
+        _feed(self.rack, self.sim, data)
 
     def on_error(self, exc: BaseException) -> None:
         self.sim.detach()
 
 
-def _feed(sim: SimController, data: bytes) -> None:
-    """Hand received bytes to a controller; nothing it does may end the server."""
+def _feed(rack: SimRack, sim: SimController, data: bytes) -> None:
+    """Hand received bytes to a controller, its clock brought up to now first.
+
+    Nothing it does may end the server.
+    """
     try:
+        rack.keep_up()
         sim.feed(data)
-    except Exception:  # feed() does not raise; this is the last line of defence
+    except Exception:  # neither raises; this is the last line of defence
         log.exception("%s: receive failed", sim.name)
 
 
@@ -102,6 +107,18 @@ class SimRack:
     merged, skipped : int
         Drive cycles covered by a later one, and skipped with the robot at rest
         (a rack that was not running, or a backlog while idle).
+    kept_up : int
+        Drive cycles :meth:`keep_up` brought the rack through on a receiving
+        thread (run, or skipped at rest), not the clock thread.
+
+    Notes
+    -----
+    A real drive's clock never falls behind; this one's thread can (a vCPU the
+    hypervisor takes away for ~100 ms while the host runs on the other one is
+    common on shared machines, see docs/hw_adapter.md, "The simulator's
+    clock"). So whatever thread delivers a request first runs the cycles due
+    by now (:meth:`keep_up`), and every reply describes the robot at the last
+    cycle due: a host never sees the past.
     """
 
     tick_period = 0.001
@@ -137,6 +154,8 @@ class SimRack:
         self._servers: list[socket.socket] = []
         self._fds: list[int] = []
         self.max_tick_gap = 0.0
+        self.kept_up = 0
+        self._tick_lock = threading.Lock()  # one thread runs cycles at a time
         self._users = 0
         self._users_lock = threading.Lock()
 
@@ -179,6 +198,31 @@ class SimRack:
         not running) the twin's time skips ahead with the robot at rest
         (counted in ``skipped``). Returns whether cycles are still due.
         """
+        with self._tick_lock:
+            return self._tick()
+
+    def keep_up(self) -> int:
+        """Run every cycle due by now on the calling thread; returns how many ran.
+
+        Called with each request received, before it is handled, so that its
+        reply describes the robot now even when the clock thread was held up.
+        Does nothing while another thread is running cycles (that thread is
+        not held up; and a receiving thread never waits for it, so no lock
+        order arises).
+        """
+        if not self._tick_lock.acquire(blocking=False):
+            return 0
+        try:
+            before = self._cycle
+            while self._tick():
+                pass
+            ran = self._cycle - before
+            self.kept_up += ran
+            return ran
+        finally:
+            self._tick_lock.release()
+
+    def _tick(self) -> bool:
         now = self.twin.now()
         due = math.floor(now / self.tick_period + 1e-9)
         if due - self._cycle > self.idle_skip and self._at_rest():
@@ -287,7 +331,7 @@ class SimRack:
         """A host-side transport connected in-process to controller ``index``."""
         host, ctrl = loopback_pair(self.controllers[index].name)
         sim = self.controllers[index]
-        ctrl.open(_Feeder(sim))
+        ctrl.open(_Feeder(self, sim))
         sim.attach(ctrl.write)
         return host
 
@@ -324,7 +368,7 @@ class SimRack:
                     data = conn.recv(4096)
                     if not data:
                         break
-                    _feed(sim, data)
+                    _feed(self, sim, data)
             except OSError:
                 pass
             finally:
@@ -359,4 +403,4 @@ class SimRack:
             except OSError:
                 return
             if data:
-                _feed(sim, data)
+                _feed(self, sim, data)

@@ -595,3 +595,62 @@ def test_a_stall_while_homing_or_moving_is_replayed_not_skipped() -> None:
         pass
     assert b.rack.skipped == 0  # every cycle of the homing ran
     assert all(c.state is DriveState.ENABLED and c.homed for c in b.rack.controllers)
+
+
+class _Frames:
+    """A host end's receiver: the frames it was sent."""
+
+    def __init__(self) -> None:
+        self.codec = LineCodec()
+        self.frames: list[Frame] = []
+
+    def notify(self, data: bytes) -> None:
+        self.frames.extend(f for f in self.codec.decode(data) if isinstance(f, Frame))
+
+    def on_error(self, exc: BaseException) -> None:
+        pass
+
+
+def test_requests_bring_a_held_up_clock_up_to_now() -> None:
+    """The clock thread is held up 120 ms mid-motion while the host streams on.
+
+    On a shared machine the hypervisor takes a vCPU away for ~100 ms at a time
+    (docs/hw_adapter.md); the host's threads on the other one go on. Each
+    request received first runs the cycles due, so every reply describes the
+    robot now, and the motors follow the stream as if the clock had ticked.
+    Before, the replies stood still at the stall's start: feedback 120 ms old,
+    which the host took for a 12-17 mm following error.
+    """
+    b = Bench()
+    b.ready("LIVE")
+    hosts, rx = [], []
+    for i in range(3):
+        host, frames = b.rack.loopback(i), _Frames()
+        host.open(frames)
+        hosts.append(host)
+        rx.append(frames)
+    v = np.array([0.1, 0.0])
+    seq = 100
+
+    def stream(t: float) -> list[Frame]:
+        nonlocal seq
+        replies = []
+        for i in range(3):
+            seq += 1
+            hosts[i].write(LineCodec().encode(seq, Request(Op.LSP, (*(b.start[i] + v * t), *v))))
+            replies.append(next(f for f in rx[i].frames if f.ack == seq))
+        return replies
+
+    t0 = b.clock.t
+    for k in range(1, 201):
+        b.clock.t = t0 + k * PERIOD
+        if k <= 80:  # the clock thread ticks, then is held up for the last 120 cycles
+            b.rack.tick()
+        for reply in stream(k * PERIOD):
+            assert reply.kind is Kind.FB, reply.payload
+            fb = reply.payload
+            assert b.clock.t - fb.t < PERIOD + 1e-9  # the drive's own time: now
+    travel = b.positions()[:, 0] - b.start[:, 0]
+    assert travel == pytest.approx(v[0] * 0.2, abs=3e-3)  # followed the stream throughout
+    assert b.rack.kept_up >= 119
+    assert all(c.state is DriveState.MOVING for c in b.rack.controllers)
