@@ -397,7 +397,8 @@ components:
           - type: string
           - type: 'null'
           description: 'Why it ended or is stopping: completed, stop_requested, shutdown, estop, following_error,
-            feedback_lost, host_stall, link_lost, controller_fault, end_tolerance, adapter_crash, internal_error.'
+            feedback_lost, feedback_stale, host_stall, link_lost, controller_fault, end_tolerance, adapter_crash,
+            internal_error.'
           title: Reason
         state:
           enum:

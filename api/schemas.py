@@ -615,7 +615,7 @@ class ExecutionResource(BaseModel):
     state: ExecutionStateName
     reason: str | None = Field(
         description="Why it ended or is stopping: completed, stop_requested, shutdown, estop, "
-        "following_error, feedback_lost, host_stall, link_lost, controller_fault, "
+        "following_error, feedback_lost, feedback_stale, host_stall, link_lost, controller_fault, "
         "end_tolerance, adapter_crash, internal_error."
     )
     detail: str

@@ -54,9 +54,19 @@ class Controller(ABC):
 
     Connect with ``with controller:`` (or :meth:`connect` / :meth:`close`);
     leaving the block disconnects. Positions are the motor centre in N, m.
+
+    Attributes
+    ----------
+    feedback_clock : bool
+        Whether :attr:`Feedback.t <hw_adapter.protocol.Feedback>` is the
+        controller's own free-running clock (the time of the drive cycle that
+        measured), so the host can tell how old a measurement was when it
+        arrived (:func:`hw_adapter.execution.supervision.staleness`). False:
+        a count the host keeps (a CANopen SYNC counter), not evidence.
     """
 
     name: str
+    feedback_clock: bool = False
 
     @abstractmethod
     def connect(self) -> None:
@@ -198,6 +208,7 @@ class ProtocolController(Controller):
 
     home_timeout = 10.0
     poll_interval = 0.01
+    feedback_clock = True  # FB <t_us> is the controller's clock (docs/protocol.md)
 
     def __init__(self, transport: Transport, name: str = "controller", codec: Codec | None = None):
         self.name = name

@@ -9,6 +9,7 @@ clock skew between the controllers.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -39,6 +40,10 @@ class RobotFeedback:
         Host time each arrived (``time.monotonic``), s.
     traj_t : ndarray, shape (3,)
         Buffered trajectory time each controller reported, s (NaN in live mode).
+    measured : ndarray, shape (3,)
+        Controller clock of each measurement, s: the time of the drive cycle
+        that measured, on each controller's own clock (NaN where the
+        controller has none, :attr:`Controller.feedback_clock`).
     states : tuple of DriveState
     faults : tuple of Fault
     underruns : int
@@ -52,6 +57,7 @@ class RobotFeedback:
     states: tuple[DriveState, ...]
     faults: tuple[Fault, ...]
     underruns: int
+    measured: np.ndarray = dataclasses.field(default_factory=lambda: np.full(3, np.nan))
 
     def age(self, now: float, since: float = -np.inf) -> float:
         """Age of the oldest of the three, s, counted from ``since`` at the earliest."""
@@ -281,6 +287,12 @@ class RobotDriver:
             states=tuple(f.state for f, _ in pairs),
             faults=tuple(f.faults for f, _ in pairs),
             underruns=sum(f.underruns for f, _ in pairs),
+            measured=np.array(
+                [
+                    f.t if c.feedback_clock else np.nan
+                    for c, (f, _) in zip(self.controllers, pairs, strict=True)
+                ]
+            ),
         )
 
     def events(self) -> list[tuple[int, float, Event]]:

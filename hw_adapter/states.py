@@ -64,6 +64,9 @@ class EndReason(enum.StrEnum):
     FOLLOWING_ERROR = "following_error"
     FEEDBACK_LOST = "feedback_lost"
     """The host watchdog: no feedback within its timeout."""
+    FEEDBACK_STALE = "feedback_stale"
+    """Feedback arrived, but measured longer ago than the feedback timeout (by the
+    controller's own clock): the host cannot tell a following error from it."""
     HOST_STALL = "host_stall"
     """The host missed set-points for longer than the controller's watchdog."""
     LINK_LOST = "link_lost"

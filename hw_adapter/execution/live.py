@@ -18,9 +18,11 @@ from hw_adapter.controller import StreamMode
 from hw_adapter.errors import HardwareError
 from hw_adapter.execution.supervision import (
     StopRequest,
+    clock_offsets,
     host_stall,
     judge,
     live_reference,
+    measured_at,
 )
 from hw_adapter.safety import SetpointTrack, stop_track
 from hw_adapter.states import EndReason, ExecutionState
@@ -76,7 +78,10 @@ def run_live(run: ExecutionRun) -> None:
                     run.fail(exc)
                     return
                 fb = driver.feedback()
-                ref = live_reference(fb, sent) if fb is not None else None
+                ref = None
+                if fb is not None:  # where the motors should have been when measured
+                    at = measured_at(fb, clock_offsets(fb, run.watch))
+                    ref = live_reference(fb, sent, at)
                 verdict = judge(fb, ref, now, sc, run.watch)
                 run.watch = verdict.watch
                 if verdict.tracking is not None:
@@ -99,7 +104,12 @@ def run_live(run: ExecutionRun) -> None:
         except HardwareError as exc:
             run.fail(exc)
             return
-        last_send = time.monotonic()
+        sent_at = time.monotonic()
+        stall = host_stall(last_send, sent_at, sc.watchdog)
+        if stall is not None:  # held up while sending: the frames arrived that late
+            run.hand_over(stall)  # their watchdogs may have fired; STOP those that did not
+            return
+        last_send = sent_at
         sent.append((last_send, pos))
         cmd = (pos, vel, zero if at_end else seg.accelerations[j])
         run.setpoint(t.deadline(k) - run.started_at, float(seg.plan_t[j]), pos)

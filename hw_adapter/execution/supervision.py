@@ -29,17 +29,21 @@ from hw_adapter.safety import SafetyConfig
 from hw_adapter.states import EndReason
 
 __all__ = [
+    "CLOCK_DRIFT",
     "FeedbackWatch",
     "StopRequest",
     "Tracking",
     "Verdict",
     "buffered_reference",
+    "clock_offsets",
     "cut_index",
     "drive_fault",
     "host_stall",
     "judge",
     "live_reference",
+    "measured_at",
     "settled",
+    "staleness",
     "stop_reason_for",
     "underrun",
 ]
@@ -49,6 +53,12 @@ STILL = 0.01
 
 CUT_MARGIN = 0.01
 """Buffered stops cut the queues this far beyond where the controllers are, s."""
+
+CLOCK_DRIFT = 1e-4
+"""Largest rate a controller's clock may drift from the host's, s/s (100 ppm:
+twice a quartz crystal's usual tolerance); see :func:`clock_offsets`."""
+
+_UNKNOWN = (float("nan"),) * 3
 
 
 @dataclass(frozen=True)
@@ -82,12 +92,23 @@ class FeedbackWatch:
         Arrival time of the newest feedback already judged, s.
     over_since : float or None
         Since when the following error has been beyond the limit, s.
+    offsets, offsets_at : tuple of 3 float
+        Each controller's clock offset (host time minus controller time of a
+        measurement that came at once, s; NaN until known, or for a controller
+        without a clock of its own) and the host time it was last updated, s
+        (see :func:`clock_offsets`).
+    measured_until : tuple of 3 float
+        Host time of each controller's newest measurement seen, s (NaN until
+        one is seen; its arrival time for a controller without a clock).
     """
 
     started_at: float
     resumed_at: float
     last_at: float | None = None
     over_since: float | None = None
+    offsets: tuple[float, ...] = _UNKNOWN
+    offsets_at: tuple[float, ...] = _UNKNOWN
+    measured_until: tuple[float, ...] = _UNKNOWN
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,7 +189,16 @@ def judge(
     config: SafetyConfig,
     watch: FeedbackWatch,
 ) -> Verdict:
-    """Judge the newest feedback: lost, faulted, or too far from where it should be.
+    """Judge the newest feedback: lost, faulted, stale, or too far from where it should be.
+
+    Stale: the newest measurement of a controller with a clock of its own
+    (``fb.measured``, placed on the host's clock by :func:`measured_at`) is
+    older than ``feedback_timeout``, the same bound as for frames, mostly
+    because its frame was late (the controller's clock is behind):
+    ``feedback_stale``, not a following error (``feedback_lost`` when mostly
+    from the silence since). One late frame among prompt ones changes nothing.
+    The following error is judged against ``reference``, which should be where
+    the motors should have been when they were measured (see :func:`live_reference` with ``at``).
 
     Parameters
     ----------
@@ -188,7 +218,7 @@ def judge(
     -------
     Verdict
     """
-    timeout = config.feedback_timeout
+    timeout = config.feedback_timeout  # also the oldest measurement acted on
     if fb is not None and fb.received.min() < watch.started_at:
         fb = None  # from before this execution (a status request): not evidence of life
     if fb is None:
@@ -213,6 +243,34 @@ def judge(
     newest = float(fb.received.max())
     if watch.last_at is not None and newest <= watch.last_at:
         return Verdict(None, None, watch)  # judged already
+    offsets = clock_offsets(fb, watch)
+    newest_measured = np.fmax(np.asarray(watch.measured_until), measured_at(fb, offsets))
+    watch = replace(
+        watch,
+        offsets=tuple(offsets),
+        offsets_at=tuple(fb.received),
+        measured_until=tuple(newest_measured),
+    )
+    known = np.maximum(newest_measured, watch.resumed_at)
+    if now - known.min() > timeout:
+        # What the host knows of a motor is older than the timeout. Named after
+        # what made it old: the frame's time on its way (a controller whose
+        # clock is behind, a simulator held up; compared with where the motors
+        # should be now it would be a following error of speed x delay), or
+        # the silence since it came.
+        i = int(np.argmin(known))
+        on_the_way = float(staleness(fb, offsets)[i])
+        silence = now - max(float(fb.received[i]), watch.resumed_at)
+        reason = EndReason.FEEDBACK_STALE if on_the_way > silence else EndReason.FEEDBACK_LOST
+        return Verdict(
+            StopRequest(
+                reason,
+                f"motor {i}: newest measurement {(now - known[i]) * 1e3:.1f} ms old, "
+                f"{on_the_way * 1e3:.1f} ms of it on its way (timeout {timeout * 1e3:.0f} ms)",
+            ),
+            None,
+            watch,
+        )
     assert reference is not None
     dist = np.linalg.norm(fb.positions - reference, axis=1)
     motor = int(np.argmax(dist))
@@ -234,14 +292,21 @@ def judge(
     return Verdict(stop, tracking, replace(watch, last_at=newest, over_since=over_since))
 
 
-def live_reference(fb: RobotFeedback, sent: Sequence[tuple[float, np.ndarray]]) -> np.ndarray:
-    """Live mode: the set-point each motor's feedback answers, the last sent before it arrived.
+def live_reference(
+    fb: RobotFeedback,
+    sent: Sequence[tuple[float, np.ndarray]],
+    at: np.ndarray | None = None,
+) -> np.ndarray:
+    """Live mode: the set-point each motor's feedback answers, the last sent before it was measured.
 
     Parameters
     ----------
     fb : RobotFeedback
     sent : sequence of (float, ndarray (3, 2))
         Recent set-points, oldest first: host time sent (s) and motor centres (m).
+    at : ndarray, shape (3,), optional
+        Host time each motor was measured, s (:func:`measured_at`); when it
+        arrived (``fb.received``) by default.
 
     Returns
     -------
@@ -249,13 +314,52 @@ def live_reference(fb: RobotFeedback, sent: Sequence[tuple[float, np.ndarray]]) 
         m; a motor whose feedback is older than every set-point kept is its
         own reference (too old to judge: left to the feedback timeout).
     """
+    when = fb.received if at is None else at
     out = np.array(fb.positions)
     for i in range(3):
-        for at, pos in reversed(sent):
-            if at <= fb.received[i]:
+        for sent_at, pos in reversed(sent):
+            if sent_at <= when[i]:
                 out[i] = pos[i]
                 break
     return out
+
+
+def clock_offsets(fb: RobotFeedback, watch: FeedbackWatch) -> np.ndarray:
+    """Each controller's clock offset, s: host time minus controller time of a prompt measurement.
+
+    The smallest ``received - measured`` seen in the execution (the frame that
+    came fastest: a delay only adds to it), allowed to grow by
+    :data:`CLOCK_DRIFT` per second since it was last updated, so a clock that
+    runs slow is followed without being taken for a delay.
+
+    Parameters
+    ----------
+    fb : RobotFeedback
+    watch : FeedbackWatch
+        ``offsets`` and ``offsets_at`` so far.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        s; NaN for a controller without a clock of its own.
+    """
+    seen = fb.received - fb.measured
+    prev = np.asarray(watch.offsets, dtype=float)
+    grown = prev + CLOCK_DRIFT * np.maximum(fb.received - np.asarray(watch.offsets_at), 0.0)
+    return np.where(np.isnan(prev), seen, np.fmin(grown, seen))
+
+
+def staleness(fb: RobotFeedback, offsets: np.ndarray) -> np.ndarray:
+    """How much older each measurement was when it arrived than a prompt one, s, shape (3,).
+
+    0 for a controller without a clock of its own (nothing to tell by).
+    """
+    return np.clip(np.nan_to_num(fb.received - fb.measured - offsets, nan=0.0), 0.0, None)
+
+
+def measured_at(fb: RobotFeedback, offsets: np.ndarray) -> np.ndarray:
+    """Host time each motor was measured, s, shape (3,) (arrival time without a clock)."""
+    return fb.received - staleness(fb, offsets)
 
 
 def buffered_reference(

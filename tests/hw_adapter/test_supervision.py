@@ -31,14 +31,18 @@ from hw_adapter.errors import (
 )
 from hw_adapter.execution.recording import Finish, Recording, RecordWriter
 from hw_adapter.execution.supervision import (
+    CLOCK_DRIFT,
     FeedbackWatch,
     buffered_reference,
+    clock_offsets,
     cut_index,
     drive_fault,
     host_stall,
     judge,
     live_reference,
+    measured_at,
     settled,
+    staleness,
     stop_reason_for,
     underrun,
 )
@@ -62,8 +66,10 @@ def feedback(
     faults=(Fault.NONE,) * 3,
     traj_t=(np.nan,) * 3,
     underruns=0,
+    measured=(np.nan,) * 3,
 ) -> RobotFeedback:
     return RobotFeedback(
+        measured=np.asarray(measured, dtype=float),
         positions=np.asarray(positions, dtype=float),
         velocities=np.zeros((3, 2)) if velocities is None else np.asarray(velocities),
         received=np.asarray(received, dtype=float),
@@ -185,6 +191,147 @@ def test_the_same_feedback_is_judged_once() -> None:
     assert v.tracking is not None
     again = judge(fb, AT, START + 0.03, CFG, v.watch)
     assert again.tracking is None and again.stop is None
+
+
+# Stale feedback ----------------------------------------------------------------------
+
+DRIVE_CLOCK = -5000.0
+"""The controllers' clocks read host time plus this, s (their own epoch)."""
+
+SPEED = np.array([0.3, 0.0])
+"""Every motor's velocity in the motion of these tests, m/s."""
+
+
+class LiveMotion:
+    """A live motion at :data:`SPEED` from :data:`AT`, one set-point per ms from START.
+
+    ``sample(t, lag, error)`` is the feedback arriving at host time ``t`` that
+    measured the motors ``lag`` s before a prompt frame would have (on the
+    controllers' clocks, whose frames take 2 ms to come), each motor ``error``
+    (m, along x) behind the set-point sent then.
+    """
+
+    def __init__(self) -> None:
+        self.sent = [(START + k * 1e-3, self.at(START + k * 1e-3)) for k in range(400)]
+
+    @staticmethod
+    def at(t: float) -> np.ndarray:
+        return AT + SPEED * (t - START)
+
+    def sample(self, t: float, lag: float = 0.0, error: float = 0.0) -> RobotFeedback:
+        measured = t - 0.002 - lag
+        positions = self.at(t - lag) - np.array([error, 0.0])  # the set-point then, less error
+        return feedback(
+            received=(t,) * 3, positions=positions, measured=(measured + DRIVE_CLOCK,) * 3
+        )
+
+    def judge(self, fb: RobotFeedback, w: FeedbackWatch):
+        sent = [(at, p) for at, p in self.sent if at <= fb.received.max()]
+        ref = live_reference(fb, sent, measured_at(fb, clock_offsets(fb, w)))
+        return judge(fb, ref, float(fb.received.max()), CFG, w)
+
+
+def test_stale_feedback_is_feedback_stale_not_a_following_error() -> None:
+    """The drives answer from 120 ms ago (a simulator whose clock was held up).
+
+    Their positions are 36 mm behind the set-point the host sent last, exactly
+    where it sent them 120 ms before: no following error, and the host cannot
+    supervise the motion now. Before, it stopped with a 36 mm following error.
+    """
+    m = LiveMotion()
+    v = m.judge(m.sample(START + 0.005), watch())  # prompt: the clocks' offset
+    assert v.stop is None and v.tracking is not None and v.tracking.error < 1e-6
+    v = m.judge(m.sample(START + 0.2, lag=0.12), v.watch)
+    assert v.stop is not None and v.stop.reason is EndReason.FEEDBACK_STALE, v.stop
+    assert "motor 0" in v.stop.detail and "120.0 ms of it on its way" in v.stop.detail
+
+
+def test_one_stale_frame_among_prompt_ones_changes_nothing() -> None:
+    """A frame held up 120 ms, then prompt ones: the host knows the present all along."""
+    m = LiveMotion()
+    v = m.judge(m.sample(START + 0.005), watch())
+    for k in range(60):
+        lag = 0.12 if k == 30 else 0.0
+        v = m.judge(m.sample(START + 0.15 + k * 1e-3, lag=lag), v.watch)
+        assert v.stop is None, (k, v.stop)
+        assert v.tracking is not None and v.tracking.error < 1e-6
+
+
+def test_late_feedback_within_the_timeout_is_judged_against_the_setpoint_of_its_time() -> None:
+    """40 ms late (under the 50 ms timeout): 12 mm behind the last set-point, on time
+    for its own: no stop, no tracking error. Before, a 12 mm following error."""
+    m = LiveMotion()
+    v = m.judge(m.sample(START + 0.005), watch())
+    for k in range(40):
+        v = m.judge(m.sample(START + 0.1 + k * 1e-3, lag=0.04), v.watch)
+        assert v.stop is None, v.stop
+        assert v.tracking is not None and v.tracking.error < 1e-6
+    late = m.sample(START + 0.15, lag=0.04)
+    arrival = live_reference(late, m.sent[:151])  # what the host compared it with before
+    assert np.linalg.norm(arrival - late.positions, axis=1).max() > 0.01
+
+
+@pytest.mark.parametrize("lag", [0.0, 0.04])
+def test_a_real_following_error_still_stops_fresh_or_late(lag: float) -> None:
+    """12 mm behind the set-point of its own time: stopped after the window, as before."""
+    m = LiveMotion()
+    v = m.judge(m.sample(START + 0.005), watch())
+    stops = []
+    for k in range(30):
+        v = m.judge(m.sample(START + 0.1 + k * 1e-3, lag=lag, error=0.012), v.watch)
+        stops.append(v.stop)
+    assert stops[19] is None  # inside the 20 ms window
+    stop = next(s for s in stops if s is not None)
+    assert stop.reason is EndReason.FOLLOWING_ERROR and "12.00 mm" in stop.detail
+
+
+def test_a_silent_controller_is_feedback_lost_not_stale() -> None:
+    """Motor 2 stops answering: its newest measurement ages with its newest frame."""
+    m = LiveMotion()
+    v = m.judge(m.sample(START + 0.005), watch())
+    last = m.sample(START + 0.1)
+    v = m.judge(last, v.watch)
+    reasons = []
+    for k in range(1, 80):
+        t = START + 0.1 + k * 1e-3
+        fb = m.sample(t)
+        fb = feedback(
+            received=(t, t, last.received[2]),
+            positions=np.vstack([fb.positions[:2], last.positions[2:]]),
+            measured=(fb.measured[0], fb.measured[1], last.measured[2]),
+        )
+        v = m.judge(fb, v.watch)
+        reasons.append(v.stop and v.stop.reason)
+    assert EndReason.FEEDBACK_STALE not in reasons
+    assert EndReason.FEEDBACK_LOST in reasons
+
+
+def test_a_controller_without_a_clock_is_judged_on_arrival() -> None:
+    m = LiveMotion()
+    fb = m.sample(START + 0.05, lag=0.12)
+    fb = feedback(received=fb.received, positions=fb.positions)  # measured: NaN
+    w = watch()
+    offsets = clock_offsets(fb, w)
+    assert np.isnan(offsets).all() and staleness(fb, offsets).max() == 0.0
+    np.testing.assert_array_equal(measured_at(fb, offsets), fb.received)
+
+
+def test_the_clock_offset_follows_a_drifting_clock_and_the_fastest_frame() -> None:
+    w = watch()
+    rate = 0.5 * CLOCK_DRIFT  # the controller's clock runs slow by 50 ppm
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for k in range(2000):  # 100 s, a frame every 50 ms, 0-3 ms on its way
+        t = START + 0.05 * k
+        delay = float(rng.uniform(0.0, 0.003))
+        measured = (t - delay - START) * (1 - rate) + DRIVE_CLOCK
+        fb = feedback(received=(t,) * 3, measured=(measured,) * 3)
+        offsets = clock_offsets(fb, w)
+        worst = max(worst, float(staleness(fb, offsets).max()))
+        w = FeedbackWatch(START, START, offsets=tuple(offsets), offsets_at=tuple(fb.received))
+    assert worst < 0.004  # the link's own spread, not the drift (5 ms by the end)
+    step = feedback(received=(t + 0.05,) * 3, measured=(measured + 0.05 - 0.1,) * 3)
+    assert staleness(step, clock_offsets(step, w)).max() == pytest.approx(0.1, abs=0.004)
 
 
 # References -------------------------------------------------------------------------
