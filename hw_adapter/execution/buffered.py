@@ -132,7 +132,8 @@ class _BufferedLoop:
             if fb is not None:  # against what the controllers were given, not the whole plan
                 queued = self.positions[: self.sent]
                 ref, self.last_j = buffered_reference(fb, queued, self.dt, self.last_j)
-            verdict = judge(fb, ref, now, run.cfg.safety, run.watch)
+            sc = run.cfg.safety
+            verdict = judge(fb, ref, now, sc, run.watch, stale_after=sc.buffered_watchdog)
             run.watch = verdict.watch
             if verdict.tracking is not None:
                 run.tracked(verdict.tracking)

@@ -188,12 +188,13 @@ def judge(
     now: float,
     config: SafetyConfig,
     watch: FeedbackWatch,
+    stale_after: float | None = None,
 ) -> Verdict:
     """Judge the newest feedback: lost, faulted, stale, or too far from where it should be.
 
     Stale: the newest measurement of a controller with a clock of its own
     (``fb.measured``, placed on the host's clock by :func:`measured_at`) is
-    older than ``feedback_timeout``, the same bound as for frames, mostly
+    older than ``stale_after`` (``feedback_timeout`` by default), mostly
     because its frame was late (the controller's clock is behind):
     ``feedback_stale``, not a following error (``feedback_lost`` when mostly
     from the silence since). One late frame among prompt ones changes nothing.
@@ -213,12 +214,20 @@ def judge(
     config : SafetyConfig
         ``feedback_timeout``, ``following_error_limit``, ``following_error_window``.
     watch : FeedbackWatch
+    stale_after : float, optional
+        Oldest measurement acted on, s: ``feedback_timeout`` by default (live
+        mode, where the host closes the loop every cycle). Buffered mode passes
+        its watchdog: there the following error is judged at the trajectory
+        time each controller reports, which a late frame does not change, so
+        old knowledge is harmless for as long as the motion rides through a
+        host that knows nothing.
 
     Returns
     -------
     Verdict
     """
-    timeout = config.feedback_timeout  # also the oldest measurement acted on
+    timeout = config.feedback_timeout
+    oldest = timeout if stale_after is None else stale_after
     if fb is not None and fb.received.min() < watch.started_at:
         fb = None  # from before this execution (a status request): not evidence of life
     if fb is None:
@@ -252,7 +261,7 @@ def judge(
         measured_until=tuple(newest_measured),
     )
     known = np.maximum(newest_measured, watch.resumed_at)
-    if now - known.min() > timeout:
+    if now - known.min() > oldest:
         # What the host knows of a motor is older than the timeout. Named after
         # what made it old: the frame's time on its way (a controller whose
         # clock is behind, a simulator held up; compared with where the motors
@@ -266,7 +275,7 @@ def judge(
             StopRequest(
                 reason,
                 f"motor {i}: newest measurement {(now - known[i]) * 1e3:.1f} ms old, "
-                f"{on_the_way * 1e3:.1f} ms of it on its way (timeout {timeout * 1e3:.0f} ms)",
+                f"{on_the_way * 1e3:.1f} ms of it on its way (bound {oldest * 1e3:.0f} ms)",
             ),
             None,
             watch,

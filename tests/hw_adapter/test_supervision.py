@@ -246,6 +246,20 @@ def test_stale_feedback_is_feedback_stale_not_a_following_error() -> None:
     assert "motor 0" in v.stop.detail and "120.0 ms of it on its way" in v.stop.detail
 
 
+def test_buffered_mode_acts_on_old_knowledge_up_to_its_watchdog() -> None:
+    """Buffered, the reference is the trajectory time each controller reports, which a
+    late frame does not change: 120 ms late is judged, 310 ms stops (watchdog 300 ms)."""
+    m = LiveMotion()
+    v = judge(m.sample(START + 0.005), AT, START + 0.005, CFG, watch(), stale_after=0.3)
+    late = m.sample(START + 0.2, lag=0.12)
+    v = judge(late, late.positions, START + 0.2, CFG, v.watch, stale_after=0.3)
+    assert v.stop is None and v.tracking is not None
+    later = m.sample(START + 0.5, lag=0.31)
+    v = judge(later, later.positions, START + 0.5, CFG, v.watch, stale_after=0.3)
+    assert v.stop is not None and v.stop.reason is EndReason.FEEDBACK_STALE
+    assert "(bound 300 ms)" in v.stop.detail
+
+
 def test_one_stale_frame_among_prompt_ones_changes_nothing() -> None:
     """A frame held up 120 ms, then prompt ones: the host knows the present all along."""
     m = LiveMotion()
