@@ -100,6 +100,9 @@ class SimRack:
         Longest backlog replayed cycle by cycle (0.25 s); an older part is
         covered by the first cycle replayed (a process too starved to keep up
         stays current, at the cost of a straight-line reference over the gap).
+    keep_up_wait : float
+        Longest wait of a receiving thread for the clock thread's tick, s
+        (see :meth:`keep_up`; a tick of twenty cycles takes 2-4 ms).
     idle_skip : int
         A backlog of more cycles than this is skipped, not replayed, while
         every drive is idle (:meth:`SimController.idle`) and every motor is
@@ -125,6 +128,7 @@ class SimRack:
     catch_up = 20
     replay = 250
     yield_time = 1e-4
+    keep_up_wait = 0.01
     max_lag = 0.5
     idle_skip = 5
     rest_speed = 1e-4
@@ -204,13 +208,15 @@ class SimRack:
     def keep_up(self) -> int:
         """Run every cycle due by now on the calling thread; returns how many ran.
 
-        Called with each request received, before it is handled, so that its
-        reply describes the robot now even when the clock thread was held up.
-        Does nothing while another thread is running cycles (that thread is
-        not held up; and a receiving thread never waits for it, so no lock
-        order arises).
+        Called with each request received, before it is handled, so that the
+        request comes after every cycle due before it (as on a drive, whose
+        clock does not wait) and its reply describes the robot now, even when
+        the clock thread was held up. While another thread is running cycles,
+        waits for it at most ``keep_up_wait`` (a thread held up inside a tick
+        must not hold up the host: the request is then handled at once, ahead
+        of the cycles still due).
         """
-        if not self._tick_lock.acquire(blocking=False):
+        if not self._tick_lock.acquire(timeout=self.keep_up_wait):
             return 0
         try:
             before = self._cycle

@@ -199,6 +199,30 @@ def test_live_host_stall_causes_no_catch_up_and_past_the_watchdog_a_stop(make, p
             assert np.abs(snap.velocity).max() < 1e-3
 
 
+def test_live_host_held_up_while_sending_is_a_host_stall(make, plan) -> None:
+    """The host is held up inside a send, past the controllers' watchdog (its vCPU taken
+    away mid-write): their watchdogs stop them, and the host names it its own stall.
+    Before, the send's end counted as the last set-point, the stall went unseen, and the
+    execution ended as the controllers' fault."""
+    m, rack, _, _ = make(config=LIVE)
+    stall = m.config.safety.watchdog + 0.025
+    send = m.driver.send_live
+    calls = []
+
+    def held_up(*args, **kw):
+        calls.append(1)
+        if len(calls) == 100:
+            time.sleep(stall)
+        return send(*args, **kw)
+
+    m.driver.send_live = held_up  # type: ignore[method-assign]
+    _, st = run(m, plan)
+    assert st.state is ExecutionState.ABORTED and st.reason is EndReason.HOST_STALL, st.detail
+    for sim in rack.controllers:
+        snap = sim.snapshot()
+        assert snap.faults & Fault.WATCHDOG and np.abs(snap.velocity).max() < 1e-3
+
+
 def test_buffered_host_stall_past_the_watchdog_is_a_host_stall(make, plan) -> None:
     """A host stall longer than the buffered watchdog: the controllers stop themselves
     while their queues still hold set-points; the host then sends nothing more."""
