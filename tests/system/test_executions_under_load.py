@@ -33,12 +33,12 @@ def _bench():
 
 @pytest.mark.xfail(
     strict=False,
-    reason="issue 12, open: 23 of 26 looped runs passed on 2026-12-16 (load 3-8, no adapter "
-    "left after any run), 3 failed with following errors: once the in-process simulator's "
-    "motors stayed still for 0.33 s after RUN while the loop ran (then a 102 ms loop gap); "
-    "once 8 of 10 aborted, every execution after the first abort (the drives' own "
-    "following-error fault, 41-64 mm on all three) ending at about 15 mm for 20 ms; cause "
-    "not found (docs/hw_adapter.md, Measured under load)",
+    reason="issue 12, open: with SimRack.keep_up 39 of 40 looped runs passed on 2026-12-16 "
+    "(20 of 20, then 19 of 20 with keep_up_wait beside a loop of the hw_adapter tests, "
+    "load 4-8, 6-7 % of CPU time stolen by the hypervisor); the one failure aborted all 10: "
+    "first the drives' own following-error fault (motor 2), then host following errors of "
+    "~15 mm for 20 ms in every later execution, the signature of one of the 3 failures "
+    "before the fix; cause not found (docs/hw_adapter.md, Measured under load)",
 )
 def test_ten_executions_under_cpu_and_read_load_all_complete(tmp_path) -> None:
     bench = _bench()
