@@ -1,10 +1,15 @@
 """Cia402Controller against simulated drives on the virtual bus: boot, SDO set-up, the state
 machine, each cycle's PDOs, faults. The expected values come from the robot, the limits and
-the CiA 402 objects, and are read back from the drives' own object dictionaries."""
+the CiA 402 objects, and are read back from the drives' own object dictionaries.
+
+What depends on time (the state machine's steps, each cycle's PDOs, stop ramps,
+heartbeats, SYNC loss, deadlines, stale feedback) runs on virtual time
+(``Rig(virtual=True)``: one clock for the bus, the controllers and the drives, moved
+by the test cycle by cycle); boot, SDO set-up and homing run on the wall clock, with
+nothing asserted on when."""
 
 import math
 import threading
-import time
 
 import canopen
 import numpy as np
@@ -142,7 +147,7 @@ def test_a_node_that_is_not_a_cia_402_drive_is_refused():
 
 
 def test_the_state_machine_is_driven_and_confirmed():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         rig.step()
         c = rig.controllers[0]
         d = rig.drive(0)
@@ -162,7 +167,7 @@ def test_the_state_machine_is_driven_and_confirmed():
 
 
 def test_a_drive_that_refuses_to_enable_is_named():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         rig.drive(1).refuse_enable = True
         rig.controllers[1].state_timeout = 0.3
         with pytest.raises(CommandRejectedError, match="node 2 axis A stayed READY TO SWITCH ON"):
@@ -172,7 +177,7 @@ def test_a_drive_that_refuses_to_enable_is_named():
 
 
 def test_each_cycle_carries_the_set_point_written_before_it():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         enabled(rig, 1.0)
         rig.step()
         start = rig.driver.status().positions
@@ -200,7 +205,7 @@ def test_each_cycle_carries_the_set_point_written_before_it():
 
 
 def test_a_set_point_written_twice_in_one_cycle_goes_out_once():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         enabled(rig, 1.0)
         rig.step()
         p = rig.driver.status().positions
@@ -214,7 +219,7 @@ def test_a_set_point_written_twice_in_one_cycle_goes_out_once():
 
 
 def test_quick_stop_ramps_then_disables():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         c, d = rig.controllers[0], rig.drive(0)
         enabled(rig, 1.0)
         rig.step()
@@ -229,8 +234,9 @@ def test_quick_stop_ramps_then_disables():
         # The host sees it once the statusword TPDO (inhibit time 1 ms) has come.
         wait_for(lambda: c.feedback()[0].state is DriveState.STOPPING, what="the statusword")
         samples = []
-        deadline = time.monotonic() + 3.0
-        while d.state(0) is not S.SWITCH_ON_DISABLED and time.monotonic() < deadline:
+        for _ in range(round(3.0 / rig.bus.period)):
+            if d.state(0) is S.SWITCH_ON_DISABLED:
+                break
             rig.step()
             fb, at = c.feedback()
             samples.append((at, fb.position[0], fb.velocity[0]))
@@ -244,7 +250,7 @@ def test_quick_stop_ramps_then_disables():
 
 
 def test_estop_latches_until_reset():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         enabled(rig, 1.0)
         rig.driver.estop()
         wait_for(lambda: rig.drive(0).state(0) is not S.OPERATION_ENABLED)
@@ -256,7 +262,7 @@ def test_estop_latches_until_reset():
 
 
 def test_emcy_is_a_named_fault_and_reset_clears_it():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         enabled(rig, 1.0)
         c, d = rig.controllers[2], rig.drive(2)
         d.inject_fault(0x2310, slot=1)
@@ -275,7 +281,7 @@ def test_emcy_is_a_named_fault_and_reset_clears_it():
 
 
 def test_a_persisting_fault_refuses_the_reset():
-    with Rig(MANUAL, manual=True) as rig:
+    with Rig(MANUAL, virtual=True) as rig:
         c, d = rig.controllers[0], rig.drive(0)
         c.state_timeout = 0.3
         d.inject_fault(0x5441, persistent=True)  # safe torque off
@@ -288,62 +294,91 @@ def test_a_persisting_fault_refuses_the_reset():
         assert rig.driver.reset() == {}
 
 
+def step_until(rig: Rig, done, seconds: float, what: str) -> float:
+    """Step cycles until ``done()``, at most ``seconds`` of virtual time; the time it took, s."""
+    t0 = rig.clock()
+    while not done():
+        assert rig.clock() - t0 < seconds, f"not within {seconds} s: {what}"
+        rig.step()
+    return rig.clock() - t0
+
+
 def test_a_drive_whose_heartbeat_stops_is_lost_and_quick_stopped():
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=100") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=100", virtual=True) as rig:
         enabled(rig, 1.0)
         c, d = rig.controllers[1], rig.drive(1)
         d.mute_heartbeat()
-        with pytest.raises(TransportError, match="node 2: no heartbeat for"):
-            wait_for(lambda: c.check() and False, timeout=2.0)
-        wait_for(lambda: d.state(0) is S.SWITCH_ON_DISABLED, what="its quick stop")
+
+        def lost() -> bool:
+            try:
+                c.check()
+            except TransportError as exc:
+                assert "node 2: no heartbeat for" in str(exc)
+                return True
+            return False
+
+        took = step_until(rig, lost, 2.0, "the heartbeat loss")
+        # The host's limit is heartbeat_misses periods (and one cycle) after the last
+        # beat, which came at most one heartbeat period before the mute.
+        limit = c.heartbeat_misses * 0.1 + rig.bus.period
+        assert limit - 0.1 < took <= limit + rig.bus.period + 1e-9, took
+        step_until(rig, lambda: d.state(0) is S.SWITCH_ON_DISABLED, 2.0, "its quick stop")
         with pytest.raises(TransportError):
             c.send_live(np.zeros(2), np.zeros(2))
         rig.controllers[0].check()  # the others are there
 
 
 def test_the_host_heartbeat_lost_faults_a_powered_drive():
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=100") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=100", virtual=True) as rig:
         enabled(rig, 1.0)
         c, d = rig.controllers[0], rig.drive(0)
         d.drop_host_heartbeat(1.0)
-        wait_for(lambda: c.faults() & Fault.HEARTBEAT, what="the EMCY")
+        step_until(rig, lambda: c.faults() & Fault.HEARTBEAT, 1.0, "the EMCY")
         assert "node 1: EMCY 0x8130 heartbeat lost" in c.fault_details()
-        wait_for(lambda: d.state(0) is S.FAULT, what="the fault reaction")
+        step_until(rig, lambda: d.state(0) is S.FAULT, 1.0, "the fault reaction")
         assert EMCY_HEARTBEAT in d._emcy_active
+        assert all(rig.drive(m).state(0) is S.OPERATION_ENABLED for m in (1, 2))
 
 
 def test_sync_lost_faults_the_drive():
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250", virtual=True) as rig:
         enabled(rig, 0.03)
         c, d = rig.controllers[2], rig.drive(2)
         d.drop_sync(1.0)
-        wait_for(lambda: c.faults() & Fault.SYNC, what="the EMCY")
+        took = step_until(rig, lambda: c.faults() & Fault.SYNC, 1.0, "the EMCY")
         assert c.fault_details() == ["node 3: EMCY 0x8700 SYNC lost"]
-        wait_for(lambda: d.state(0) is S.FAULT)
+        # Declared once no SYNC came for the set-point deadline (0.03 s, longer than
+        # sync_timeout_periods cycles here), at the drive's next look.
+        assert 0.03 < took <= 0.03 + 2 * rig.bus.period + 1e-9, took
+        step_until(rig, lambda: d.state(0) is S.FAULT, 1.0, "the fault reaction")
         assert EMCY_SYNC in d._emcy_active
 
 
 def test_set_points_that_stop_coming_trip_the_drives_deadline():
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
-        rig.driver.home()
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250", virtual=True) as rig:
+        rig.home()
         rig.driver.configure(StreamMode.LIVE, 0.1)
         assert rig.drive(0).value(0x1400, 5) == 100  # ms
         rig.driver.enable()
         p = rig.driver.status().positions
         rig.driver.send_live(p, np.zeros((3, 2)))  # the deadline is armed by the first
-        wait_for(lambda: rig.controllers[0].faults() & Fault.WATCHDOG, what="the RPDO timeout")
-        assert "node 1: EMCY 0x8250 RPDO timeout" in rig.controllers[0].fault_details()
+        c = rig.controllers[0]
+        took = step_until(rig, lambda: c.faults() & Fault.WATCHDOG, 1.0, "the RPDO timeout")
+        assert 0.1 < took <= 0.1 + 3 * rig.bus.period + 1e-9, took
+        assert "node 1: EMCY 0x8250 RPDO timeout" in c.fault_details()
         assert EMCY_RPDO_TIMEOUT in rig.drive(0)._emcy_active
 
 
 def test_dropped_tpdos_are_counted_and_age_the_feedback():
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250", virtual=True) as rig:
         c, d = rig.controllers[0], rig.drive(0)
-        wait_for(lambda: c.feedback())
+        step_until(rig, lambda: c.feedback(), 1.0, "feedback")
         d.drop_tpdo(0.2)
         before = c.stats.gaps
-        wait_for(lambda: rig.bus.now() - c.feedback()[1] > 0.1, what="stale feedback")
-        wait_for(lambda: c.stats.gaps > before + 20, what="the gaps counted")
+        step_until(rig, lambda: rig.bus.now() - c.feedback()[1] > 0.1, 0.15, "stale feedback")
+        step_until(rig, lambda: c.stats.gaps > before + 20, 0.2, "the gaps counted")
+        # Once the drive sends again, the feedback is fresh at every cycle.
+        step_until(rig, lambda: rig.bus.now() - c.feedback()[1] == 0, 0.2, "fresh feedback")
 
 
 def test_homing_goes_to_the_switches():

@@ -5,16 +5,23 @@ channel and decoded with canopen's object dictionary and the PDO mapping the dri
 hold; they must be the plan's motor set-points, sampled independently here
 (``plan_track``), within 1 um; their force offsets 0x60B2 must be the plan's stored
 force columns less their static part, within one unit. Every fault the simulated drives
-can be made to have ends in a controlled stop with its reason named. The tracking
-comparisons with and without the force feed-forward run on virtual time (one fake clock
-for the host, the bus, the drives and the twin), free of the wall clock.
+can be made to have ends in a controlled stop with its reason named.
+
+Every execution but one runs on virtual time (``Rig(virtual=True)`` and
+``virtual_execution``, tests/support/canopen.py): one clock for the host's execution
+loop, the bus, the drives (their heartbeats too) and the twin, moved by the
+execution thread's own sleeps, cycle by cycle; faults are injected from the loop's
+cycle hook at a given progress. So each execution is the same sequence of cycles
+whatever the load of the machine, and its timing bounds (watchdogs, heartbeats,
+following error) are exact. One test, ``@pytest.mark.realtime``, runs ``connect``'s
+own driver on the wall clock end to end.
 """
 
 from __future__ import annotations
 
 import functools
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import canopen
 import numpy as np
@@ -28,31 +35,21 @@ from hw_adapter import (
     InMemoryRecorder,
     SafetyConfig,
 )
-from hw_adapter.addresses import parse_controller_url
-from hw_adapter.canopen.bus import CanopenBus
 from hw_adapter.canopen.cia402 import State402
-from hw_adapter.canopen.controller import Cia402Controller
 from hw_adapter.canopen.objects import AXIS_OFFSET, EDS_PATH
-from hw_adapter.canopen.sim.drives import SimulatedDrives, twin_gains
 from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
-from hw_adapter.driver import RobotDriver
 from hw_adapter.safety import plan_track
-from hw_adapter.sim.twin import RobotTwin
 from hw_adapter.states import EndReason, ExecutionState
 from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
-from tests.support.canopen import Rig, fresh_channel, wait_for
+from tests.support.canopen import Rig, fresh_channel, virtual_execution
 from tests.support.realtime import TIMEOUT, realtime_threads
 
-pytestmark = pytest.mark.realtime
-
-# The simulated drives, the bus and the host run on the wall clock in this
-# process, at real-time priority where it may be had (as in the adapter process).
-# The watchdogs are wider than the defaults, the same for every case: the
-# injected faults last seconds, so they are still told from the noise.
+# The watchdogs are wider than the defaults, the same for every case, as when these
+# executions ran on the wall clock: the faults injected last seconds.
 SAFETY = SafetyConfig(watchdog=0.25, feedback_timeout=0.6, following_error_window=0.1)
 RATE = "rate_hz=100&heartbeat_ms=200"
 CSP = f"mode=csp&{RATE}"
@@ -62,21 +59,7 @@ TRACKING = 0.005
 """Bound on a drive's following error on the demo plan, m (as in test_execution.py)."""
 
 
-def late_cycle_error(st: ExecutionStatus, mode: StreamMode) -> float:
-    """What a late host cycle adds to the following error, m.
-
-    Buffered (IP), nothing: the drives run their buffers on their own clock.
-    Live (CSP), the drive's reference stands still from the hold horizon
-    after the last SYNC until the next one comes, and the motor with it: at
-    most the plan's speed times the longest gap this run's loop had (its own
-    measurement; the gap itself is bounded by the watchdog).
-    """
-    if mode is StreamMode.BUFFERED:
-        return 0.0
-    return DEMO_LIMITS.velocity * st.timing.longest_gap
-
-
-@pytest.fixture(autouse=True)
+@pytest.fixture
 def _realtime():
     with realtime_threads():
         yield
@@ -85,29 +68,48 @@ def _realtime():
 def run(
     m: ExecutionManager,
     plan,
-    during: Callable[[str], None] | None = None,
+    at: float | None = None,
+    then: Callable[[], None] | None = None,
     before: Callable[[], None] | None = None,
-    approach: bool = False,
 ) -> ExecutionStatus:
-    """Run ``plan`` to its end (``during(eid)`` once started)."""
+    """Run ``plan`` to its end; ``then()`` from the loop's first cycle past progress ``at``."""
     if before is not None:
         before()
-    eid = m.start(plan, approach=approach)
-    if during is not None:
-        during(eid)
+    if then is not None:
+        assert at is not None
+        m.cycle_hook = once_past(m, at, then)
+    eid = m.start(plan)
     return m.wait(eid, plan.duration + TIMEOUT)
 
 
-def manager(rig: Rig, mode: StreamMode = StreamMode.LIVE) -> ExecutionManager:
-    config = ExecutionConfig(rate_hz=rig.address.cycle_hz, mode=mode, safety=SAFETY)
-    return ExecutionManager(rig.driver, rig.robot, DEMO_LIMITS, InMemoryRecorder(), config)
+def once_past(m: ExecutionManager, progress: float, then: Callable[[], None]):
+    """A cycle hook that calls ``then()`` once, at the first cycle past ``progress``."""
+    done: list[bool] = []
+
+    def hook(k: int) -> None:
+        if not done and m.status().progress > progress:
+            done.append(True)
+            then()
+
+    return hook
 
 
-def at_plan_start(query: str, loops: int = 0, twin: bool = False) -> Rig:
-    """A rig whose motors power on (and home) at the first set-point of the demo plan."""
+@contextmanager
+def executing(
+    query: str, mode: StreamMode = StreamMode.LIVE, loops: int = 0, twin: bool = False
+) -> Iterator[tuple[Rig, ExecutionManager]]:
+    """A virtual-time rig at the demo plan's first set-point, its manager, homed."""
     if "nodes=" not in query:
         query = f"nodes=1,2,3&{query}"
-    return Rig(query, motors=demo_plan(loops).motors[0], connect=False, twin=twin)
+    rig = Rig(query, motors=demo_plan(loops).motors[0], connect=False, twin=twin, virtual=True)
+    config = ExecutionConfig(rate_hz=rig.address.cycle_hz, mode=mode, safety=SAFETY)
+    with (
+        rig,
+        ExecutionManager(rig.driver, rig.robot, DEMO_LIMITS, InMemoryRecorder(), config) as m,
+        virtual_execution(rig),
+    ):
+        rig.stepping(m.home)
+        yield rig, m
 
 
 def decoded(rig: Rig, number: int) -> dict[int, np.ndarray]:
@@ -149,8 +151,11 @@ def match_in_order(frames: np.ndarray, track: np.ndarray) -> list[int]:
     return ks
 
 
+@pytest.mark.realtime
+@pytest.mark.usefixtures("_realtime")
 def test_connect_and_the_execution_manager_complete_a_plan():
-    # The simulated drives of simulate=1 move the digital twin.
+    # The simulated drives of simulate=1 move the digital twin, on the wall clock, in
+    # this process, at real-time priority where it may be had (as in the adapter).
     robot = Robot.paper()
     plan = demo_plan()
     # No mode= in the URL: interpolated position, BUFFERED executions (issue 12's default).
@@ -159,7 +164,8 @@ def test_connect_and_the_execution_manager_complete_a_plan():
     driver = hw_adapter.connect(url, robot, DEMO_LIMITS)
     with ExecutionManager(driver, robot, DEMO_LIMITS, InMemoryRecorder(), config) as m:
         m.home()
-        st = run(m, plan, approach=True)  # from the home pose to the plan's start
+        eid = m.start(plan, approach=True)  # from the home pose to the plan's start
+        st = m.wait(eid, plan.duration + TIMEOUT)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         assert st.max_tracking_error < 0.05  # a sanity bound: under load the host lags
         assert st.link[0]["sent"] > 50 and st.link[0]["emcy"] == 0
@@ -168,8 +174,7 @@ def test_connect_and_the_execution_manager_complete_a_plan():
 @pytest.mark.parametrize("query", ["nodes=1,2,3", "nodes=1:2,3:4,5:6&velocity_offset=1"])
 def test_live_frames_are_the_plans_set_points(query):
     plan = demo_plan()
-    with at_plan_start(f"{query}&{CSP}") as rig, manager(rig) as m:
-        m.home()
+    with executing(f"{query}&{CSP}") as (rig, m):
         st = run(m, plan, before=rig.frames.clear)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         track = plan_track(plan, rig.address.cycle_hz)
@@ -187,22 +192,25 @@ def test_live_frames_are_the_plans_set_points(query):
             assert len(set(ks)) > 0.5 * len(track), "most set-points went out"
 
 
-def test_buffered_records_are_every_set_point_once_in_order():
+@pytest.fixture(scope="module")
+def buffered_run() -> Iterator[tuple[Rig, object]]:
+    """The demo plan executed BUFFERED (interpolated position), its frames recorded: (rig, plan)."""
     plan = demo_plan()
-    with (
-        at_plan_start(f"{RATE}&mode=ip") as rig,
-        manager(rig, StreamMode.BUFFERED) as m,
-    ):
-        m.home()
+    with executing(f"{RATE}&mode=ip", StreamMode.BUFFERED) as (rig, m):
         st = run(m, plan, before=rig.frames.clear)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         assert st.underruns == 0
-        track = plan_track(plan, rig.address.cycle_hz)
-        frames = decoded(rig, 4)
-        for motor in range(3):
-            got = frames[motor + 1]
-            assert got.shape == track.positions[:, motor].shape
-            assert np.abs(got - track.positions[:, motor]).max() < UM
+        yield rig, plan
+
+
+def test_buffered_records_are_every_set_point_once_in_order(buffered_run):
+    rig, plan = buffered_run
+    track = plan_track(plan, rig.address.cycle_hz)
+    frames = decoded(rig, 4)
+    for motor in range(3):
+        got = frames[motor + 1]
+        assert got.shape == track.positions[:, motor].shape
+        assert np.abs(got - track.positions[:, motor]).max() < UM
 
 
 @pytest.mark.parametrize(
@@ -212,14 +220,8 @@ def test_a_stop_is_controlled(query, mode):
     # Buffered: the generic IP buffer cannot drop what the drives hold, so the
     # queued stop gives way to the drives' quick stop, a controlled stop as well.
     plan = demo_plan(3)
-    with at_plan_start(RATE + query, 3) as rig, manager(rig, mode) as m:
-        m.home()
-
-        def stop(eid: str) -> None:
-            wait_for(lambda: m.status(eid).progress > 0.2 or m.status(eid).finished, timeout=10)
-            m.stop(eid)
-
-        st = run(m, plan, during=stop)
+    with executing(RATE + query, mode, 3) as (rig, m):
+        st = run(m, plan, 0.2, lambda: m.stop(m.status().execution_id))
         assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
         assert_at_rest(rig)
 
@@ -231,32 +233,26 @@ def test_a_plan_completes_on_the_digital_twin(query, mode):
     # The three nodes move one twin of the robot: its dynamics under force-limited
     # position loops, so the motors lag their targets as a real robot's would.
     plan = demo_plan()
-    with at_plan_start(RATE + query, twin=True) as rig, manager(rig, mode) as m:
-        m.home()
+    with executing(RATE + query, mode, twin=True) as (rig, m):
         st = run(m, plan)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         twin = rig.drives.plant
         error = np.linalg.norm(twin.motors - plan.motors[-1], axis=1).max()
         assert error < SAFETY.end_tolerance
         # The drives' own following error (0x60F4, from the twin): small, not zero
-        # (0.3-0.4 mm at 100 Hz once the drives extrapolate over the whole SYNC
-        # period; tens of millimetres when their reference stood still after 2 ms).
+        # (0.21 mm live at 100 Hz once the drives extrapolate over the whole SYNC
+        # period, tens of millimetres when their reference stood still after 2 ms;
+        # 0.02 mm buffered).
         peak = max(
             float(np.abs(twin.motor(i).tracking().peak_following_error).max()) for i in range(3)
         )
-        assert 0 < peak < TRACKING + late_cycle_error(st, mode), st.timing
+        assert 0 < peak < TRACKING, st.timing
 
 
 def test_a_jammed_axis_trips_the_following_error():
     plan = demo_plan(3)
-    with at_plan_start(CSP, 3, twin=True) as rig, manager(rig) as m:
-        m.home()
-
-        def jam(eid: str) -> None:
-            wait_for(lambda: m.status(eid).progress > 0.15 or m.status(eid).finished, 10)
-            rig.drives.plant.motor(0).block(0)
-
-        st = run(m, plan, during=jam)
+    with executing(CSP, loops=3, twin=True) as (rig, m):
+        st = run(m, plan, 0.15, lambda: rig.drives.plant.motor(0).block(0))
         assert st.state is ExecutionState.ABORTED, (st.reason, st.detail)
         # The robot is coupled: the jammed motor or one it drags trips first.
         assert st.reason is EndReason.FOLLOWING_ERROR and "following" in st.detail, st.detail
@@ -264,23 +260,29 @@ def test_a_jammed_axis_trips_the_following_error():
 
 
 def assert_at_rest(rig: Rig) -> None:
-    wait_for(
-        lambda: all(
+    """Every axis powered off, and the motors still (within 1 s of virtual time)."""
+
+    def off() -> bool:
+        return all(
             ax.state in (State402.SWITCH_ON_DISABLED, State402.FAULT)
             for d in rig.drives.drives.values()
             for ax in d.axes
-        ),
-        what="every axis stopped and powered off",
-    )
+        )
+
+    for _ in range(100):
+        if off():
+            break
+        rig.sleep(0.01)
+    assert off(), "every axis stopped and powered off"
 
     # Powered off and braked: coming to rest (the twin's brakes and a jam are stiff
     # springs that settle; the loopback does not move at all).
     def still() -> bool:
         before = rig.drives.plant.motors
-        time.sleep(0.05)
+        rig.sleep(0.05)
         return bool(np.abs(rig.drives.plant.motors - before).max() < 1e-5)
 
-    wait_for(still, what="the motors at rest")
+    assert any(still() for _ in range(20)), "the motors at rest"
 
 
 Inject = Callable[[Rig, ExecutionManager], None]
@@ -320,14 +322,8 @@ FAULTS: list[tuple[str, Inject, EndReason, str]] = [
 @pytest.mark.parametrize(("name", "inject", "reason", "detail"), FAULTS, ids=[f[0] for f in FAULTS])
 def test_every_fault_ends_in_a_controlled_stop_with_the_reason_named(name, inject, reason, detail):
     plan = demo_plan(6)
-    with at_plan_start(CSP, 6) as rig, manager(rig) as m:
-        m.home()
-
-        def fault(eid: str) -> None:
-            wait_for(lambda: m.status(eid).progress > 0.15 or m.status(eid).finished, 10)
-            inject(rig, m)
-
-        st = run(m, plan, during=fault)
+    with executing(CSP, loops=6) as (rig, m):
+        st = run(m, plan, 0.15, lambda: inject(rig, m))
         assert st.state is ExecutionState.ABORTED, (st.reason, st.detail)
         assert st.reason is reason and detail in st.detail, st.detail
         assert st.progress < 1.0
@@ -336,8 +332,7 @@ def test_every_fault_ends_in_a_controlled_stop_with_the_reason_named(name, injec
 
 def test_a_drive_that_refuses_to_enable_stops_the_start_naming_it():
     plan = demo_plan()
-    with at_plan_start(CSP) as rig, manager(rig) as m:
-        m.home()
+    with executing(CSP) as (rig, m):
         rig.drive(1).refuse_enable = True
         rig.controllers[1].state_timeout = 0.3
         st = run(m, plan)
@@ -349,8 +344,7 @@ def test_a_drive_that_refuses_to_enable_stops_the_start_naming_it():
 
 def test_after_an_estop_the_reset_clears_and_a_plan_runs_again():
     plan = demo_plan()
-    with at_plan_start(CSP) as rig, manager(rig) as m:
-        m.home()
+    with executing(CSP) as (_, m):
         m.estop("operator")
         assert m.controller_status().faults == {0: ["ESTOP"], 1: ["ESTOP"], 2: ["ESTOP"]}
         m.reset()
@@ -418,8 +412,7 @@ def test_live_force_offsets_are_the_plans_feed_forward(nodes):
     # Two-axis nodes: targets in RPDO1, offsets in RPDO4 (one frame each per cycle);
     # single-axis nodes: the offset beside the target in RPDO1.
     plan = demo_plan()
-    with at_plan_start(f"{nodes}&{CSP}") as rig, manager(rig) as m:
-        m.home()
+    with executing(f"{nodes}&{CSP}") as (rig, m):
         st = run(m, plan, before=rig.frames.clear)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         track = plan_track(plan, rig.address.cycle_hz)
@@ -443,32 +436,24 @@ def test_live_force_offsets_are_the_plans_feed_forward(nodes):
         assert np.abs(expected).max() * per_n.min() > 100  # the offsets are not all ~0
 
 
-def test_buffered_force_offsets_go_with_the_record_the_drives_take():
+def test_buffered_force_offsets_go_with_the_record_the_drives_take(buffered_run):
     # The records go ahead of time (RPDO4); each SYNC carries in RPDO1 the offset of
     # the record the drives take at it: the plan's feed-forward, every sample once,
     # in order, zero before and after.
-    plan = demo_plan()
-    with (
-        at_plan_start(f"{RATE}&mode=ip") as rig,
-        manager(rig, StreamMode.BUFFERED) as m,
-    ):
-        m.home()
-        st = run(m, plan, before=rig.frames.clear)
-        assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
-        assert st.underruns == 0
-        track = plan_track(plan, rig.address.cycle_hz)
-        expected = feed_forward_of(plan, track.plan_t)
-        frames = raw_frames(rig, 1)
-        n = len(track)
-        for motor in range(3):
-            got = axis_values(rig, frames, motor, 0x60B2)
-            per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
-            want = np.round(expected[:, motor] * per_n)
-            errors = [np.abs(got[s : s + n] - want).max() for s in range(len(got) - n + 1)]
-            s = int(np.argmin(errors))
-            assert errors[s] <= 1.0, (motor, errors[s])
-            assert not got[:s].any() and not got[s + n :].any()
-        assert np.abs(want).max() > 100
+    rig, plan = buffered_run
+    track = plan_track(plan, rig.address.cycle_hz)
+    expected = feed_forward_of(plan, track.plan_t)
+    frames = raw_frames(rig, 1)
+    n = len(track)
+    for motor in range(3):
+        got = axis_values(rig, frames, motor, 0x60B2)
+        per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
+        want = np.round(expected[:, motor] * per_n)
+        errors = [np.abs(got[s : s + n] - want).max() for s in range(len(got) - n + 1)]
+        s = int(np.argmin(errors))
+        assert errors[s] <= 1.0, (motor, errors[s])
+        assert not got[:s].any() and not got[s + n :].any()
+    assert np.abs(want).max() > 100
 
 
 @functools.cache
@@ -480,59 +465,23 @@ def brisk_plan():
     return plan_path(robot, way, Limits(velocity=0.5, acceleration=4.0))
 
 
-class FakeClock:
-    """A clock the test moves: the bus, the drives and the twin share it."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
 def tracking_on_virtual_time(query: str, plan, mode: StreamMode) -> float:
-    """``plan`` run on the twin, SYNC by SYNC on a clock the test moves.
+    """``plan`` run on the twin, SYNC by SYNC on virtual time, through the driver alone.
 
-    The host's controllers, the bus, the simulated drives and the twin share one
-    fake clock, advanced one period per cycle: no wall-clock timing enters the
-    motion, so two runs differ only by what their URLs configure. BUFFERED: the
-    whole plan queued, then run; LIVE: one set-point written before each cycle.
-    Returns the drives' peak following error (the twin's), m.
+    No wall-clock timing enters the motion, so two runs differ only by what their
+    URLs configure. BUFFERED: the whole plan queued, then run; LIVE: one set-point
+    written before each cycle. Returns the drives' peak following error (the twin's), m.
     """
-    robot = Robot.paper()
-    clock = FakeClock()
-    # The drives' heartbeats are python-canopen's wall-clock timers: 10 s apart (watched
-    # for 30 s of virtual time), they never age against the fake clock.
-    url = f"canopen://virtual/{fresh_channel()}?{query}&heartbeat_ms=10000&simulate=1"
-    address = parse_controller_url(url)
     start = plan.motors[0]
-    twin = RobotTwin(robot, start, clock=clock, gains=twin_gains(address, Limits().force))
-    drives = SimulatedDrives(address, start, plant=twin, clock=clock, thread=False)
-    bus = CanopenBus(address, clock=clock, thread=False, simulator=drives.start)
-    controllers = [
-        Cia402Controller(bus, layout, f"motor{i}", robot.params, Limits())
-        for i, layout in enumerate(address.controllers)
-    ]
-    driver = RobotDriver(controllers)
-
-    def cycle() -> None:
-        clock.t += bus.period
-        bus.cycle()
-        at = bus.last_sync_at
-        wait_for(
-            lambda: all((fb := c.feedback()) is not None and fb[1] >= at for c in controllers),
-            what="the position TPDOs of the cycle",
-        )
-        drives.watch()
-
-    track = plan_track(plan, address.cycle_hz)
-    with driver:
-        for drive in drives.drives.values():
+    with Rig(query, motors=start, limits=Limits(), twin=True, virtual=True) as rig:
+        driver, twin, bus = rig.driver, rig.drives.plant, rig.bus
+        track = plan_track(plan, rig.address.cycle_hz)
+        for drive in rig.drives.drives.values():
             for ax in drive.axes:
                 ax.zero = 0.0  # what homing to the switches sets: counts from the table centre
         driver.configure(mode, 1.0)
         driver.enable()
-        cycle()
+        rig.step()
         for i in range(3):
             twin.motor(i).reset_tracking()
         if mode is StreamMode.BUFFERED:
@@ -541,15 +490,13 @@ def tracking_on_virtual_time(query: str, plan, mode: StreamMode) -> float:
                 driver.send_buffered(j * track.dt, p, v, f)
             driver.end()
             driver.run(2 * bus.period)
-            for _ in range(len(track) + 25):
-                cycle()
-            assert all(c._ipq.underruns == 0 for c in controllers)
+            rig.step(len(track) + 25)
+            assert all(c._ipq.underruns == 0 for c in rig.controllers)
         else:
             for j in range(len(track)):
                 driver.send_live(track.positions[j], track.velocities[j], track.forces[j])
-                cycle()
-            for _ in range(25):
-                cycle()
+                rig.step()
+            rig.step(25)
         assert np.abs(twin.motors - plan.motors[-1]).max() < 1e-3, twin.motors - plan.motors[-1]
         return max(
             float(np.abs(twin.motor(i).tracking().peak_following_error).max()) for i in range(3)

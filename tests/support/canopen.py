@@ -5,20 +5,37 @@ with the simulated drives at hand (fault injection, inspection) and a
 :class:`FrameLog`: the test's own bus on the same channel, recording every
 frame, as a bus analyser would. With ``manual=True`` nothing runs on a clock:
 the test steps the cycle (SYNC) and the drives' monitoring itself.
+
+With ``virtual=True`` the rig runs on virtual time: one :class:`VirtualClock` for
+the host's bus and controllers, the drives (their heartbeats too) and the plant,
+moved only by :meth:`Rig.sleep` (and :meth:`Rig.step`), which runs every cycle
+due on the way, each to its end (:meth:`Rig.cycle`: every frame it causes is
+handled on both sides before it returns). :func:`virtual_execution` puts the
+execution loops of an :class:`~hw_adapter.ExecutionManager` on the same time:
+their sleeps are the rig's, so an execution is the same sequence of cycles
+whatever the load of the machine.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 import uuid
-from collections.abc import Callable
-from types import TracebackType
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import SimpleNamespace, TracebackType
 
 import can
 import numpy as np
+import pytest
 
+import hw_adapter.driver
+import hw_adapter.execution.buffered
+import hw_adapter.execution.live
+import hw_adapter.execution.run
 from hw_adapter.addresses import CanopenAddress, parse_controller_url
+from hw_adapter.canopen.bus import CanopenBus
 from hw_adapter.canopen.connect import canopen_driver
 from hw_adapter.canopen.controller import Cia402Controller
 from hw_adapter.canopen.sim.drives import SimulatedDrives, hold_horizon, twin_gains
@@ -26,10 +43,65 @@ from hw_adapter.canopen.sim.plant import LoopbackPlant, Plant
 from hw_adapter.demo import DEMO_LIMITS
 from hw_adapter.driver import RobotDriver
 from hw_adapter.sim.twin import RobotTwin
+from hw_adapter.streamer import Ticker
 from planner.model.limits import Limits
 from planner.robot import Robot
 
-__all__ = ["FrameLog", "Rig", "fresh_channel", "wait_for"]
+__all__ = [
+    "FrameLog",
+    "Rig",
+    "VirtualClock",
+    "fresh_channel",
+    "virtual_execution",
+    "wait_for",
+]
+
+BARRIER_TO_DRIVES = 0x6E0
+"""COB-ID of the rig's barrier frame, host bus to drives (unused by CANopen: 0x680-0x6FF)."""
+BARRIER_TO_HOST = 0x6E1
+"""COB-ID of the drives' answer to it."""
+BARRIER_TIMEOUT = 10.0
+"""Longest wait for the frames of one virtual cycle to be handled, s (a bound on the
+test, never an assertion on timing)."""
+
+
+class VirtualClock:
+    """A clock only the test moves, s."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@contextmanager
+def virtual_execution(rig: Rig) -> Iterator[None]:
+    """The execution loops (and the driver's waits) on the rig's virtual time.
+
+    Inside, ``time.monotonic`` of the live and buffered loops, of
+    :class:`~hw_adapter.execution.run.ExecutionRun` and of
+    :meth:`~hw_adapter.driver.RobotDriver.wait_stopped` is the rig's clock, their
+    ``time.sleep`` is :meth:`Rig.sleep`, and every run's cycle
+    :class:`~hw_adapter.streamer.Ticker` ticks on them: the execution thread
+    moves the world, cycle by cycle, and nothing else does.
+    """
+    assert rig.clock is not None, "virtual_execution needs Rig(virtual=True)"
+    shim = SimpleNamespace(
+        monotonic=rig.clock, sleep=rig.sleep, time=time.time, perf_counter=time.perf_counter
+    )
+    modules = (
+        hw_adapter.execution.run,
+        hw_adapter.execution.live,
+        hw_adapter.execution.buffered,
+        hw_adapter.driver,
+    )
+    with pytest.MonkeyPatch.context() as mp:
+        for module in modules:
+            mp.setattr(module, "time", shim)
+        ticker = functools.partial(Ticker, clock=rig.clock, sleep=rig.sleep)
+        mp.setattr(hw_adapter.execution.run, "Ticker", ticker)
+        yield
 
 
 def fresh_channel() -> str:
@@ -96,6 +168,9 @@ class Rig:
     twin : bool
         The drives move the digital twin of the robot (its dynamics, force-limited
         position loops) instead of the loopback plant.
+    virtual : bool
+        Everything on one :class:`VirtualClock` (:attr:`clock`), moved by
+        :meth:`sleep` and :meth:`step` only (implies ``manual``).
     """
 
     def __init__(
@@ -107,6 +182,7 @@ class Rig:
         limits: Limits = DEMO_LIMITS,
         connect: bool = True,
         twin: bool = False,
+        virtual: bool = False,
     ) -> None:
         self.robot = Robot.paper()
         self.channel = fresh_channel()
@@ -114,21 +190,44 @@ class Rig:
         assert isinstance(address, CanopenAddress)
         self.address = address
         start = self.robot.inverse_kinematics(self.robot.home_pose()) if motors is None else motors
+        self.clock = VirtualClock() if virtual else None
+        clock = time.monotonic if self.clock is None else self.clock
         plant: Plant = (
-            RobotTwin(self.robot, start, gains=twin_gains(address, limits.force))
+            RobotTwin(self.robot, start, clock=clock, gains=twin_gains(address, limits.force))
             if twin
-            else LoopbackPlant(start, horizon=hold_horizon(address))
+            else LoopbackPlant(start, clock, horizon=hold_horizon(address))
         )
-        self.drives = SimulatedDrives(address, start, home=home, plant=plant, thread=not manual)
-        self.driver: RobotDriver = canopen_driver(
-            address, self.robot, limits, simulator=self.drives.start
+        self.drives = SimulatedDrives(
+            address,
+            start,
+            home=home,
+            plant=plant,
+            clock=clock,
+            thread=not (manual or virtual),
+            clocked_heartbeat=virtual,
         )
+        if virtual:
+            bus = CanopenBus(address, clock=clock, thread=False, simulator=self.drives.start)
+            self.driver: RobotDriver = RobotDriver(
+                [
+                    Cia402Controller(bus, layout, f"motor{i}", self.robot.params, limits)
+                    for i, layout in enumerate(address.controllers)
+                ]
+            )
+        else:
+            self.driver = canopen_driver(address, self.robot, limits, simulator=self.drives.start)
         self.controllers: list[Cia402Controller] = list(self.driver.controllers)  # type: ignore[arg-type]
         self.bus = self.controllers[0].bus
         if manual:
             self.bus._thread_wanted = False
         self.frames = FrameLog(self.channel)
         self._connect = connect
+        self._time_lock = threading.RLock()
+        self._cycles = 0  # virtual: cycle k is due at k * period
+        self._barrier = threading.Condition()
+        self._barrier_sent = 0
+        self._barrier_seen = 0
+        self._barrier_on: object = None  # the host network the barrier is subscribed on
 
     def __enter__(self) -> Rig:
         if self._connect:
@@ -144,8 +243,59 @@ class Rig:
         self.driver.close()
         self.frames.close()
 
+    # Virtual time ------------------------------------------------------------------
+
+    def sleep(self, seconds: float) -> None:
+        """Move the virtual clock ``seconds`` on, running every cycle due on the way."""
+        assert self.clock is not None, "sleep needs Rig(virtual=True)"
+        with self._time_lock:
+            end = self.clock.t + max(0.0, seconds)
+            while (self._cycles + 1) * self.bus.period <= end + 1e-12:
+                self._cycles += 1
+                self.clock.t = max(self.clock.t, self._cycles * self.bus.period)
+                self.cycle()
+            self.clock.t = max(self.clock.t, end)
+
+    def cycle(self) -> None:
+        """One virtual cycle at the clock's now, to its end.
+
+        The drives' own monitoring (heartbeats, deadlines), then the host's cycle
+        (RPDOs, SYNC, heartbeat, checks); returns once the drives have handled all
+        of it and the host every frame they sent back: a barrier frame the drives
+        answer, behind those frames in both buses' queues.
+        """
+        self.drives.watch()
+        self.bus.cycle()
+        self._sync_frames()
+
+    def _sync_frames(self) -> None:
+        network, drives = self.bus.network, self.drives.network
+        assert network is not None and drives is not None, "the bus is not open"
+        if self._barrier_on is not network:
+            drives.subscribe(
+                BARRIER_TO_DRIVES, lambda cob, data, ts: drives.send_message(BARRIER_TO_HOST, data)
+            )
+            network.subscribe(BARRIER_TO_HOST, self._on_barrier)
+            self._barrier_on = network
+        with self._barrier:
+            self._barrier_sent += 1
+            n = self._barrier_sent
+        network.send_message(BARRIER_TO_DRIVES, n.to_bytes(4, "little"))
+        with self._barrier:
+            if not self._barrier.wait_for(lambda: self._barrier_seen >= n, BARRIER_TIMEOUT):
+                raise AssertionError(f"a virtual cycle's frames not handled in {BARRIER_TIMEOUT} s")
+
+    def _on_barrier(self, cob: int, data: bytearray, ts: float) -> None:
+        with self._barrier:
+            self._barrier_seen = max(self._barrier_seen, int.from_bytes(data, "little"))
+            self._barrier.notify_all()
+
     def step(self, n: int = 1) -> None:
         """``n`` cycles by hand: RPDOs and SYNC, the drives' monitoring, their TPDOs arrived."""
+        if self.clock is not None:
+            for _ in range(n):
+                self.sleep((self._cycles + 1) * self.bus.period - self.clock.t)
+            return
         for _ in range(n):
             self.bus.cycle()
             at = self.bus.last_sync_at

@@ -59,6 +59,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import canopen
+from canopen.nmt import NmtSlave
 from canopen.objectdictionary import ODVariable
 from canopen.pdo import PdoMap
 from canopen.sdo import SdoAbortedError
@@ -114,12 +115,52 @@ def _maps(pdo: Any) -> Any:
     return pdo.map
 
 
+class _ClockedHeartbeat(NmtSlave):
+    """NMT slave whose heartbeat the drive sends from :meth:`SimulatedDrive.watch`, on its clock.
+
+    python-canopen's own producer is a wall-clock periodic task: on a clock a
+    test moves, its beats would come at the wrong virtual times.
+    """
+
+    def __init__(self, node_id: int, local_node: canopen.LocalNode) -> None:
+        super().__init__(node_id, local_node)
+        self.period = 0.0
+        self.last_beat = -math.inf
+
+    def start_heartbeat(self, heartbeat_time_ms: int) -> None:
+        self._heartbeat_time_ms = heartbeat_time_ms
+        self.period = heartbeat_time_ms * 1e-3
+        self.last_beat = -math.inf  # the first beat at the next watch
+
+    def stop_heartbeat(self) -> None:
+        self.period = 0.0
+
+    def update_heartbeat(self) -> None:
+        """Nothing to update: each beat reads the state when it is sent."""
+
+    def beat(self, now: float) -> None:
+        """Send the heartbeat if one is due at ``now`` (s, the drive's clock)."""
+        if self.period > 0 and now - self.last_beat >= self.period:
+            self.last_beat = now
+            self.network.send_message(0x700 + self.id, [self._state])
+
+
 class _DriveNode(canopen.LocalNode):
     """A local node that tells its drive after each object is stored."""
 
-    def __init__(self, node_id: int, od: Any, after_write: Callable[[int, int], None]) -> None:
+    def __init__(
+        self,
+        node_id: int,
+        od: Any,
+        after_write: Callable[[int, int], None],
+        clocked_heartbeat: bool = False,
+    ) -> None:
         super().__init__(node_id, od)
         self._after_write = after_write
+        if clocked_heartbeat:
+            self._write_callbacks.remove(self.nmt.on_write)
+            self.nmt = _ClockedHeartbeat(node_id, self)
+            self.add_write_callback(self.nmt.on_write)
 
     def set_data(
         self, index: int, subindex: int, data: bytes, check_writable: bool = False
@@ -205,6 +246,9 @@ class SimulatedDrive:
     eds : str, optional
         The object dictionary (the shipped generic EDS by default).
     name : str, optional
+    clocked_heartbeat : bool
+        Send the heartbeat from :meth:`watch` on ``clock`` instead of python-canopen's
+        wall-clock timer (for a clock a test moves).
 
     Attributes
     ----------
@@ -230,13 +274,14 @@ class SimulatedDrive:
         advance: Callable[[], None] = lambda: None,
         eds: str | None = None,
         name: str = "",
+        clocked_heartbeat: bool = False,
     ) -> None:
         self.id = node_id
         self._advance = advance
         self.name = name or f"drive{node_id}"
         self._clock = clock
         self.lock = threading.RLock()
-        self.node = _DriveNode(node_id, eds or EDS_PATH, self._after_write)
+        self.node = _DriveNode(node_id, eds or EDS_PATH, self._after_write, clocked_heartbeat)
         self.node.add_write_callback(self._on_write)
         self.node.add_read_callback(self._live)
         self.motors = [m for m, _ in motors]
@@ -786,6 +831,8 @@ class SimulatedDrive:
             ]
             if deadline > 0 and late and now - self._last_rpdo.get(1, now) > deadline:
                 self._fault(EMCY_RPDO_TIMEOUT, now, late)
+            if isinstance(self.node.nmt, _ClockedHeartbeat) and not self._muted:
+                self.node.nmt.beat(now)
             hb_ms = self.value(Comm.CONSUMER_HEARTBEAT, 1) & 0xFFFF
             if (
                 hb_ms

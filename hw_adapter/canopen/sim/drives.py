@@ -72,6 +72,9 @@ class SimulatedDrives:
         The drives' and the plant's clock, s.
     thread : bool
         Run the 1 ms watch thread (tests may call :meth:`watch` instead).
+    clocked_heartbeat : bool
+        The drives send their heartbeats from :meth:`watch` on ``clock``, not on
+        python-canopen's wall-clock timers (for a clock a test moves).
 
     Attributes
     ----------
@@ -95,6 +98,7 @@ class SimulatedDrives:
         plant: Plant | None = None,
         clock: Callable[[], float] = time.monotonic,
         thread: bool = True,
+        clocked_heartbeat: bool = False,
     ) -> None:
         if address.interface != "virtual":
             raise ValueError("simulated drives run on python-can's virtual interface only")
@@ -118,6 +122,7 @@ class SimulatedDrives:
                     self.plant.advance,
                     address.eds,
                     name=f"motor{i} node {node}",
+                    clocked_heartbeat=clocked_heartbeat,
                 )
         self.network: canopen.Network | None = None
         self._stop = threading.Event()
