@@ -55,8 +55,10 @@ RATE = "rate_hz=100&heartbeat_ms=200"
 CSP = f"mode=csp&{RATE}"
 """LIVE executions need the URL's mode=csp (the default is ip, BUFFERED)."""
 UM = 1e-6
-TRACKING = 0.005
-"""Bound on a drive's following error on the demo plan, m (as in test_execution.py)."""
+TRACKING = 0.001
+"""Bound on the drives' own following error on the twin for the demo plan, m. On
+virtual time no late cycle adds to it: 0.21 mm live at 100 Hz, 0.02 mm buffered;
+1.9 mm both ways when the drives' reference stands still after 2 ms of each period."""
 
 
 @pytest.fixture
@@ -240,9 +242,7 @@ def test_a_plan_completes_on_the_digital_twin(query, mode):
         error = np.linalg.norm(twin.motors - plan.motors[-1], axis=1).max()
         assert error < SAFETY.end_tolerance
         # The drives' own following error (0x60F4, from the twin): small, not zero
-        # (0.21 mm live at 100 Hz once the drives extrapolate over the whole SYNC
-        # period, tens of millimetres when their reference stood still after 2 ms;
-        # 0.02 mm buffered).
+        # (the drives extrapolate their reference over the whole SYNC period).
         peak = max(
             float(np.abs(twin.motor(i).tracking().peak_following_error).max()) for i in range(3)
         )

@@ -9,11 +9,12 @@ the test steps the cycle (SYNC) and the drives' monitoring itself.
 With ``virtual=True`` the rig runs on virtual time: one :class:`VirtualClock` for
 the host's bus and controllers, the drives (their heartbeats too) and the plant,
 moved only by :meth:`Rig.sleep` (and :meth:`Rig.step`), which runs every cycle
-due on the way, each to its end (:meth:`Rig.cycle`: every frame it causes is
-handled on both sides before it returns). :func:`virtual_execution` puts the
-execution loops of an :class:`~hw_adapter.ExecutionManager` on the same time:
-their sleeps are the rig's, so an execution is the same sequence of cycles
-whatever the load of the machine.
+and every look of the drives at their watchdogs due on the way, each to its end
+(every frame it causes handled on both sides before the clock moves on).
+:func:`virtual_execution` puts the execution loops of an
+:class:`~hw_adapter.ExecutionManager` on the same time: their sleeps are the
+rig's, so an execution is the same sequence of cycles whatever the load of the
+machine.
 """
 
 from __future__ import annotations
@@ -63,6 +64,15 @@ BARRIER_TO_HOST = 0x6E1
 BARRIER_TIMEOUT = 10.0
 """Longest wait for the frames of one virtual cycle to be handled, s (a bound on the
 test, never an assertion on timing)."""
+REPLY_TIMEOUT = 10.0
+"""On virtual time, the controllers' wait for an SDO answer or a boot-up message, s:
+the simulated drives answer on their bus's thread, a hand-off between threads on a
+loaded machine, not a time of the simulated world."""
+STATE_TIMEOUT = 2.0
+"""On virtual time, the controllers' wait for a statusword, s. It comes from the
+drives' thread as well; a step that needs virtual time to pass (a disable while the
+drive drops the PDOs, the clock standing still during the wait) ends at this bound,
+and the controllers ignore the wait's result there."""
 
 
 class VirtualClock:
@@ -217,6 +227,10 @@ class Rig:
         else:
             self.driver = canopen_driver(address, self.robot, limits, simulator=self.drives.start)
         self.controllers: list[Cia402Controller] = list(self.driver.controllers)  # type: ignore[arg-type]
+        if virtual:
+            for c in self.controllers:
+                c.sdo_timeout = c.boot_timeout = REPLY_TIMEOUT
+                c.state_timeout = STATE_TIMEOUT
         self.bus = self.controllers[0].bus
         if manual:
             self.bus._thread_wanted = False
@@ -224,6 +238,7 @@ class Rig:
         self._connect = connect
         self._time_lock = threading.RLock()
         self._cycles = 0  # virtual: cycle k is due at k * period
+        self._watches = 0  # and the drives' k-th look at k * watch_period
         self._barrier = threading.Condition()
         self._barrier_sent = 0
         self._barrier_seen = 0
@@ -246,27 +261,35 @@ class Rig:
     # Virtual time ------------------------------------------------------------------
 
     def sleep(self, seconds: float) -> None:
-        """Move the virtual clock ``seconds`` on, running every cycle due on the way."""
+        """Move the virtual clock ``seconds`` on, running what falls due on the way.
+
+        In time order: the drives' own monitoring every ``watch_period`` (as their
+        clock thread does: heartbeats, deadlines, the plant brought up to the
+        clock), the host's cycle every bus period (RPDOs, SYNC, heartbeat, checks;
+        after the monitoring due at the same instant). Each is run to its end: it
+        returns once the drives have handled every frame of it and the host every
+        frame they sent back (a barrier frame the drives answer, behind those
+        frames in both buses' queues).
+        """
         assert self.clock is not None, "sleep needs Rig(virtual=True)"
+        period, watch_period = self.bus.period, self.drives.watch_period
         with self._time_lock:
             end = self.clock.t + max(0.0, seconds)
-            while (self._cycles + 1) * self.bus.period <= end + 1e-12:
-                self._cycles += 1
-                self.clock.t = max(self.clock.t, self._cycles * self.bus.period)
-                self.cycle()
+            while True:
+                cycle_at = (self._cycles + 1) * period
+                watch_at = (self._watches + 1) * watch_period
+                at = min(cycle_at, watch_at)
+                if at > end + 1e-9:
+                    break
+                self.clock.t = max(self.clock.t, at)
+                if watch_at <= at + 1e-9:
+                    self._watches += 1
+                    self.drives.watch()
+                if cycle_at <= at + 1e-9:
+                    self._cycles += 1
+                    self.bus.cycle()
+                self._sync_frames()
             self.clock.t = max(self.clock.t, end)
-
-    def cycle(self) -> None:
-        """One virtual cycle at the clock's now, to its end.
-
-        The drives' own monitoring (heartbeats, deadlines), then the host's cycle
-        (RPDOs, SYNC, heartbeat, checks); returns once the drives have handled all
-        of it and the host every frame they sent back: a barrier frame the drives
-        answer, behind those frames in both buses' queues.
-        """
-        self.drives.watch()
-        self.bus.cycle()
-        self._sync_frames()
 
     def _sync_frames(self) -> None:
         network, drives = self.bus.network, self.drives.network
