@@ -138,9 +138,17 @@ class FrameLog:
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.frames: list[tuple[float, int, bytes]] = []
         self._lock = threading.Lock()
+        self.barriers = threading.Condition()
+        self.barrier_seen = 0
         self._notifier = can.Notifier(self.bus, [self._on], timeout=0.05)
 
     def _on(self, msg: can.Message) -> None:
+        if msg.arbitration_id in (BARRIER_TO_DRIVES, BARRIER_TO_HOST):  # the rig's, not the bus's
+            if msg.arbitration_id == BARRIER_TO_HOST:
+                with self.barriers:
+                    self.barrier_seen = max(self.barrier_seen, int.from_bytes(msg.data, "little"))
+                    self.barriers.notify_all()
+            return
         with self._lock:
             self.frames.append((time.monotonic(), msg.arbitration_id, bytes(msg.data)))
 
@@ -268,8 +276,8 @@ class Rig:
         clock), the host's cycle every bus period (RPDOs, SYNC, heartbeat, checks;
         after the monitoring due at the same instant). Each is run to its end: it
         returns once the drives have handled every frame of it and the host every
-        frame they sent back (a barrier frame the drives answer, behind those
-        frames in both buses' queues).
+        frame they sent back, and the test's :class:`FrameLog` every frame of it (a
+        barrier frame the drives answer, behind those frames in every bus's queue).
         """
         assert self.clock is not None, "sleep needs Rig(virtual=True)"
         period, watch_period = self.bus.period, self.drives.watch_period
@@ -307,6 +315,10 @@ class Rig:
         with self._barrier:
             if not self._barrier.wait_for(lambda: self._barrier_seen >= n, BARRIER_TIMEOUT):
                 raise AssertionError(f"a virtual cycle's frames not handled in {BARRIER_TIMEOUT} s")
+        log = self.frames  # and recorded: the answer comes behind every frame of the cycle
+        with log.barriers:
+            if not log.barriers.wait_for(lambda: log.barrier_seen >= n, BARRIER_TIMEOUT):
+                raise AssertionError(f"a virtual cycle's frames not logged in {BARRIER_TIMEOUT} s")
 
     def _on_barrier(self, cob: int, data: bytearray, ts: float) -> None:
         with self._barrier:
