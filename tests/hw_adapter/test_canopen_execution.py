@@ -187,11 +187,9 @@ def test_live_frames_are_the_plans_set_points(query):
             else:
                 got = np.stack([frames[layout.nodes[0]][:, 0], frames[layout.nodes[1]][:, 0]], 1)
             ks = match_in_order(got, track.positions[:, motor])
-            # The last set-points may be written after the motors are already within
-            # the end tolerance: the execution completes and disables before a cycle
-            # sends them.
-            assert ks[0] <= 2 and ks[-1] >= len(track) - 5
-            assert len(set(ks)) > 0.5 * len(track), "most set-points went out"
+            # On virtual time no host cycle is late: one set-point each cycle, every
+            # one of the plan once, in order.
+            assert ks == list(range(len(track))), ks
 
 
 @pytest.fixture(scope="module")

@@ -142,7 +142,7 @@ class _ClockedHeartbeat(NmtSlave):
         """Send the heartbeat if one is due at ``now`` (s, the drive's clock)."""
         if self.period > 0 and now - self.last_beat >= self.period:
             self.last_beat = now
-            self.network.send_message(0x700 + self.id, [self._state])
+            self.network.send_message(0x700 + self.id, bytes([self._state]))
 
 
 class _DriveNode(canopen.LocalNode):
