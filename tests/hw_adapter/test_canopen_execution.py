@@ -13,8 +13,8 @@ loop, the bus, the drives (their heartbeats too) and the twin, moved by the
 execution thread's own sleeps, cycle by cycle; faults are injected from the loop's
 cycle hook at a given progress. So each execution is the same sequence of cycles
 whatever the load of the machine, and its timing bounds (watchdogs, heartbeats,
-following error) are exact. One test, ``@pytest.mark.realtime``, runs ``connect``'s
-own driver on the wall clock end to end.
+following error) are exact. ``connect``'s own wiring (boot, set-up, homing) is
+checked on the wall clock, with nothing timed.
 """
 
 from __future__ import annotations
@@ -36,17 +36,20 @@ from hw_adapter import (
     SafetyConfig,
 )
 from hw_adapter.canopen.cia402 import State402
+from hw_adapter.canopen.controller import Cia402Controller
 from hw_adapter.canopen.objects import AXIS_OFFSET, EDS_PATH
+from hw_adapter.canopen.sim.drives import SimulatedDrives
 from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
 from hw_adapter.safety import plan_track
+from hw_adapter.sim.twin import RobotTwin
 from hw_adapter.states import EndReason, ExecutionState
 from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 from tests.support.canopen import Rig, fresh_channel, virtual_execution
-from tests.support.realtime import TIMEOUT, realtime_threads
+from tests.support.realtime import TIMEOUT
 
 # The watchdogs are wider than the defaults, the same for every case, as when these
 # executions ran on the wall clock: the faults injected last seconds.
@@ -59,12 +62,6 @@ TRACKING = 0.001
 """Bound on the drives' own following error on the twin for the demo plan, m. On
 virtual time no late cycle adds to it: 0.21 mm live at 100 Hz, 0.02 mm buffered;
 1.9 mm both ways when the drives' reference stands still after 2 ms of each period."""
-
-
-@pytest.fixture
-def _realtime():
-    with realtime_threads():
-        yield
 
 
 def run(
@@ -98,12 +95,17 @@ def once_past(m: ExecutionManager, progress: float, then: Callable[[], None]):
 
 @contextmanager
 def executing(
-    query: str, mode: StreamMode = StreamMode.LIVE, loops: int = 0, twin: bool = False
+    query: str,
+    mode: StreamMode = StreamMode.LIVE,
+    loops: int = 0,
+    twin: bool = False,
+    at_home: bool = False,
 ) -> Iterator[tuple[Rig, ExecutionManager]]:
-    """A virtual-time rig at the demo plan's first set-point, its manager, homed."""
+    """A virtual-time rig at the demo plan's first set-point (or home), its manager, homed."""
     if "nodes=" not in query:
         query = f"nodes=1,2,3&{query}"
-    rig = Rig(query, motors=demo_plan(loops).motors[0], connect=False, twin=twin, virtual=True)
+    motors = None if at_home else demo_plan(loops).motors[0]
+    rig = Rig(query, motors=motors, connect=False, twin=twin, virtual=True)
     config = ExecutionConfig(rate_hz=rig.address.cycle_hz, mode=mode, safety=SAFETY)
     with (
         rig,
@@ -153,23 +155,36 @@ def match_in_order(frames: np.ndarray, track: np.ndarray) -> list[int]:
     return ks
 
 
-@pytest.mark.realtime
-@pytest.mark.usefixtures("_realtime")
-def test_connect_and_the_execution_manager_complete_a_plan():
-    # The simulated drives of simulate=1 move the digital twin, on the wall clock, in
-    # this process, at real-time priority where it may be had (as in the adapter).
+def test_connect_wires_three_controllers_on_one_bus_to_the_twin():
+    # hw_adapter.connect's own wiring, on the wall clock: boot, set-up and homing,
+    # nothing timed (the executions below run on virtual time).
     robot = Robot.paper()
-    plan = demo_plan()
-    # No mode= in the URL: interpolated position, BUFFERED executions (issue 12's default).
-    config = ExecutionConfig(rate_hz=100.0, mode=StreamMode.BUFFERED, safety=SAFETY)
     url = f"canopen://virtual/{fresh_channel()}?nodes=1,2,3&simulate=1&{RATE}"
     driver = hw_adapter.connect(url, robot, DEMO_LIMITS)
-    with ExecutionManager(driver, robot, DEMO_LIMITS, InMemoryRecorder(), config) as m:
-        m.home()
-        eid = m.start(plan, approach=True)  # from the home pose to the plan's start
+    controllers = driver.controllers
+    assert all(isinstance(c, Cia402Controller) for c in controllers)
+    bus = controllers[0].bus
+    assert all(c.bus is bus for c in controllers)
+    # No mode= in the URL: interpolated position, BUFFERED executions (issue 12's default).
+    assert bus.address.stream_mode is StreamMode.BUFFERED
+    with driver:
+        drives = bus.simulator
+        assert isinstance(drives, SimulatedDrives) and isinstance(drives.plant, RobotTwin)
+        driver.home()
+        status = driver.status()
+        assert status.homed
+        home = robot.inverse_kinematics(robot.home_pose())
+        assert np.abs(status.positions - home).max() < 2e-6  # 1 um counts
+
+
+def test_an_approach_then_the_plan_complete_on_the_twin():
+    # From the home pose to the plan's start, then the plan: BUFFERED, on the twin.
+    plan = demo_plan()
+    with executing(f"{RATE}&mode=ip", StreamMode.BUFFERED, twin=True, at_home=True) as (_, m):
+        eid = m.start(plan, approach=True)
         st = m.wait(eid, plan.duration + TIMEOUT)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
-        assert st.max_tracking_error < 0.05  # a sanity bound: under load the host lags
+        assert st.max_tracking_error < TRACKING  # the host's: feedback against what was queued
         assert st.link[0]["sent"] > 50 and st.link[0]["emcy"] == 0
 
 
