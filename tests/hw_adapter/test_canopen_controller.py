@@ -5,8 +5,8 @@ the CiA 402 objects, and are read back from the drives' own object dictionaries.
 What depends on time (the state machine's steps, each cycle's PDOs, stop ramps,
 heartbeats, SYNC loss, deadlines, stale feedback) runs on virtual time
 (``Rig(virtual=True)``: one clock for the bus, the controllers and the drives, moved
-by the test cycle by cycle); boot, SDO set-up and homing run on the wall clock, with
-nothing asserted on when."""
+by the test cycle by cycle), homing too (stepped beside the controller's wait); boot
+and SDO set-up run on the wall clock, with nothing asserted on when."""
 
 import math
 import threading
@@ -22,6 +22,7 @@ from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS
 from hw_adapter.errors import CommandRejectedError, ControllerFaultError, TransportError
 from hw_adapter.protocol import DriveState, Fault
+from planner.robot import Robot
 from tests.support.canopen import Rig, wait_for
 
 S = State402
@@ -79,7 +80,7 @@ def test_boot_and_sdo_configuration():
 
 
 def test_single_axis_nodes_and_the_scale():
-    with Rig("nodes=1:2,3:4,5:6&mode=csp&rate_hz=250&counts_per_m=1e6") as rig:
+    with Rig("nodes=1:2,3:4,5:6&mode=csp&rate_hz=250&counts_per_m=1e6", virtual=True) as rig:
         x, y = rig.drive(1, 0), rig.drive(1, 1)
         assert (x.id, y.id) == (3, 4)
         assert x.value(0x6092, 1) == 1_000_000
@@ -87,8 +88,7 @@ def test_single_axis_nodes_and_the_scale():
         assert x.value(0x1600, 0) == 2
         assert [x.value(0x1600, i) for i in (1, 2)] == [0x607A0020, 0x60B20010]
         assert x.value(0x1403, 1) & 0x80000000
-        rig.driver.home()
-        rig.driver.disable()
+        rig.home()
         home = rig.robot.inverse_kinematics(rig.robot.home_pose())
         assert np.abs(rig.driver.status().positions - home).max() < 2e-6  # 1 um counts
 
@@ -382,12 +382,12 @@ def test_dropped_tpdos_are_counted_and_age_the_feedback():
 
 
 def test_homing_goes_to_the_switches():
-    robot_home = None
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as probe:
-        robot_home = probe.robot.inverse_kinematics(probe.robot.home_pose())
+    robot = Robot.paper()
+    robot_home = robot.inverse_kinematics(robot.home_pose())
     start = robot_home + np.array([[0.01, -0.02], [0.0, 0.01], [-0.01, 0.0]])
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250", motors=start, home=robot_home) as rig:
-        rig.driver.home()
+    query = "nodes=1,2,3&mode=csp&rate_hz=250"
+    with Rig(query, motors=start, home=robot_home, virtual=True) as rig:
+        rig.stepping(rig.driver.home)
         assert all(c._homed for c in rig.controllers)
         assert np.abs(rig.driver.status().positions - robot_home).max() < 2e-7
         assert np.abs(rig.drives.plant.motors - robot_home).max() < 1e-9

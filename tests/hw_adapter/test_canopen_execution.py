@@ -48,7 +48,7 @@ from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
-from tests.support.canopen import Rig, fresh_channel, virtual_execution
+from tests.support.canopen import REPLY_TIMEOUT, Rig, fresh_channel, virtual_execution
 from tests.support.realtime import TIMEOUT
 
 # The watchdogs are wider than the defaults, the same for every case, as when these
@@ -167,6 +167,8 @@ def test_connect_wires_three_controllers_on_one_bus_to_the_twin():
     assert all(c.bus is bus for c in controllers)
     # No mode= in the URL: interpolated position, BUFFERED executions (issue 12's default).
     assert bus.address.stream_mode is StreamMode.BUFFERED
+    for c in controllers:  # the simulated drives answer from a thread on a loaded machine
+        c.sdo_timeout = c.boot_timeout = REPLY_TIMEOUT
     with driver:
         drives = bus.simulator
         assert isinstance(drives, SimulatedDrives) and isinstance(drives.plant, RobotTwin)
@@ -249,9 +251,11 @@ def test_a_plan_completes_on_the_digital_twin(query, mode):
     # position loops, so the motors lag their targets as a real robot's would.
     plan = demo_plan()
     with executing(RATE + query, mode, twin=True) as (rig, m):
-        st = run(m, plan)
-        assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         twin = rig.drives.plant
+        # From the start: the homing before it is stepped beside the controller's
+        # own wait for it (on the wall clock), so its cycles vary.
+        st = run(m, plan, before=lambda: [twin.motor(i).reset_tracking() for i in range(3)])
+        assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         error = np.linalg.norm(twin.motors - plan.motors[-1], axis=1).max()
         assert error < SAFETY.end_tolerance
         # The drives' own following error (0x60F4, from the twin): small, not zero
