@@ -395,7 +395,7 @@ def test_homing_goes_to_the_switches():
 
 
 def test_homing_fails_when_a_drive_faults():
-    with Rig("nodes=1,2,3&mode=csp&rate_hz=250") as rig:
+    with Rig("nodes=1,2,3&mode=csp&rate_hz=250", virtual=True) as rig:
         rig.drive(0).homing_time = 5.0
         c = rig.controllers[0]
 
@@ -405,4 +405,4 @@ def test_homing_fails_when_a_drive_faults():
 
         threading.Thread(target=fault_soon, daemon=True).start()
         with pytest.raises(ControllerFaultError, match="EMCY 0x7305"):
-            c.home(timeout=3.0)
+            rig.stepping(lambda: c.home(timeout=3.0))

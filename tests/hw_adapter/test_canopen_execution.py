@@ -113,6 +113,9 @@ def executing(
         virtual_execution(rig),
     ):
         rig.stepping(m.home)
+        # The homing is stepped beside the controller's own wait for it (on the wall
+        # clock), so its cycles vary: the execution starts once the motors are still.
+        assert any(still(rig, 1e-8) for _ in range(40)), "the motors still after homing"
         yield rig, m
 
 
@@ -294,12 +297,14 @@ def assert_at_rest(rig: Rig) -> None:
 
     # Powered off and braked: coming to rest (the twin's brakes and a jam are stiff
     # springs that settle; the loopback does not move at all).
-    def still() -> bool:
-        before = rig.drives.plant.motors
-        rig.sleep(0.05)
-        return bool(np.abs(rig.drives.plant.motors - before).max() < 1e-5)
+    assert any(still(rig, 1e-5) for _ in range(20)), "the motors at rest"
 
-    assert any(still() for _ in range(20)), "the motors at rest"
+
+def still(rig: Rig, within: float) -> bool:
+    """Whether no motor moves more than ``within`` (m) in the next 50 ms of virtual time."""
+    before = rig.drives.plant.motors
+    rig.sleep(0.05)
+    return bool(np.abs(rig.drives.plant.motors - before).max() < within)
 
 
 Inject = Callable[[Rig, ExecutionManager], None]
