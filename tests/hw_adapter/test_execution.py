@@ -1,13 +1,22 @@
 """Executions against the in-process simulator: completion, stalls, link loss, faults, e-stop.
 
-Real time: each test streams to the simulator on its own clock. The checks are
-on what was sent, recorded and reported; the one wall-clock bound (the
-controllers' watchdog) has :data:`tests.support.realtime.SLACK`.
+Every execution but one runs on virtual time (``sim_manager(time=RackTime())`` and
+``virtual_execution``, tests/support/hw.py): one clock for the host's execution
+loop, its links and the simulated controllers, moved only by the sleeps of the
+thread that waits (the execution thread, cycle by cycle; the test's own thread
+while it homes or lets time pass), every drive cycle due on the way run at its own
+time. A host stall is a sleep of exactly its length from the loop's cycle hook: the
+controllers' clocks run on through it and the host's does not cycle. So each
+execution is the same sequence of cycles whatever the load of the machine, and the
+timing bounds (watchdogs, skipped cycles, gaps) are exact, to one drive cycle where
+a drive's clock decides. One buffered execution on the wall clock
+(``realtime``) checks the real thing still runs.
 """
 
 from __future__ import annotations
 
-import time
+import re
+from contextlib import ExitStack
 
 import numpy as np
 import pytest
@@ -29,28 +38,20 @@ from hw_adapter.safety import SafetyConfig
 from hw_adapter.states import EndReason, ExecutionState, check_transition
 from planner.planning.motor_profiles import motor_acceleration_limit
 from planner.robot import Robot
-from tests.support.hw import sim_manager
-from tests.support.realtime import SLACK, TIMEOUT, realtime_threads
+from tests.support.hw import RackTime, sim_manager, virtual_execution
+from tests.support.realtime import TIMEOUT, realtime_threads
 
-pytestmark = pytest.mark.realtime
-
-# Watchdogs wider than the defaults where they are not what a test is about:
-# the machine is shared. The live watchdog is still shorter than the 50 ms stall.
+# The watchdogs the wall-clock version of these tests had (wider than the defaults);
+# the live one is shorter than the 50 ms stall, longer than the 30 ms one.
 SAFETY = SafetyConfig(watchdog=0.035, feedback_timeout=0.1)
-RT = 10  # SCHED_FIFO for the real-time thread where permitted (ignored otherwise)
-LIVE = ExecutionConfig(mode=StreamMode.LIVE, safety=SAFETY, realtime_priority=RT)
-BUFFERED = ExecutionConfig(mode=StreamMode.BUFFERED, safety=SAFETY, realtime_priority=RT)
+LIVE = ExecutionConfig(mode=StreamMode.LIVE, safety=SAFETY)
+BUFFERED = ExecutionConfig(mode=StreamMode.BUFFERED, safety=SAFETY)
 MODES = {"live": LIVE, "buffered": BUFFERED}
+RT = 10  # SCHED_FIFO for the wall-clock test's real-time thread where permitted
 TRACKING = 0.005
 """Bound on the host's tracking error of the demo plan, m."""
-
-
-@pytest.fixture(autouse=True)
-def _realtime():
-    """Every thread of the test under SCHED_FIFO where permitted, as in the adapter process:
-    one that holds the interpreter lock is not preempted by other processes."""
-    with realtime_threads():
-        yield
+EPS = 1e-9
+"""Rounding of virtual times, s (sums of 1 ms periods)."""
 
 
 @pytest.fixture(scope="module")
@@ -59,22 +60,29 @@ def plan():
 
 
 @pytest.fixture
-def make():
-    made = []
+def clock():
+    """The test's virtual time (the rack ``make`` builds runs on it)."""
+    return RackTime()
 
-    def factory(**kw):
-        rec = kw.pop("recorder", None) or InMemoryRecorder()
-        kw.setdefault("config", BUFFERED)
-        m, rack, transports = sim_manager(recorder=rec, **kw)
-        m.open()
-        m.home()
-        made.append((m, rack))
-        return m, rack, transports, rec
 
-    yield factory
-    for m, rack in made:
-        m.close()
-        rack.close()
+@pytest.fixture
+def make(clock):
+    """A homed manager on a rack on the test's virtual time (one per test)."""
+    with ExitStack() as stack:
+
+        def factory(**kw):
+            assert clock.rack is None, "one rack per test: virtual time is patched process-wide"
+            rec = kw.pop("recorder", None) or InMemoryRecorder()
+            kw.setdefault("config", BUFFERED)
+            m, rack, transports = sim_manager(recorder=rec, time=clock, **kw)
+            stack.callback(rack.close)
+            stack.enter_context(virtual_execution(clock))
+            stack.callback(m.close)
+            m.open()
+            m.home()
+            return m, rack, transports, rec
+
+        yield factory
 
 
 def run(m: ExecutionManager, plan, hook=None, approach=False):
@@ -88,8 +96,8 @@ def run(m: ExecutionManager, plan, hook=None, approach=False):
 def once_at(n: int, action):
     """A cycle hook running ``action()`` once, in the first cycle ``k >= n``.
 
-    Under load the ticker skips cycles (never sends them late), so ``k == n``
-    may never come. ``hook.fired`` holds the cycle it ran in.
+    On virtual time that is cycle ``n`` unless a stall before it skipped cycles
+    (the ticker never sends them late). ``hook.fired`` holds the cycle it ran in.
     """
     fired: list[int] = []
 
@@ -100,6 +108,14 @@ def once_at(n: int, action):
 
     hook.fired = fired  # type: ignore[attr-defined]
     return hook
+
+
+def assert_watchdog_stop(sim, rack, watchdog: float) -> None:
+    """``sim`` began its watchdog's stop in its first cycle more than ``watchdog`` s after
+    the last set-point it accepted (a drive cycle is ``rack.tick_period``)."""
+    (at,) = [t for t, h in sim.history if h.startswith("STOPPING WATCHDOG")]
+    silence = at - sim.snapshot().last_rx
+    assert watchdog < silence <= watchdog + rack.tick_period + EPS, (silence, sim.history)
 
 
 def moving_axis(plan) -> tuple[int, int]:
@@ -130,30 +146,52 @@ def test_full_plan_ends_at_the_last_setpoint(make, plan, mode) -> None:
     assert plan_t[plan_part].max() <= plan.duration + 1e-12  # never past the plan
     assert r.state is ExecutionState.COMPLETED and r.reason is EndReason.COMPLETED
     assert [e.detail for e in r.events if e.kind == "state"][-1] == "completed"
+    # On virtual time the loop is never late: one set-point per cycle, none skipped.
+    dt = 1.0 / m.config.rate_hz
+    assert st.timing.missed == 0 and st.timing.max < EPS, st.timing
+    assert st.timing.longest_gap == pytest.approx(dt, abs=EPS)
     _, err = r.tracking_error()
     assert len(err) > 100
-    # Buffered, the drives follow their queues on their own clock: the host's
-    # timing does not enter. Live, a late host cycle leaves the drives' reference
-    # standing still from 2 ms after the last set-point until the next comes (a
-    # step the motor must then catch up): the bound grows by the plan's speed
-    # times the longest gap this run's loop had (its own measurement).
-    late = 0.0 if mode == "buffered" else DEMO_LIMITS.velocity * st.timing.longest_gap
-    assert err.max() < TRACKING + late, (err.max(), st.timing)
+    # Buffered, the drives follow their queues on their own clock; live, every
+    # set-point comes within the 2 ms the drives extrapolate one: no late cycle
+    # leaves a reference standing still, in either mode.
+    assert err.max() < TRACKING, (err.max(), st.timing)
 
 
-def test_buffered_rides_through_a_host_stall_of_200_ms(make, plan) -> None:
-    """The host sleeps 200 ms mid-plan: the controllers go on from their queues."""
-    m, rack, _, rec = make(config=BUFFERED)
-    hook = once_at(100, lambda: time.sleep(0.2))
-    eid, st = run(m, plan, hook)
+@pytest.mark.realtime
+def test_a_buffered_execution_completes_on_the_wall_clock(plan) -> None:
+    """The real thing, once: the rack's clock thread and the loop on the wall clock, under
+    SCHED_FIFO where permitted (as in the adapter process). Nothing timed is asserted."""
+    config = ExecutionConfig(mode=StreamMode.BUFFERED, safety=SAFETY, realtime_priority=RT)
+    rec = InMemoryRecorder()
+    with realtime_threads():
+        m, rack, _ = sim_manager(config=config, recorder=rec)
+        try:
+            with m:
+                m.home()
+                eid, st = run(m, plan)
+        finally:
+            rack.close()
     assert st.state is ExecutionState.COMPLETED, st.detail
     assert st.underruns == 0
-    assert st.timing.longest_gap >= 0.2  # the stall happened
+    final = np.array([s.snapshot().position for s in rack.controllers])
+    assert np.linalg.norm(final - plan.motors[-1], axis=1).max() <= config.safety.end_tolerance
+    assert rec.executions[eid].reason is EndReason.COMPLETED
+
+
+def test_buffered_rides_through_a_host_stall_of_200_ms(make, clock, plan) -> None:
+    """The host stalls 200 ms mid-plan: the controllers go on from their queues."""
+    m, rack, _, rec = make(config=BUFFERED)
+    hook = once_at(100, lambda: clock.sleep(0.2))
+    eid, st = run(m, plan, hook)
+    assert hook.fired == [100]
+    assert st.state is ExecutionState.COMPLETED, st.detail
+    assert st.underruns == 0
+    assert st.timing.longest_gap == pytest.approx(0.2, abs=EPS)  # the stall, and no other
     assert not any(s.snapshot().faults for s in rack.controllers)  # no drive fault either
-    # While the host refills the queues, the in-process simulator's clock thread
-    # may lag behind its trajectory time by a few ms: no more than the limit.
+    # The drives' clocks ran on through the stall: the queues, not the host, moved them.
     _, err = rec.executions[eid].tracking_error()
-    assert err.max() < m.config.safety.following_error_limit
+    assert err.max() < TRACKING, err.max()
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -171,35 +209,45 @@ def test_buffered_and_live_make_approach_moves(make, plan, mode) -> None:
     assert approach[0] == 0 and np.all(np.diff(approach) == 1)  # one block, first
 
 
-@pytest.mark.parametrize("stall", [0.002, 0.005, 0.05])
-def test_live_host_stall_causes_no_catch_up_and_past_the_watchdog_a_stop(make, plan, stall) -> None:
+@pytest.mark.parametrize("stall", [0.002, 0.005, 0.03, 0.04, 0.05])
+def test_live_host_stall_causes_no_catch_up_and_past_the_watchdog_a_stop(
+    make, clock, plan, stall
+) -> None:
     m, rack, _, rec = make(config=LIVE)
-    hook = once_at(200, lambda: time.sleep(stall))
+    dt = 1.0 / m.config.rate_hz
+    # Half a period more: the stall ends between two deadlines, not on one (where the
+    # cycle the loop wakes to would be decided by rounding).
+    hook = once_at(200, lambda: clock.sleep(stall + dt / 2))
     eid, st = run(m, plan, hook)
-    at = hook.fired[0]
+    assert hook.fired == [200]
+    at = 200
     r = rec.executions[eid]
     t, plan_t = r.setpoint_times()
-    dt = 1.0 / m.config.rate_hz
     # Every set-point is the plan at its own due time: no burst of missed ones.
     k = np.round((t - t[0]) / dt)
     np.testing.assert_allclose(plan_t, np.minimum(k * dt, plan.duration), atol=1e-12)
     watchdog = m.config.safety.watchdog
+    i = int(np.searchsorted(k, at))
+    assert np.all(k[: i + 1] == np.arange(i + 1)), "a cycle before the stall skipped"
     if stall < watchdog:
-        gap = np.diff(k)[np.searchsorted(k, at)]
         assert st.state is ExecutionState.COMPLETED, st.detail
-        assert gap >= round(stall / dt), "missed cycles were sent late"
-        assert st.timing.missed >= round(stall / dt) - 1
+        # The next set-point is the one due when the stall ended: the missed ones
+        # are never sent, neither late nor in a burst.
+        assert k[i + 1] - k[i] == round(stall / dt), "missed cycles were sent late"
+        assert st.timing.missed == round(stall / dt) - 1
+        assert st.timing.longest_gap == pytest.approx(stall + dt / 2, abs=EPS)
+        assert not any(s.snapshot().faults for s in rack.controllers)
     else:
         assert st.state is ExecutionState.ABORTED and st.reason is EndReason.HOST_STALL
-        assert len(t) == np.searchsorted(k, at) + 1  # nothing sent after the stall
+        assert len(t) == i + 1  # nothing sent after the stall
         for sim in rack.controllers:
             snap = sim.snapshot()
             assert snap.faults & Fault.WATCHDOG and snap.state is DriveState.FAULT
-            assert any("STOPPING WATCHDOG" in h for _, h in sim.history)
             assert np.abs(snap.velocity).max() < 1e-3
+            assert_watchdog_stop(sim, rack, watchdog)
 
 
-def test_live_host_held_up_while_sending_is_a_host_stall(make, plan) -> None:
+def test_live_host_held_up_while_sending_is_a_host_stall(make, clock, plan) -> None:
     """The host is held up inside a send, past the controllers' watchdog (its vCPU taken
     away mid-write): their watchdogs stop them, and the host names it its own stall.
     Before, the send's end counted as the last set-point, the stall went unseen, and the
@@ -212,41 +260,42 @@ def test_live_host_held_up_while_sending_is_a_host_stall(make, plan) -> None:
     def held_up(*args, **kw):
         calls.append(1)
         if len(calls) == 100:
-            time.sleep(stall)
+            clock.sleep(stall)
         return send(*args, **kw)
 
     m.driver.send_live = held_up  # type: ignore[method-assign]
     _, st = run(m, plan)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.HOST_STALL, st.detail
+    assert len(calls) == 100  # the frames of the held-up send were the last
     for sim in rack.controllers:
         snap = sim.snapshot()
         assert snap.faults & Fault.WATCHDOG and np.abs(snap.velocity).max() < 1e-3
+        assert_watchdog_stop(sim, rack, m.config.safety.watchdog)
 
 
-def test_buffered_host_stall_past_the_watchdog_is_a_host_stall(make, plan) -> None:
+def test_buffered_host_stall_past_the_watchdog_is_a_host_stall(make, clock, plan) -> None:
     """A host stall longer than the buffered watchdog: the controllers stop themselves
     while their queues still hold set-points; the host then sends nothing more."""
     m, rack, _, _ = make(config=BUFFERED)
-    stall = m.config.safety.buffered_watchdog + 0.05
-    _, st = run(m, plan, once_at(100, lambda: time.sleep(stall)))
+    stall = m.config.safety.buffered_watchdog + 0.005
+    _, st = run(m, plan, once_at(100, lambda: clock.sleep(stall)))
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.HOST_STALL, st.detail
     assert st.underruns == 0  # stopped by the watchdog, not by running dry
     for sim in rack.controllers:
         snap = sim.snapshot()
         assert snap.faults & Fault.WATCHDOG and snap.state is DriveState.FAULT
         assert np.abs(snap.velocity).max() < 1e-3
+        assert_watchdog_stop(sim, rack, m.config.safety.buffered_watchdog)
 
 
-def test_underruns_are_counted_per_execution(make, plan) -> None:
+def test_underruns_are_counted_per_execution(make, clock, plan) -> None:
     """A queue shorter than the watchdog runs dry in a host stall: a controlled stop
     (not a jump when set-points come again). The controllers' counters keep the
     underruns; the next execution's count starts from zero."""
     short = SafetyConfig(watchdog=0.035, feedback_timeout=0.1, buffered_watchdog=0.4)
-    cfg = ExecutionConfig(
-        mode=StreamMode.BUFFERED, safety=short, lookahead=0.1, realtime_priority=RT
-    )
+    cfg = ExecutionConfig(mode=StreamMode.BUFFERED, safety=short, lookahead=0.1)
     m, rack, _, _ = make(config=cfg)
-    _, first = run(m, plan, once_at(100, lambda: time.sleep(cfg.lookahead + 0.1)))
+    _, first = run(m, plan, once_at(100, lambda: clock.sleep(cfg.lookahead + 0.1)))
     assert first.underruns >= 1
     assert first.state is ExecutionState.ABORTED and first.reason is EndReason.HOST_STALL
     assert "ran dry" in first.detail
@@ -263,23 +312,27 @@ def test_underruns_are_counted_per_execution(make, plan) -> None:
     assert sum(s.snapshot().underruns for s in rack.controllers) == first.underruns
 
 
-def test_link_vanishing_stops_the_motion_within_one_watchdog_period(make, plan) -> None:
+def test_link_vanishing_stops_the_motion_within_one_watchdog_period(make, clock, plan) -> None:
     m, rack, transports, _ = make(config=LIVE)
     hook = once_at(200, lambda: transports[0].cut())
     _, st = run(m, plan, hook)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.LINK_LOST
     watchdog = m.config.safety.watchdog
-    deadline = time.monotonic() + 2.0
-    while time.monotonic() < deadline:  # the unreachable controller is not waited for
+    for _ in range(2000):  # the unreachable controller is not waited for: let time pass
         if all(
             s.snapshot().state in (DriveState.FAULT, DriveState.DISABLED) for s in rack.controllers
         ):
             break
-        time.sleep(0.01)
+        clock.sleep(0.001)
+    # Cut off, motor 0 stops on its watchdog; the others at the host's STOP, at once.
+    assert_watchdog_stop(rack.controllers[0], rack, watchdog)
     for sim in rack.controllers:
+        snap = sim.snapshot()
         stops = [t for t, h in sim.history if h.startswith("STOPPING")]
         assert stops, sim.history
-        assert stops[0] - sim.snapshot().last_rx <= watchdog + SLACK
+        assert stops[0] - snap.last_rx <= watchdog + rack.tick_period + EPS, sim.history
+        assert snap.state in (DriveState.FAULT, DriveState.DISABLED), sim.history
+        assert np.abs(snap.velocity).max() < 1e-3
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -329,8 +382,14 @@ def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
 
     _, st = run(m, plan, once_at(50, action))
     assert st.state is ExecutionState.ABORTED
-    # Lost feedback, or a request the muted controller left unanswered.
-    assert st.reason in (EndReason.FEEDBACK_LOST, EndReason.LINK_LOST), st.detail
+    # On virtual time the feedback timeout (0.1 s) expires before any request to the
+    # muted controller is left unanswered: lost feedback, never the link.
+    assert st.reason is EndReason.FEEDBACK_LOST, st.detail
+    # Judged in the first host cycle past the timeout (the detail rounds to 0.1 ms).
+    found = re.search(r"no feedback for ([0-9.]+) ms", st.detail)
+    assert found is not None, st.detail
+    timeout, dt = m.config.safety.feedback_timeout, 1.0 / m.config.rate_hz
+    assert timeout - 5e-5 <= float(found.group(1)) * 1e-3 <= timeout + dt + 5e-5, st.detail
     assert not rack.controllers[0].snapshot().faults & Fault.WATCHDOG
 
 
@@ -450,11 +509,11 @@ def test_launch_checks_again_that_the_motors_did_not_move_since_the_approval(mak
     assert "moved since the plan was checked" in info.value.refusals[0].detail
 
 
-def test_crash_marker_aborts_on_restart_and_requires_homing(plan) -> None:
+def test_crash_marker_aborts_on_restart_and_requires_homing(clock, plan) -> None:
     rec = InMemoryRecorder()
     rec.begin("crashed", "p1", {})
-    m, rack, _ = sim_manager(recorder=rec)
-    with m:
+    m, rack, _ = sim_manager(recorder=rec, time=clock)
+    with virtual_execution(clock), m:
         assert m.recovered == ["crashed"]
         assert rec.executions["crashed"].state is ExecutionState.ABORTED
         assert rec.executions["crashed"].reason is EndReason.ADAPTER_CRASH

@@ -19,22 +19,16 @@ machine.
 
 from __future__ import annotations
 
-import functools
 import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from types import SimpleNamespace, TracebackType
+from types import TracebackType
 
 import can
 import numpy as np
-import pytest
 
-import hw_adapter.driver
-import hw_adapter.execution.buffered
-import hw_adapter.execution.live
-import hw_adapter.execution.run
 from hw_adapter.addresses import CanopenAddress, parse_controller_url
 from hw_adapter.canopen.bus import CanopenBus
 from hw_adapter.canopen.connect import canopen_driver
@@ -44,14 +38,13 @@ from hw_adapter.canopen.sim.plant import LoopbackPlant, Plant
 from hw_adapter.demo import DEMO_LIMITS
 from hw_adapter.driver import RobotDriver
 from hw_adapter.sim.twin import RobotTwin
-from hw_adapter.streamer import Ticker
 from planner.model.limits import Limits
 from planner.robot import Robot
+from tests.support.virtual import VirtualClock, on_virtual_time
 
 __all__ = [
     "FrameLog",
     "Rig",
-    "VirtualClock",
     "fresh_channel",
     "virtual_execution",
     "wait_for",
@@ -75,16 +68,6 @@ drive drops the PDOs, the clock standing still during the wait) ends at this bou
 and the controllers ignore the wait's result there."""
 
 
-class VirtualClock:
-    """A clock only the test moves, s."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
 @contextmanager
 def virtual_execution(rig: Rig) -> Iterator[None]:
     """The execution loops (and the driver's waits) on the rig's virtual time.
@@ -94,23 +77,11 @@ def virtual_execution(rig: Rig) -> Iterator[None]:
     :meth:`~hw_adapter.driver.RobotDriver.wait_stopped` is the rig's clock, their
     ``time.sleep`` is :meth:`Rig.sleep`, and every run's cycle
     :class:`~hw_adapter.streamer.Ticker` ticks on them: the execution thread
-    moves the world, cycle by cycle, and nothing else does.
+    moves the world, cycle by cycle, and nothing else does
+    (:func:`tests.support.virtual.on_virtual_time`).
     """
     assert rig.clock is not None, "virtual_execution needs Rig(virtual=True)"
-    shim = SimpleNamespace(
-        monotonic=rig.clock, sleep=rig.sleep, time=time.time, perf_counter=time.perf_counter
-    )
-    modules = (
-        hw_adapter.execution.run,
-        hw_adapter.execution.live,
-        hw_adapter.execution.buffered,
-        hw_adapter.driver,
-    )
-    with pytest.MonkeyPatch.context() as mp:
-        for module in modules:
-            mp.setattr(module, "time", shim)
-        ticker = functools.partial(Ticker, clock=rig.clock, sleep=rig.sleep)
-        mp.setattr(hw_adapter.execution.run, "Ticker", ticker)
+    with on_virtual_time(rig.clock, rig.sleep):
         yield
 
 
