@@ -48,8 +48,10 @@ LIVE = ExecutionConfig(mode=StreamMode.LIVE, safety=SAFETY)
 BUFFERED = ExecutionConfig(mode=StreamMode.BUFFERED, safety=SAFETY)
 MODES = {"live": LIVE, "buffered": BUFFERED}
 RT = 10  # SCHED_FIFO for the wall-clock test's real-time thread where permitted
-TRACKING = 0.005
-"""Bound on the host's tracking error of the demo plan, m."""
+TRACKING = 1e-4
+"""Bound on the host's tracking error of the demo plan on virtual time, m (measured
+0.005 mm live, 0.010 mm buffered; the wall-clock version needed 5 mm, and more by the
+plan's speed times the longest late cycle live)."""
 EPS = 1e-9
 """Rounding of virtual times, s (sums of 1 ms periods)."""
 
