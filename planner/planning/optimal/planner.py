@@ -46,7 +46,7 @@ from planner.planning.optimal.boundary import (
 )
 from planner.planning.optimal.jerk_planner import plan_jerk_limited
 from planner.planning.optimal.problem import Problem, cached_problem
-from planner.planning.optimal.room import force_room, work_volume_room
+from planner.planning.optimal.room import force_room, interior, work_volume_room
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 
@@ -451,9 +451,9 @@ def plan_time_optimal(
                 )
             if len(tightened) == ROOM_ROUNDS:
                 return None, solution, stats, failure
-            motion = motion_of(solution)
-            tighter_forces = force_room(robot, limits, motion, scale)
-            tighter_room = work_volume_room(robot, limits, motion, room)
+            inside = interior(motion_of(solution))
+            tighter_forces = force_room(robot, limits, inside, scale)
+            tighter_room = work_volume_room(robot, limits, inside, room)
             if tighter_forces is None and tighter_room is None:
                 return None, solution, stats, failure
             kinds = []

@@ -3,9 +3,10 @@
 The optimal-control problem bounds the forces and the smooth work-volume
 constraints at its nodes (:mod:`planner.planning.optimal.problem`); between
 them the motion can go over. When the validator rejects a solution, each
-interval of its motion is sampled at :data:`ROOM_SAMPLES` interior points and,
-where a bound is exceeded there, the bounds of that row at the interval's two
-ends are tightened by the excess, and the planner re-solves warm
+interval of its motion is sampled once at :data:`ROOM_SAMPLES` interior points
+(:func:`interior`) and, where a bound is exceeded there, the bounds of that
+row at the interval's two ends are tightened by the excess, and the planner
+re-solves warm
 (:func:`planner.planning.optimal.planner.plan_time_optimal`). Heuristics to
 steer the solver: the validator stays the judge.
 """
@@ -13,6 +14,7 @@ steer the solver: the validator stays the judge.
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -21,13 +23,16 @@ from planner.kinematics.casadi_form import casadi_inverse_kinematics, smooth_con
 from planner.model.limits import Limits
 from planner.model.params import RobotParams
 from planner.plan.control_law import ControlMotion
+from planner.plan.motion import MotionState
 from planner.planning.optimal.problem import FORCE_TIGHTENING, smooth_bounds
 from planner.robot import Robot
 
 __all__ = [
     "ROOM_SAMPLES",
     "WORK_VOLUME_OVERSHOOT",
+    "Interior",
     "force_room",
+    "interior",
     "smooth_values",
     "work_volume_room",
 ]
@@ -38,17 +43,34 @@ WORK_VOLUME_OVERSHOOT = 2.0
 """A work-volume bound is tightened by this many times the excess found between nodes."""
 
 
-def _interior(motion: ControlMotion) -> tuple[np.ndarray, np.ndarray]:
-    """Times (n * ROOM_SAMPLES,) inside every interval, s, and their interval indices."""
+class Interior(NamedTuple):
+    """A motion sampled inside its intervals, once for every room it is searched for.
+
+    Attributes
+    ----------
+    states : MotionState
+        The motion at ``segments * ROOM_SAMPLES`` interior times, interval by
+        interval (:data:`ROOM_SAMPLES` per interval).
+    segments : int
+        The motion's number of intervals ``n``.
+    """
+
+    states: MotionState
+    segments: int
+
+
+def interior(motion: ControlMotion) -> Interior:
+    """``motion`` at :data:`ROOM_SAMPLES` evenly spread points inside each interval."""
     n = motion.segments
     h = np.diff(motion.knots)
     frac = (np.arange(ROOM_SAMPLES) + 0.5) / ROOM_SAMPLES
     seg = np.repeat(np.arange(n), ROOM_SAMPLES)
-    return motion.knots[seg] + np.tile(frac, n) * h[seg], seg
+    t = motion.knots[seg] + np.tile(frac, n) * h[seg]
+    return Interior(motion.state(t, segment=seg), n)
 
 
 def force_room(
-    robot: Robot, limits: Limits, motion: ControlMotion, scale: np.ndarray
+    robot: Robot, limits: Limits, inside: Interior, scale: np.ndarray
 ) -> np.ndarray | None:
     """Tighter force-bound factors (12, n+1) where a force peaks between nodes, or None.
 
@@ -60,12 +82,12 @@ def force_room(
 
     Parameters
     ----------
+    inside : Interior
+        The solved motion inside its ``n`` intervals (:func:`interior`).
     scale : ndarray, shape (12, n+1)
-        The factors of the solve that gave ``motion`` (1 where untouched).
+        The factors of the solve that gave the motion (1 where untouched).
     """
-    n = motion.segments
-    t, seg = _interior(motion)
-    st = motion.state(t, segment=seg)
+    st, n = inside
     f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
     ratio = f.max(axis=1).T / (limits.force * FORCE_TIGHTENING)  # (6, n)
     if not np.any(ratio > 1.0):
@@ -101,7 +123,7 @@ def smooth_values(robot: Robot, position: np.ndarray, rotation: np.ndarray) -> n
 
 
 def work_volume_room(
-    robot: Robot, limits: Limits, motion: ControlMotion, room: np.ndarray
+    robot: Robot, limits: Limits, inside: Interior, room: np.ndarray
 ) -> np.ndarray | None:
     """Tighter work-volume bounds (2, rows, n+1) where the motion leaves them between nodes.
 
@@ -117,8 +139,10 @@ def work_volume_room(
 
     Parameters
     ----------
+    inside : Interior
+        The solved motion inside its ``n`` intervals (:func:`interior`).
     room : ndarray, shape (2, rows, n+1)
-        How far the solve that gave ``motion`` had raised each lower bound
+        How far the solve that gave the motion had raised each lower bound
         (``room[0]``) and lowered each upper bound (``room[1]``), per node.
 
     Returns
@@ -126,9 +150,7 @@ def work_volume_room(
     ndarray or None
         ``room`` plus this motion's excesses, or None where no row went over.
     """
-    n = motion.segments
-    t, seg = _interior(motion)
-    st = motion.state(t, segment=seg)
+    st, n = inside
     g = smooth_values(robot, st.pose.position, st.pose.rotation)  # (rows, n * S)
     lo, hi = smooth_bounds(robot.params, tuple(int(v) for v in robot.mode), limits)
     rows = len(lo)
