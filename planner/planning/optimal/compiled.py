@@ -28,7 +28,10 @@ machine and source version, which is why it runs in the background.
 The cache directory is ``$PLANAR_CACHE_DIR/optimal`` or
 ``~/.cache/planar-robot/optimal``. A library is written under a temporary
 name and renamed into place, so processes building the same one at once do
-not see half a file.
+not see half a file. Each use marks a library's time; before another one is
+compiled, the least recently used beyond :data:`CACHE_LIMIT` are removed
+(libraries of older source versions are never used again; a process that
+loaded one keeps its mapping).
 """
 
 from __future__ import annotations
@@ -47,12 +50,14 @@ from typing import Any
 import casadi as ca
 
 __all__ = [
+    "CACHE_LIMIT",
     "CODEGEN_ENV",
     "STALE_LOCK_S",
     "cache_dir",
     "cached_library",
     "compiled_solver",
     "library_path",
+    "prune_cache",
     "solver_from",
 ]
 
@@ -64,6 +69,8 @@ _COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
 _COMPILE_TIMEOUT_S = 600.0
 STALE_LOCK_S = 1800.0
 """A background compile's lock older than this (s) is taken to be abandoned."""
+CACHE_LIMIT = 24
+"""Libraries kept in the cache: before one more is compiled, the least recently used go."""
 _SOURCES = (
     "planner/planning/optimal/compiled.py",
     "planner/planning/optimal/*problem.py",  # every module that writes a problem
@@ -128,8 +135,9 @@ def compiled_solver(
     if cc is None:
         return nlp
     lib = library_path(key, hessian)
-    if lib.exists():
+    if _used(lib):
         return str(lib)
+    prune_cache(CACHE_LIMIT - 1)
     try:
         if mode == "1":
             _compile(nlp, lib, cc, hessian)
@@ -145,7 +153,52 @@ def cached_library(key: str, hessian: str = "limited-memory") -> str | None:
     if _codegen_mode() == "0":
         return None
     lib = library_path(key, hessian)
-    return str(lib) if lib.exists() else None
+    return str(lib) if _used(lib) else None
+
+
+def _used(lib: Path) -> bool:
+    """Whether ``lib`` is on disk; if so its time is set to now (it was just used)."""
+    try:
+        os.utime(lib)
+    except FileNotFoundError:
+        return False
+    except OSError:  # a read-only cache can still be used
+        return lib.exists()
+    return True
+
+
+def prune_cache(keep: int = CACHE_LIMIT) -> list[Path]:
+    """Remove all but the ``keep`` most recently used libraries of the cache; the removed.
+
+    Parameters
+    ----------
+    keep : int
+        How many libraries to keep (by modification time, which each use sets).
+
+    Returns
+    -------
+    list of Path
+        The libraries removed, least recently used first.
+    """
+    libraries = sorted(cache_dir().glob("optimal_*.so"), key=_mtime, reverse=True)
+    removed = []
+    for lib in reversed(libraries[max(keep, 0) :]):
+        try:
+            lib.unlink()
+        except OSError as exc:
+            logger.warning("cannot remove the unused library %s: %s", lib, exc)
+            continue
+        removed.append(lib)
+    if removed:
+        logger.info("removed %d least recently used compiled problems", len(removed))
+    return removed
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except FileNotFoundError:
+        return 0.0
 
 
 def library_path(key: str, hessian: str = "limited-memory") -> Path:

@@ -140,3 +140,26 @@ def _tiny_nlp() -> dict:
 
     x = ca.MX.sym("x", 2)
     return {"x": x, "f": ca.sumsqr(x), "g": x[0] + x[1]}
+
+
+def test_the_cache_keeps_the_most_recently_used_libraries(cache: Path) -> None:
+    cache.mkdir(parents=True)
+    now = time.time()
+    libraries = [cache / f"optimal_{i:020d}.so" for i in range(6)]
+    for age, lib in enumerate(libraries):  # libraries[0] the newest
+        lib.write_bytes(b"")
+        os.utime(lib, (now - 3600 * (age + 1), now - 3600 * (age + 1)))
+    other = cache / "notes.txt"
+    other.write_text("not a library")
+    used = libraries[5]  # the oldest, then used: it is kept
+    used_key = used.name
+    assert compiled._used(used)
+    assert not compiled._used(cache / "optimal_missing.so")
+
+    removed = compiled.prune_cache(keep=3)
+
+    assert [p.name for p in removed] == [libraries[4].name, libraries[3].name, libraries[2].name]
+    assert sorted(p.name for p in cache.iterdir()) == sorted(
+        [libraries[0].name, libraries[1].name, used_key, other.name]
+    )
+    assert compiled.prune_cache(keep=3) == []
