@@ -28,7 +28,55 @@ from planner.model.pose import Pose
 from planner.plan.validate import TOLERANCES
 from planner.robot import Robot
 
-__all__ = ["boundary_state", "check_boundary_twist", "largest_motor_speed", "twist_or_rest"]
+__all__ = [
+    "END_TOLERANCE",
+    "boundary_state",
+    "check_boundary_twist",
+    "end_state_gap",
+    "largest_motor_speed",
+    "twist_or_rest",
+]
+
+END_TOLERANCE = 1e-6
+"""Largest gap between the motion integrated under the solver's controls and its goal node.
+
+Per state component, in that component's unit (m, rad, m/s, rad/s, m/s^2,
+rad/s^2). IPOPT accepts a solution whose dynamics constraints hold to its
+constraint tolerance only (and "solved to an acceptable level" to far less);
+the motion is integrated from the start under the solved controls, so their
+residual shows up as this gap at the end.
+"""
+_COMPONENTS = tuple((name, "m") for name in ("x", "y", "z")) + tuple(
+    (name, "rad") for name in ("phi_x", "phi_y", "phi_z")
+)
+_ORDERS = (("", ""), ("_dot", "/s"), ("_ddot", "/s^2"))
+
+
+def end_state_gap(
+    integrated: np.ndarray, solved: np.ndarray, tolerance: float = END_TOLERANCE
+) -> str | None:
+    """Why a solved motion does not end at its goal node, or None where it does.
+
+    Parameters
+    ----------
+    integrated : ndarray, shape (6 k,)
+        The last node of the motion integrated from the start under the
+        solver's controls: ``(p, phi, p_dot, phi_dot[, p_ddot, phi_ddot])``.
+    solved : ndarray, shape (6 k,)
+        The solver's last node (the goal state, fixed by its bounds).
+    tolerance : float
+        Largest gap per component, in the component's unit.
+    """
+    gap = np.abs(np.asarray(integrated, dtype=float) - np.asarray(solved, dtype=float))
+    i = int(np.argmax(np.where(np.isnan(gap), np.inf, gap)))
+    if gap[i] <= tolerance:
+        return None
+    (name, unit), (order, per) = _COMPONENTS[i % 6], _ORDERS[i // 6]
+    return (
+        f"the motion integrated under the solver's controls ends {gap[i]:.3g} {unit}{per} "
+        f"from the goal state in {name}{order} (tolerance {tolerance:g}): the solver's "
+        "dynamics constraints were not met"
+    )
 
 
 def largest_motor_speed(robot: Robot, pose: Pose, twist: np.ndarray) -> float:

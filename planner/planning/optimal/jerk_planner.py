@@ -38,6 +38,7 @@ from planner.plan.path_law import PathMotion
 from planner.plan.plan import Plan
 from planner.plan.validate import validate
 from planner.planning.jerk import JerkLimitedPlanningError
+from planner.planning.optimal.boundary import end_state_gap
 from planner.planning.optimal.jerk_problem import (
     DYNAMIC_INTERIOR,
     JerkProblem,
@@ -277,6 +278,9 @@ def plan_jerk_limited(
         # state (accelerations included) is continuous at every node.
         motion = JerkMotion.integrate(y[:, 0], limits.jerk * u.T, duration, r0)
         stats = {**stats, "end_mismatch": float(np.abs(motion.nodes[-1] - y[:, -1]).max())}
+        gap = end_state_gap(motion.nodes[-1], y[:, -1])
+        if gap is not None:
+            return None, stats, gap
         return motion, stats, None
 
     def accept(motion: JerkMotion, stats: dict[str, Any], m: int) -> tuple[Plan | None, str | None]:

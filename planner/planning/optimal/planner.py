@@ -41,6 +41,7 @@ from planner.planning.jerk import JerkLimitedPlanningError
 from planner.planning.optimal.boundary import (
     boundary_state,
     check_boundary_twist,
+    end_state_gap,
     largest_motor_speed,
     twist_or_rest,
 )
@@ -403,6 +404,9 @@ def plan_time_optimal(
             motion = motion_of(solution)
             end = motion.nodes[-1] - solution.x[:, -1]
             solver = {**solver, "end_mismatch": float(np.abs(end).max())}
+            gap = end_state_gap(motion.nodes[-1], solution.x[:, -1])
+            if gap is not None:
+                return None, gap
             plan = plan_from_motion(robot, limits, "optimal", motion, rate_hz, solver)
             plan = plan.with_certificate(validate(plan, robot, limits, rate_hz=max(rate_hz, 1e3)))
         except PlanRejectedError as exc:
