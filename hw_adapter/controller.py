@@ -17,7 +17,7 @@ from types import TracebackType
 import numpy as np
 
 from hw_adapter.errors import CommandRejectedError, ControllerFaultError, ReplyTimeoutError
-from hw_adapter.link import Link, LinkStats
+from hw_adapter.link import Link, LinkStats, SetpointRefusal
 from hw_adapter.protocol import (
     PROTOCOL_VERSION,
     Codec,
@@ -178,6 +178,16 @@ class Controller(ABC):
     def events(self) -> list[tuple[float, Event]]:
         """Unsolicited events since the last call."""
 
+    @abstractmethod
+    def take_refusal(self) -> SetpointRefusal | None:
+        """The first set-point refused after it was sent, since the last call; clears it.
+
+        Never waits (the real-time loops call it every cycle). A controller that
+        checks set-points before they leave the host raises
+        :class:`~hw_adapter.errors.CommandRejectedError` from :meth:`send_live` /
+        :meth:`send_buffered` instead, and has nothing to keep here.
+        """
+
     @property
     @abstractmethod
     def stats(self) -> LinkStats:
@@ -328,6 +338,10 @@ class ProtocolController(Controller):
     def events(self) -> list[tuple[float, Event]]:
         """See :meth:`Controller.events`."""
         return self.link.events()
+
+    def take_refusal(self) -> SetpointRefusal | None:
+        """See :meth:`Controller.take_refusal` (an ``ERR`` answering ``LSP`` or ``SP``)."""
+        return self.link.take_refusal()
 
     @property
     def stats(self) -> LinkStats:

@@ -20,7 +20,7 @@ import numpy as np
 
 from hw_adapter.controller import Controller, StreamMode
 from hw_adapter.errors import CommandRejectedError, HardwareError
-from hw_adapter.link import LinkStats
+from hw_adapter.link import LinkStats, SetpointRefusal
 from hw_adapter.protocol import DriveState, Event, Fault, StatusReport
 
 __all__ = ["RobotDriver", "RobotFeedback", "RobotStatus"]
@@ -230,7 +230,7 @@ class RobotDriver:
 
     def send_live(
         self, positions: np.ndarray, velocities: np.ndarray, forces: np.ndarray | None = None
-    ) -> None:
+    ) -> tuple[int, ...]:
         """One live set-point to each controller, back to back.
 
         Parameters
@@ -239,9 +239,16 @@ class RobotDriver:
             m, m/s.
         forces : ndarray, shape (3, 2), optional
             Force feed-forward, N.
+
+        Returns
+        -------
+        tuple of 3 int
+            Each controller's sequence number of its frame (what a refusal names).
         """
-        for i, c in enumerate(self.controllers):
+        return tuple(
             c.send_live(positions[i], velocities[i], None if forces is None else forces[i])
+            for i, c in enumerate(self.controllers)
+        )
 
     def send_buffered(
         self,
@@ -249,10 +256,12 @@ class RobotDriver:
         positions: np.ndarray,
         velocities: np.ndarray,
         forces: np.ndarray | None = None,
-    ) -> None:
+    ) -> tuple[int, ...]:
         """Queue the set-point of trajectory time ``t`` (s) on each controller (see send_live)."""
-        for i, c in enumerate(self.controllers):
+        return tuple(
             c.send_buffered(t, positions[i], velocities[i], None if forces is None else forces[i])
+            for i, c in enumerate(self.controllers)
+        )
 
     def run(self, delay: float) -> None:
         """Start the three queues ``delay`` s from now (the delay absorbs the send skew)."""
@@ -294,6 +303,17 @@ class RobotDriver:
                 ]
             ),
         )
+
+    def take_refusals(self) -> tuple[SetpointRefusal | None, ...]:
+        """Each controller's first refused set-point since the last call; never waits.
+
+        See :meth:`Controller.take_refusal`.
+        """
+        return tuple(c.take_refusal() for c in self.controllers)
+
+    def motor_of(self, controller: str) -> int | None:
+        """The motor index of the controller named ``controller`` (None if none is)."""
+        return next((i for i, c in enumerate(self.controllers) if c.name == controller), None)
 
     def events(self) -> list[tuple[int, float, Event]]:
         """Unsolicited events of the three: (motor, host time, event)."""

@@ -15,6 +15,10 @@ controller's own numbers reveal what the link did to its frames:
 
 Errors raised on the receive thread (a broken link) are kept and resurface in
 the caller through :meth:`Link.check` (and every later request).
+
+Set-points are posted without waiting; an ``ERR`` answering one is a refusal
+(``setpoint_errors``), and the first since it was last taken is kept for the
+real-time loop to take without waiting (:meth:`Link.take_refusal`).
 """
 
 from __future__ import annotations
@@ -42,11 +46,45 @@ from hw_adapter.protocol import (
 )
 from hw_adapter.transport import Transport
 
-__all__ = ["Link", "LinkStats"]
+__all__ = ["SETPOINT_OPS", "Link", "LinkStats", "SetpointRefusal"]
 
 log = logging.getLogger(__name__)
 
 _FEEDBACK_OPS = frozenset({Op.LSP, Op.SP})
+
+SETPOINT_OPS = frozenset(op.value for op in _FEEDBACK_OPS)
+"""The set-point commands (``"LSP"``, ``"SP"``), as :attr:`CommandRejectedError.op` names them."""
+
+
+@dataclass(frozen=True)
+class SetpointRefusal:
+    """A set-point a controller refused.
+
+    Attributes
+    ----------
+    controller : str
+    op : str
+        ``"LSP"`` or ``"SP"``.
+    code, detail : str
+        The controller's error code (``"JUMP"``, ``"LIMIT"``, ``"ORDER"``, ...) and text.
+    seq : int or None
+        Sequence number of the refused frame; None when the set-point was refused
+        before it left the host (a controller checking it synchronously).
+    at : float
+        Host time the refusal arrived (``time.monotonic``), s.
+    """
+
+    controller: str
+    op: str
+    code: str
+    detail: str
+    seq: int | None
+    at: float
+
+    @classmethod
+    def of(cls, exc: CommandRejectedError, at: float) -> SetpointRefusal:
+        """The refusal a synchronously raised ``exc`` (a set-point command's) stands for."""
+        return cls(exc.controller, exc.op, exc.code, exc.detail, None, at)
 
 
 @dataclass
@@ -137,6 +175,7 @@ class Link:
         self._latest: Feedback | None = None
         self._latest_at = 0.0
         self._events: collections.deque[tuple[float, Event]] = collections.deque(maxlen=256)
+        self._refusal: SetpointRefusal | None = None
         self._open = False
 
     # Lifecycle --------------------------------------------------------------
@@ -149,6 +188,7 @@ class Link:
         self._recent.clear()
         self._recent_set.clear()
         self._latest = None
+        self._refusal = None
         self.transport.open(self)
         self._open = True
 
@@ -220,6 +260,19 @@ class Link:
         pending.event.set()
         if frame.kind is Kind.ERR and pending.op in _FEEDBACK_OPS:
             self.stats.setpoint_errors += 1
+            if self._refusal is None:
+                code, detail = cast(tuple[str, str], frame.payload)
+                self._refusal = SetpointRefusal(
+                    self.name, pending.op.value, code, detail, pending.seq, now
+                )
+                log.warning(
+                    "%s: %s seq %d refused: %s %s",
+                    self.name,
+                    pending.op.value,
+                    pending.seq,
+                    code,
+                    detail,
+                )
         if stale:
             return
         if isinstance(frame.payload, Feedback):
@@ -324,6 +377,17 @@ class Link:
             if self._latest is None:
                 return None
             return self._latest, self._latest_at
+
+    def take_refusal(self) -> SetpointRefusal | None:
+        """The first set-point refused since the last call (None if none); clears it.
+
+        Later refusals until then are only counted (``setpoint_errors``). Holds
+        the receive lock for an assignment only: a real-time loop may call it
+        every cycle.
+        """
+        with self._rx_lock:
+            refusal, self._refusal = self._refusal, None
+        return refusal
 
     def events(self) -> list[tuple[float, Event]]:
         """Events received and not yet taken (host time, event); clears them."""

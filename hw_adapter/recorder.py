@@ -45,7 +45,8 @@ class ExecutionEvent:
     t : float
         Seconds since the execution started (host clock).
     kind : str
-        ``"state"``, ``"stop"``, ``"fault"``, ``"controller_event"``, ``"link"``, ``"timing"``.
+        ``"state"``, ``"stop"``, ``"fault"``, ``"controller_event"``, ``"link"``, ``"timing"``,
+        ``"refused"`` (a set-point a controller refused).
     detail : str
     data : dict
         Structured fields (JSON-ready).

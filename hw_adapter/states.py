@@ -71,6 +71,11 @@ class EndReason(enum.StrEnum):
     """The host missed set-points for longer than the controller's watchdog."""
     LINK_LOST = "link_lost"
     CONTROLLER_FAULT = "controller_fault"
+    SETPOINT_REFUSED = "setpoint_refused"
+    """A controller refused a set-point (``ERR`` to ``LSP``/``SP``, or a CANopen
+    controller's synchronous rejection): the host stopped every controller under
+    control; the detail names the controller, the command, the drive's code and
+    text, and the set-point's plan and trajectory times."""
     END_TOLERANCE = "end_tolerance"
     """The plan finished but the motors did not settle at its last set-point."""
     ADAPTER_CRASH = "adapter_crash"

@@ -78,6 +78,7 @@ from hw_adapter.errors import (
     ReplyTimeoutError,
     TransportError,
 )
+from hw_adapter.link import SetpointRefusal
 from hw_adapter.protocol import DriveState, Event, Fault, Feedback, StatusReport
 from planner.model.limits import Limits
 from planner.model.params import RobotParams
@@ -884,6 +885,15 @@ class Cia402Controller(Controller):
         self._watchdog = watchdog
 
     # Set-points -------------------------------------------------------------------
+
+    def take_refusal(self) -> SetpointRefusal | None:
+        """See :meth:`Controller.take_refusal`: always None here.
+
+        Set-points are checked as they are written into the process image or the
+        record queue: :meth:`send_live` and :meth:`send_buffered` raise
+        :class:`CommandRejectedError` then, before anything leaves the host.
+        """
+        return None
 
     def send_live(
         self, position: np.ndarray, velocity: np.ndarray, force: np.ndarray | None = None

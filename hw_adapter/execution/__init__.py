@@ -8,6 +8,7 @@ One module per job:
 * :mod:`~hw_adapter.execution.live` and :mod:`~hw_adapter.execution.buffered`:
   the two real-time loops;
 * :mod:`~hw_adapter.execution.supervision`: the safety decisions, as pure functions;
+* :mod:`~hw_adapter.execution.refusals`: a refused set-point, named, as a stop;
 * :mod:`~hw_adapter.execution.recording`: typed records, batching, the writer thread;
 * :mod:`~hw_adapter.execution.config` and :mod:`~hw_adapter.execution.status`:
   the configuration and the snapshots the adapter shows;

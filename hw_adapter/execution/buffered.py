@@ -10,7 +10,9 @@ cannot work, the controllers' own controlled stops (``STOP``) end the motion
 instead: a controller not answering (the cut needs every answer), a cut
 refused, a controller that faults or stops itself during the stop, the stop
 not finished in time. A queue that runs dry (an underrun) is a stop the same
-way, since what comes next would be a jump.
+way, since what comes next would be a jump. A refused set-point is a host stop
+(``setpoint_refused``), begun the cycle after the refusal arrived: the cut drops
+it and everything after it; a stop record refused hands the stop to the controllers.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 from hw_adapter.controller import StreamMode
 from hw_adapter.driver import RobotFeedback
 from hw_adapter.errors import HardwareError
+from hw_adapter.execution.refusals import SentSetpoint
 from hw_adapter.execution.supervision import (
     StopRequest,
     buffered_reference,
@@ -79,6 +82,9 @@ class _BufferedLoop:
         self.underruns_before = 0
         self.t_run = 0.0
         self.last_send: float | None = None
+        self.stop_from = math.inf  # entries from here on are the queued stop's
+        self.log: list[SentSetpoint] = []  # entry j: what was sent as set-point j
+        self.sending = self.setpoint(0)  # the set-point being sent
 
     @property
     def n(self) -> int:
@@ -86,13 +92,21 @@ class _BufferedLoop:
 
     # Sending ----------------------------------------------------------------
 
+    def setpoint(self, j: int, seqs: tuple[int, ...] = ()) -> SentSetpoint:
+        """Entry ``j`` as a refusal would name it."""
+        part = "approach" if j < self.approach_n else "stop" if j >= self.stop_from else "plan"
+        return SentSetpoint(seqs, j * self.dt, float(self.plan_t[j]), part)
+
     def send_up_to(self, target: int, record: bool = True) -> None:
         run = self.run
         while self.sent < target:
             j = self.sent
-            run.driver.send_buffered(
+            self.sending = self.setpoint(j)
+            seqs = run.driver.send_buffered(
                 j * self.dt, self.positions[j], self.velocities[j], self.forces[j]
             )
+            del self.log[j:]  # what a cut dropped was replaced
+            self.log.append(replace(self.sending, seqs=seqs))
             if record:
                 self.record(j)
             self.sent += 1
@@ -117,6 +131,7 @@ class _BufferedLoop:
         self.accelerations = np.concatenate([self.accelerations[keep], stop.accelerations[1:]])
         self.forces = np.concatenate([self.forces[keep], feed_forward_of(stop)[1:]])
         self.plan_t = np.concatenate([self.plan_t[keep], stop.plan_t[1:]])
+        self.stop_from = self.sent
         self.ended = False
         sc = run.cfg.safety
         self.stop_deadline = now + (self.n - self.sent) * self.dt + sc.settle_timeout + STOP_MARGIN
@@ -127,12 +142,15 @@ class _BufferedLoop:
         """Judge the feedback and take stop requests; True when the execution has ended."""
         run = self.run
         request = run.take_request()
+        sc = run.cfg.safety
+        ref = None
+        if request is None and fb is not None:
+            # Against what the controllers were given, not the whole plan.
+            queued = self.positions[: self.sent]
+            ref, self.last_j = buffered_reference(fb, queued, self.dt, self.last_j)
         if request is None:
-            ref = None
-            if fb is not None:  # against what the controllers were given, not the whole plan
-                queued = self.positions[: self.sent]
-                ref, self.last_j = buffered_reference(fb, queued, self.dt, self.last_j)
-            sc = run.cfg.safety
+            request = run.refusal(self.log)
+        if request is None:
             verdict = judge(fb, ref, now, sc, run.watch, stale_after=sc.buffered_watchdog)
             run.watch = verdict.watch
             if verdict.tracking is not None:
@@ -140,6 +158,11 @@ class _BufferedLoop:
             request = verdict.stop
         if request is None:
             return False
+        return self.begin_stop(request, now, tau_host)
+
+    def begin_stop(self, request: StopRequest, now: float, tau_host: float) -> bool:
+        """Cut the queues and queue a stop (or hand it over); True when the execution has ended."""
+        run = self.run
         self.stopping = request
         run.begin_stopping(request)
         if request.reason is EndReason.FEEDBACK_LOST:
@@ -162,7 +185,10 @@ class _BufferedLoop:
         assert self.stopping is not None
         sc = run.cfg.safety
         why = ""
-        if fb is not None and fb.age(now, since=run.watch.resumed_at) > sc.feedback_timeout:
+        refused = run.refusal(self.log)
+        if refused is not None:  # a controller refusing the queued stop is not following it
+            why = f"during the stop, {refused.detail}"
+        elif fb is not None and fb.age(now, since=run.watch.resumed_at) > sc.feedback_timeout:
             why = "no feedback during the stop"
         elif fb is not None and any(
             s in (DriveState.STOPPING, DriveState.FAULT, DriveState.DISABLED) for s in fb.states
@@ -200,8 +226,13 @@ class _BufferedLoop:
             run.finish(self.stopping.reason, self.stopping.detail)
             return True
         if run.settled(self.positions[-1], sc.end_tolerance):
+            late = run.refusal(self.log)  # one answered since this cycle's supervision
             run.disable()
-            run.finish(EndReason.COMPLETED, "at the plan's last set-point")
+            if late is not None:
+                run.begin_stopping(late)
+                run.finish(late.reason, late.detail)
+            else:
+                run.finish(EndReason.COMPLETED, "at the plan's last set-point")
             return True
         if tau_host > (self.n - 1) * self.dt + sc.settle_timeout + run.cfg.lookahead:
             run.disable()
@@ -229,7 +260,11 @@ class _BufferedLoop:
             self.t_run = time.monotonic()
             driver.run(cfg.start_delay)
         except HardwareError as exc:
-            run.fail(exc)
+            rejected = run.rejected(exc, self.sending)  # before RUN: nothing moves yet
+            if rejected is None:
+                run.fail(exc)
+            else:
+                run.hand_over(rejected)
             return
         self.t_run += cfg.start_delay
         for j in range(self.sent):  # now that trajectory time 0 is known
@@ -278,8 +313,12 @@ class _BufferedLoop:
                     driver.end()
                     self.ended = True
             except HardwareError as exc:
-                run.fail(exc)
-                return
+                rejected = None if self.stopping is not None else run.rejected(exc, self.sending)
+                if rejected is None:
+                    run.fail(exc)
+                    return
+                if self.begin_stop(rejected, now, tau_host):  # refused as it was sent
+                    return
             fb = driver.feedback()
             if fb is not None and fb.received.min() >= run.started_at:
                 run.underruns = fb.underruns - self.underruns_before

@@ -4,18 +4,22 @@ For controllers without a trajectory queue. The host is in the loop every
 cycle: a host stall past the controllers' watchdog stops the motion (they stop
 themselves; the host then sends nothing more). Stops the host commands are a
 ruckig stopping profile from the last commanded state, streamed like the plan.
+A refused set-point is such a stop (``setpoint_refused``), begun the cycle after
+the refusal arrived; a stop set-point refused hands the stop to the controllers.
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hw_adapter.controller import StreamMode
 from hw_adapter.errors import HardwareError
+from hw_adapter.execution.refusals import SentSetpoint
 from hw_adapter.execution.supervision import (
     StopRequest,
     clock_offsets,
@@ -35,6 +39,10 @@ __all__ = ["run_live"]
 SENT_KEPT = 16
 """Recent set-points kept to know which one a feedback answers."""
 
+REFUSAL_WINDOW = 1024
+"""Recent set-points kept to name the one a refusal answers (1 s at 1 kHz: far
+beyond any reply's delay)."""
+
 STOP_HOLD = 0.02
 """After a host stop's last set-point, how long to wait for rest before disabling, s."""
 
@@ -53,6 +61,7 @@ def run_live(run: ExecutionRun) -> None:
     stopping: StopRequest | None = None
     last_send: float | None = None
     sent: deque[tuple[float, np.ndarray]] = deque(maxlen=SENT_KEPT)
+    log: deque[SentSetpoint] = deque(maxlen=REFUSAL_WINDOW)
     zero = np.zeros((3, 2))
     cmd = (seg.positions[0], zero, zero)  # last commanded state, for a continuous stop
     t = run.ticker
@@ -69,8 +78,14 @@ def run_live(run: ExecutionRun) -> None:
         if stall is not None:  # their watchdogs are stopping them already
             run.hand_over(stall, tell=False)
             return
+        refused = run.refusal(log)
+        if stopping is not None and refused is not None:
+            # A controller refusing the host's stop is not following it: their own stops.
+            run.hand_over(stopping, why=f"during the stop, {refused.detail}")
+            return
+        request = None
         if stopping is None:
-            request = run.take_request()
+            request = run.take_request() or refused
             if request is None:
                 try:
                     driver.check()  # a link found broken outranks what its last feedback showed
@@ -87,23 +102,35 @@ def run_live(run: ExecutionRun) -> None:
                 if verdict.tracking is not None:
                     run.tracked(verdict.tracking)
                 request = verdict.stop
-            if request is not None:
-                stopping = request
-                run.begin_stopping(request)
-                p, v, a = cmd
-                seg = stop_track(run.robot, run.limits, p, v, a, t.period)
-                seg_k0 = k - 1  # its entry 0 is the state just sent
-                end_since = None
+        if request is not None:
+            stopping = request
+            run.begin_stopping(request)
+            p, v, a = cmd
+            seg = stop_track(run.robot, run.limits, p, v, a, t.period)
+            seg_k0 = k - 1  # its entry 0 is the state just sent
+            end_since = None
         j = min(k - seg_k0, len(seg) - 1)
         at_end = k - seg_k0 >= len(seg) - 1
         pos = seg.positions[j]
         vel = zero if at_end else seg.velocities[j]
         force = zero if at_end or seg.forces is None else seg.forces[j]
+        part = "stop" if stopping is not None else "approach" if seg is run.approach else "plan"
+        sending = SentSetpoint((), t.deadline(k) - t.t0, float(seg.plan_t[j]), part)
         try:
-            driver.send_live(pos, vel, force)
+            seqs = driver.send_live(pos, vel, force)
         except HardwareError as exc:
-            run.fail(exc)
-            return
+            rejected = None if stopping is not None else run.rejected(exc, sending)
+            if rejected is None:
+                run.fail(exc)
+                return
+            # Refused as it was sent (some controllers may have it): stop from the
+            # state last sent to all, its entry 1 next cycle.
+            stopping = rejected
+            run.begin_stopping(rejected)
+            p, v, a = cmd
+            seg = stop_track(run.robot, run.limits, p, v, a, t.period)
+            seg_k0, end_since = k, None
+            continue
         sent_at = time.monotonic()
         stall = host_stall(last_send, sent_at, sc.watchdog)
         if stall is not None:  # held up while sending: the frames arrived that late
@@ -111,6 +138,7 @@ def run_live(run: ExecutionRun) -> None:
             return
         last_send = sent_at
         sent.append((last_send, pos))
+        log.append(replace(sending, seqs=seqs))
         cmd = (pos, vel, zero if at_end else seg.accelerations[j])
         run.setpoint(t.deadline(k) - run.started_at, float(seg.plan_t[j]), pos)
         if seg is run.track:
@@ -132,8 +160,13 @@ def run_live(run: ExecutionRun) -> None:
                     run.finish(EndReason.END_TOLERANCE, "approach did not settle")
                     return
             elif run.settled(pos, sc.end_tolerance):
+                late = run.refusal(log)  # one refused on the way, answered since the cycle began
                 run.disable()
-                run.finish(EndReason.COMPLETED, "at the plan's last set-point")
+                if late is not None:
+                    run.begin_stopping(late)
+                    run.finish(late.reason, late.detail)
+                else:
+                    run.finish(EndReason.COMPLETED, "at the plan's last set-point")
                 return
             elif now - end_since > sc.settle_timeout:
                 run.disable()

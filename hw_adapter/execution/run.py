@@ -18,16 +18,17 @@ import gc
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
 
 from hw_adapter.controller import StreamMode
 from hw_adapter.driver import RobotDriver
-from hw_adapter.errors import HardwareError
+from hw_adapter.errors import CommandRejectedError, HardwareError
 from hw_adapter.execution.config import ExecutionConfig
 from hw_adapter.execution.recording import Finish, Recording, RecordWriter
+from hw_adapter.execution.refusals import SentSetpoint, find_sent, first_refusal, refusal_stop
 from hw_adapter.execution.status import ExecutionStatus
 from hw_adapter.execution.supervision import (
     FeedbackWatch,
@@ -36,6 +37,7 @@ from hw_adapter.execution.supervision import (
     settled,
     stop_reason_for,
 )
+from hw_adapter.link import SETPOINT_OPS, SetpointRefusal
 from hw_adapter.realtime import set_fifo
 from hw_adapter.recorder import ExecutionEvent, ExecutionRecorder
 from hw_adapter.safety import Preflight
@@ -282,6 +284,55 @@ class ExecutionRun:
         self.disable()
         self.finish(request.reason, request.detail)
 
+    def refusal(self, sent: Iterable[SentSetpoint]) -> StopRequest | None:
+        """The first set-point a controller refused since the last look, as a stop (recorded).
+
+        Never waits: what the links kept (:meth:`RobotDriver.take_refusals`).
+
+        Parameters
+        ----------
+        sent : iterable of SentSetpoint
+            The set-points sent lately, to find the refused one by its frame.
+        """
+        first = first_refusal(self.driver.take_refusals())
+        if first is None:
+            return None
+        motor, refusal = first
+        return self._refused(motor, refusal, find_sent(sent, motor, refusal.seq))
+
+    def rejected(self, exc: HardwareError, sending: SentSetpoint) -> StopRequest | None:
+        """A set-point refused as it was sent (``exc`` raised by the send), as a stop (recorded).
+
+        None when ``exc`` is not a controller refusing a set-point.
+        """
+        if not (isinstance(exc, CommandRejectedError) and exc.op in SETPOINT_OPS):
+            return None
+        motor = self.driver.motor_of(exc.controller)
+        if motor is None:
+            return None
+        return self._refused(motor, SetpointRefusal.of(exc, time.monotonic()), sending)
+
+    def _refused(
+        self, motor: int, refusal: SetpointRefusal, setpoint: SentSetpoint | None
+    ) -> StopRequest:
+        stop = refusal_stop(motor, refusal, setpoint)
+        known = setpoint is not None
+        self.event(
+            "refused",
+            stop.detail,
+            motor=motor,
+            controller=refusal.controller,
+            op=refusal.op,
+            code=refusal.code,
+            drive_detail=refusal.detail,
+            seq=refusal.seq,
+            arrived=refusal.at - self.started_at,
+            t=setpoint.t if known else None,
+            plan_t=setpoint.plan_t if known and np.isfinite(setpoint.plan_t) else None,
+            part=setpoint.part if known else None,
+        )
+        return stop
+
     def fail(self, exc: HardwareError) -> None:
         """A command to the controllers failed: stop, with the reason the error's type names."""
         self.event("link", f"{type(exc).__name__}: {exc}")
@@ -366,6 +417,7 @@ class ExecutionRun:
         watchdog = sc.watchdog if mode is StreamMode.LIVE else sc.buffered_watchdog
         self.driver.configure(mode, watchdog)
         self.driver.enable()
+        self.driver.take_refusals()  # an earlier motion's are not this one's
 
     def _set_priority(self) -> None:
         refused = set_fifo(self.cfg.realtime_priority)

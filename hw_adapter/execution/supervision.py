@@ -24,6 +24,7 @@ from hw_adapter.errors import (
     ReplyTimeoutError,
     TransportError,
 )
+from hw_adapter.link import SETPOINT_OPS
 from hw_adapter.protocol import DriveState, Fault
 from hw_adapter.safety import SafetyConfig
 from hw_adapter.states import EndReason
@@ -156,10 +157,13 @@ def stop_reason_for(exc: HardwareError) -> EndReason:
     """The end reason of a motion stopped by ``exc``, named after the error's type.
 
     A broken or silent link, or a garbled frame, is ``link_lost``; a
-    controller refusing a command or reporting faults is ``controller_fault``.
+    controller refusing a set-point (``LSP``, ``SP``) is ``setpoint_refused``;
+    one refusing another command or reporting faults is ``controller_fault``.
     """
     if isinstance(exc, TransportError | ReplyTimeoutError | ProtocolError):
         return EndReason.LINK_LOST
+    if isinstance(exc, CommandRejectedError) and exc.op in SETPOINT_OPS:
+        return EndReason.SETPOINT_REFUSED
     if isinstance(exc, CommandRejectedError | ControllerFaultError):
         return EndReason.CONTROLLER_FAULT
     return EndReason.CONTROLLER_FAULT

@@ -182,6 +182,7 @@ class SimController:
         self._stop: StopProfile | None = None
         self._stop_at = 0.0
         self._homing_until: float | None = None
+        self._refuse_next: tuple[int, str] = (0, "")  # SIM REFUSE: how many more, with what code
         self.history: list[tuple[float, str]] = []
         """(time, what) of every state change and fault, for tests."""
         port.hold()
@@ -317,7 +318,7 @@ class SimController:
         fx: float = 0.0,
         fy: float = 0.0,
     ) -> None:
-        if self._refused_for_setpoints(seq, StreamMode.LIVE):
+        if self._refused_for_setpoints(seq, StreamMode.LIVE) or self._refused_as_injected(seq):
             return
         p, v = np.array([x, y]), np.array([vx, vy])
         if self._live is not None and self.state is DriveState.MOVING:
@@ -346,7 +347,7 @@ class SimController:
         fx: float = 0.0,
         fy: float = 0.0,
     ) -> None:
-        if self._refused_for_setpoints(seq, StreamMode.BUFFERED):
+        if self._refused_for_setpoints(seq, StreamMode.BUFFERED) or self._refused_as_injected(seq):
             return
         t = t_us * 1e-6
         p, v = np.array([x, y]), np.array([vx, vy])
@@ -453,6 +454,10 @@ class SimController:
         self._ok(seq, "SIM", "REPLY", fault.value, str(count))  # not itself disturbed
         self._replies.inject(fault, count)
 
+    def _sim_refuse(self, seq: int, now: float, count: int, code: str) -> None:
+        self._refuse_next = (count, code)
+        self._ok(seq, "SIM", "REFUSE", str(count), code)
+
     def _sim_mute(self, seq: int, now: float, ms: int) -> None:
         self._ok(seq, "SIM", "MUTE", str(ms))
         self.mute(ms * 1e-3)
@@ -481,6 +486,15 @@ class SimController:
             self._err(seq, "STATE", self.state.value)
         else:
             return False
+        return True
+
+    def _refused_as_injected(self, seq: int) -> bool:
+        """``SIM REFUSE``: refuse (True) this set-point, as a drive refusing it would."""
+        count, code = self._refuse_next
+        if count <= 0:
+            return False
+        self._refuse_next = (count - 1, code)
+        self._refuse(seq, Refusal(code, f"injected ({count - 1} more to refuse)"))
         return True
 
     def _refuse(self, seq: int, refusal: Refusal) -> None:
@@ -856,5 +870,8 @@ SIM_COMMANDS: dict[str, Command] = {
         SimController._sim_reply,
     ),
     "MUTE": Command(Signature((Arg("ms", integer(1, 60_000)),)), SimController._sim_mute),
+    "REFUSE": Command(
+        Signature((Arg("n", integer(0, 1000)), Arg("code", token))), SimController._sim_refuse
+    ),
 }
 """Fault injection (simulator only)."""

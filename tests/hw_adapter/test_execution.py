@@ -32,7 +32,7 @@ from hw_adapter.errors import (
     ResetRefusedError,
 )
 from hw_adapter.execution import ExecutionConfig, ExecutionManager, approve
-from hw_adapter.protocol import DriveState, Fault
+from hw_adapter.protocol import DriveState, Fault, LineCodec
 from hw_adapter.recorder import InMemoryRecorder
 from hw_adapter.safety import SafetyConfig
 from hw_adapter.states import EndReason, ExecutionState, check_transition
@@ -417,6 +417,121 @@ def test_a_failed_end_is_named_after_the_error_not_internal_error(
     for sim in rack.controllers:  # stopped by their own STOP, then disabled
         assert sim.snapshot().state in (DriveState.DISABLED, DriveState.FAULT)
         assert np.abs(sim.snapshot().velocity).max() < 1e-3
+
+
+def setpoint_frames(tr) -> list[tuple[str, tuple[str, ...]]]:
+    """Every request a recording transport wrote, in order: (op, args as sent)."""
+    out = []
+    for item in LineCodec().decode_requests(bytes(tr.sent)):
+        assert isinstance(item, tuple), item
+        _, req = item
+        out.append((req.op.value, tuple(str(a) for a in req.args)))
+    return out
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_refused_setpoint_stops_the_motion_naming_it(make, clock, plan, mode) -> None:
+    """Motor 1's simulator refuses one set-point mid-plan (``SIM REFUSE 1 JUMP``).
+
+    Before, the ERR only counted in ``setpoint_errors``: the execution streamed on and
+    ended ``completed``. Now it ends ``setpoint_refused`` naming the controller, the
+    command, the drive's code and text and the set-point's plan time; the stop begins
+    within one host cycle of the ERR's arrival, and after it begins every frame to every
+    controller is the stop's (the frames, read back from the bytes, are the recording).
+    """
+    m, rack, transports, rec = make(config=MODES[mode], record_bytes=True)
+    op = "LSP" if mode == "live" else "SP"
+    dt = 1.0 / m.config.rate_hz
+    eid, st = run(m, plan, once_at(150, lambda: m.driver.controllers[1].sim("REFUSE", 1, "JUMP")))
+    assert st.state is ExecutionState.ABORTED, st.detail
+    assert st.reason is EndReason.SETPOINT_REFUSED, st.detail
+    # The set-point refused: motor 1's first set-point frame after the SIM frame, the
+    # k-th it was sent.
+    frames1 = setpoint_frames(transports[1])
+    at = next(i for i, (o, a) in enumerate(frames1) if o == "SIM" and a[0] == "REFUSE")
+    after = next(i for i in range(at, len(frames1)) if frames1[i][0] == op)
+    refused = frames1[after][1]
+    k = sum(o == op for o, _ in frames1[:after])
+    r = rec.executions[eid]
+    p = r.setpoint_positions()
+    _, plan_t = r.setpoint_times()
+    # Every set-point frame sent to every controller is a set-point recorded, in order.
+    xy = slice(0, 2) if op == "LSP" else slice(1, 3)
+    for i, tr in enumerate(transports):
+        sent = np.array([[float(v) for v in a[xy]] for o, a in setpoint_frames(tr) if o == op])
+        assert sent.shape == p[:, i].shape, (i, sent.shape, p.shape)
+        np.testing.assert_allclose(sent, p[:, i], atol=1e-7)
+    if mode == "live":
+        assert plan_t[k] == pytest.approx(151 * dt, abs=EPS)  # the cycle after the hook's
+        refused_plan_t = plan_t[k]
+    else:
+        refused_plan_t = int(refused[0]) * 1e-6  # no approach: trajectory time is plan time
+        assert plan_t[k] == pytest.approx(refused_plan_t, abs=1e-6)
+    assert (
+        f"motor 1: controller motor1 refused set-point {op} at plan t = {refused_plan_t:.4f} s"
+        in st.detail
+    ), st.detail
+    assert st.detail.endswith("JUMP injected (0 more to refuse)"), st.detail
+    # Within one host cycle of the ERR's arrival, the stop began ...
+    (ev,) = [e for e in r.events if e.kind == "refused"]
+    assert ev.data["controller"] == "motor1" and ev.data["op"] == op
+    assert ev.data["code"] == "JUMP" and ev.data["plan_t"] == pytest.approx(refused_plan_t)
+    stop = next(e for e in r.events if e.kind == "stop")
+    assert stop.data["reason"] == "setpoint_refused"
+    assert 0.0 <= stop.t - ev.data["arrived"] <= dt + EPS, (stop.t, ev.data)
+    # ... and from then on only the stop was sent: no set-point of the plan to anyone.
+    first_stop = int(np.flatnonzero(np.isnan(plan_t))[0])
+    assert np.isnan(plan_t[first_stop:]).all()
+    if mode == "live":
+        assert first_stop == k + 1  # the very next cycle
+    else:  # the cut dropped the refused record and everything after it, on every
+        # controller; every record sent after it is the stop's
+        for tr in transports:
+            frames = setpoint_frames(tr)
+            (at_cut,) = [i for i, (o, _) in enumerate(frames) if o == "CUT"]
+            cut = int(frames[at_cut][1][0])
+            assert cut <= int(refused[0])
+            after_cut = [int(a[0]) for o, a in frames[at_cut:] if o == "SP"]
+            assert len(after_cut) == len(plan_t) - first_stop and min(after_cut) >= cut
+    sims = rack.controllers
+    assert [sum("REFUSED" in h for _, h in s.history) for s in sims] == [0, 1, 0]
+    clock.sleep(0.05)  # disabled near rest (below 10 mm/s): the brakes hold them
+    for sim in sims:  # the host's controlled stop, then disabled: no drive fault
+        snap = sim.snapshot()
+        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-5:]
+        assert np.abs(snap.velocity).max() < 1e-3
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_controller_refusing_the_stop_too_gets_its_own_stop(make, clock, plan, mode) -> None:
+    """Motor 1 refuses every set-point from mid-plan on, the host's stop's too: the
+    controllers' own stops (``STOP``) end the motion, still named after the first refusal."""
+    m, rack, _, rec = make(config=MODES[mode])
+    eid, st = run(
+        m, plan, once_at(150, lambda: m.driver.controllers[1].sim("REFUSE", 1000, "LIMIT"))
+    )
+    assert st.state is ExecutionState.ABORTED and st.reason is EndReason.SETPOINT_REFUSED
+    assert st.detail.startswith("motor 1: controller motor1 refused set-point"), st.detail
+    assert "LIMIT injected (999 more to refuse)" in st.detail, st.detail
+    stops = [e.detail for e in rec.executions[eid].events if e.kind == "stop"]
+    assert any("during the stop, motor 1: controller motor1 refused" in d for d in stops), stops
+    assert any(d.endswith("the controllers' own stop") for d in stops), stops
+    clock.sleep(0.05)
+    for sim in rack.controllers:
+        snap = sim.snapshot()
+        assert snap.state in (DriveState.DISABLED, DriveState.FAULT), sim.history[-5:]
+        assert np.abs(snap.velocity).max() < 1e-3
+
+
+def test_a_refusal_from_before_the_execution_does_not_stop_it(make, plan) -> None:
+    """A refusal the links kept from earlier (here: a set-point sent outside any
+    execution) is not this execution's."""
+    m, _, _, _ = make(config=LIVE)
+    c = m.driver.controllers[0]
+    c.configure(StreamMode.LIVE, 0.035)
+    c.send_live(np.array([5.0, 0.0]), np.zeros(2))  # refused: LIMIT (the motor is disabled)
+    _, st = run(m, plan)
+    assert st.state is ExecutionState.COMPLETED, st.detail
 
 
 @pytest.mark.parametrize("mode", MODES)
