@@ -38,6 +38,7 @@ from hw_adapter import (
 from hw_adapter.canopen.cia402 import State402
 from hw_adapter.canopen.controller import Cia402Controller
 from hw_adapter.canopen.objects import AXIS_OFFSET, EDS_PATH
+from hw_adapter.canopen.scaling import ScaleError
 from hw_adapter.canopen.sim.drives import SimulatedDrives
 from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
@@ -349,6 +350,60 @@ def test_every_fault_ends_in_a_controlled_stop_with_the_reason_named(name, injec
         assert st.state is ExecutionState.ABORTED, (st.reason, st.detail)
         assert st.reason is reason and detail in st.detail, st.detail
         assert st.progress < 1.0
+        assert_at_rest(rig)
+
+
+class RefusingScale:
+    """A controller's drive units that refuse the next set-point (a value that does not
+    fit: ``CommandRejectedError`` ``ARG`` from the send), then convert as before."""
+
+    def __init__(self, scale, what: str) -> None:
+        self.scale, self.what, self.left = scale, what, 1
+
+    def counts(self, metres: float, what: str = "position") -> int:
+        if what == self.what and self.left:
+            self.left -= 1
+            raise ScaleError(what, metres, "refused by the test")
+        return self.scale.counts(metres, what)
+
+    def __getattr__(self, name: str):
+        return getattr(self.scale, name)
+
+
+@pytest.mark.parametrize(
+    ("query", "mode", "op", "what"),
+    [
+        (CSP, StreamMode.LIVE, "LSP", "target position"),
+        (f"{RATE}&mode=ip", StreamMode.BUFFERED, "SP", "interpolation record"),
+    ],
+)
+def test_a_rejected_setpoint_ends_setpoint_refused(query, mode, op, what):
+    """The CANopen controller checks a set-point as it is sent and raises: the same stop
+    as a line-protocol ERR, ``setpoint_refused``, naming controller, command and code
+    (before, ``controller_fault``). Buffered, the cut the host's stop needs gives way to
+    the drives' quick stops (the generic IP buffer cannot drop what the drives hold)."""
+    plan = demo_plan(3)
+    with executing(query, mode, 3) as (rig, m):
+        c = rig.controllers[1]
+
+        def refuse() -> None:
+            c.scale = RefusingScale(c.scale, what)
+
+        st = run(m, plan, 0.2, refuse)
+        assert st.state is ExecutionState.ABORTED, (st.reason, st.detail)
+        assert st.reason is EndReason.SETPOINT_REFUSED, st.detail
+        assert st.detail.startswith(
+            f"motor 1: controller {c.name} refused set-point {op} at plan t = "
+        ), st.detail
+        assert "refused before it was sent): ARG interpolation record" in st.detail or (
+            "refused before it was sent): ARG target position" in st.detail
+        ), st.detail
+        assert 0.2 < st.progress < 1.0
+        assert c.scale.left == 0
+        recorded = m.recorder.executions[st.execution_id]
+        (ev,) = [e for e in recorded.events if e.kind == "refused"]
+        stop = next(e for e in recorded.events if e.kind == "stop")
+        assert stop.t == ev.t and stop.data["reason"] == "setpoint_refused"  # at once
         assert_at_rest(rig)
 
 

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from hw_adapter.controller import ProtocolController, StreamMode
 from hw_adapter.errors import CommandRejectedError, ReplyTimeoutError
+from hw_adapter.link import Link
 from hw_adapter.protocol import (
     DriveState,
     Fault,
@@ -24,7 +25,7 @@ from hw_adapter.protocol import (
     seq_diff,
 )
 from hw_adapter.sim import SimRack
-from hw_adapter.transport import RecordingTransport
+from hw_adapter.transport import RecordingTransport, Transport
 from planner.robot import Robot
 
 
@@ -164,3 +165,53 @@ def test_watchdog_stops_a_live_motion(controller) -> None:
     st = c.status()
     assert st.feedback.faults & Fault.WATCHDOG
     assert np.abs(st.feedback.velocity).max() < 1e-3
+
+
+class _Wire(Transport):
+    """A transport that keeps what is written; the test plays the controller."""
+
+    name = "wire"
+
+    def __init__(self) -> None:
+        self.written: list[bytes] = []
+
+    def open(self, receiver) -> None:
+        pass
+
+    def write(self, data: bytes) -> None:
+        self.written.append(data)
+
+    def close(self) -> None:
+        pass
+
+
+def test_the_link_keeps_the_first_refused_setpoint_until_taken() -> None:
+    """An ERR answering a posted set-point: counted, and the first kept (op, code, text,
+    its frame) until taken; later ones are only counted; other requests' ERRs are not
+    set-point refusals. No clock: the replies are fed to the link by hand."""
+    link = Link(_Wire(), name="m0")
+    link.open()
+    codec = LineCodec()
+    rx = iter(range(100))
+
+    def answer(ack: int, kind: Kind, *fields: str) -> None:
+        link.notify(codec.encode_reply(next(rx), kind, ack, fields))
+
+    lsp = [link.post(Op.LSP, 0.1, 0.0, 0.0, 0.0) for _ in range(3)]
+    status = link.post(Op.STATUS)
+    assert link.take_refusal() is None
+    fb = Feedback(1.0, None, np.array([0.1, 0.0]), np.zeros(2), DriveState.MOVING, Fault.NONE, 0, 0)
+    answer(lsp[0], Kind.FB, *feedback_fields(fb))
+    answer(lsp[1], Kind.ERR, "JUMP", "x 0.05 m from 0.1 > 0.02")
+    answer(lsp[2], Kind.ERR, "LIMIT", "y 5 m")
+    answer(status, Kind.ERR, "STATE", "FAULT")
+    assert link.stats.setpoint_errors == 2
+    first = link.take_refusal()
+    assert first is not None
+    assert (first.controller, first.op, first.code, first.seq) == ("m0", "LSP", "JUMP", lsp[1])
+    assert first.detail == "x 0.05 m from 0.1 > 0.02"
+    assert link.take_refusal() is None  # taken; the second was only counted
+    sp = link.post(Op.SP, 1000, 0.1, 0.0, 0.0, 0.0)
+    answer(sp, Kind.ERR, "ORDER", "1000 not after 2000")
+    again = link.take_refusal()
+    assert again is not None and (again.op, again.code, again.seq) == ("SP", "ORDER", sp)

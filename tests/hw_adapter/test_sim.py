@@ -230,6 +230,39 @@ def test_setpoints_already_due_are_refused_as_late() -> None:
     assert late.kind is Kind.ERR and late.payload[0] == "LATE"
 
 
+@pytest.mark.parametrize("mode", ["LIVE", "BUFFERED"])
+def test_sim_refuse_refuses_the_next_setpoints_as_a_drive_would(mode: str) -> None:
+    """``SIM REFUSE <n> <code>``: the next ``n`` set-points get ``ERR <code>`` and change
+    nothing (not followed, not queued, not fed to the watchdog); the one after is taken."""
+    b = Bench()
+    b.ready(mode)
+    sim = b.rack.controllers[0]
+    x, y = b.start[0]
+
+    def setpoint(k: int) -> Frame:
+        p = (x + 1e-5 * k, y, 0.01, 0.0)
+        return b.send(0, Op.LSP, *p) if mode == "LIVE" else b.send(0, Op.SP, 1000 * k, *p)
+
+    assert b.ok(0, Op.SIM, "REFUSE", 2, "LIMIT").payload == ("SIM", "REFUSE", "2", "LIMIT")
+    last_rx = sim.snapshot().last_rx
+    b.run(PERIOD)
+    replies = [setpoint(k) for k in range(3)]
+    assert [(f.kind, f.payload[:1]) for f in replies[:2]] == [(Kind.ERR, ("LIMIT",))] * 2
+    assert replies[0].payload[1] == "injected (1 more to refuse)"
+    assert replies[1].payload[1] == "injected (0 more to refuse)"
+    assert replies[2].kind is Kind.FB  # the third is taken
+    assert [h for _, h in sim.history if h.startswith("REFUSED")] == [
+        "REFUSED LIMIT injected (1 more to refuse)",
+        "REFUSED LIMIT injected (0 more to refuse)",
+    ]
+    assert sim.snapshot().last_rx > last_rx  # fed by the accepted one only
+    if mode == "BUFFERED":
+        assert b.status(0).feedback.queue == 1  # only the accepted record is queued
+    b.ok(0, Op.SIM, "REFUSE", 5, "JUMP")
+    b.ok(0, Op.SIM, "REFUSE", 0, "JUMP")  # 0: refuse nothing more
+    assert setpoint(3).kind is Kind.FB
+
+
 def test_a_controlled_stop_starts_from_the_measured_state_not_the_target(bench: Bench) -> None:
     """Was: the controller's own stop started from its commanded target."""
     sim = bench.rack.controllers[0]
@@ -304,6 +337,10 @@ def test_a_stop_that_cannot_be_followed_trips_the_drive() -> None:
         (Op.SIM, ("BLOCK", 2, 1), "ARG"),
         (Op.SIM, ("REPLY", "lose", 3), "ARG"),
         (Op.SIM, ("MUTE", -5), "ARG"),
+        (Op.SIM, ("REFUSE", 3), "ARG"),
+        (Op.SIM, ("REFUSE", 1001, "JUMP"), "ARG"),
+        (Op.SIM, ("REFUSE", -1, "JUMP"), "ARG"),
+        (Op.SIM, ("REFUSE", 1, "J" * 40), "ARG"),
         (Op.WDOG, (5,), "ARG"),
         (Op.WDOG, ("20000x",), "ARG"),
         (Op.MODE, ("FAST",), "ARG"),

@@ -30,6 +30,7 @@ from hw_adapter.errors import (
     UnknownExecutionError,
 )
 from hw_adapter.execution.recording import Finish, Recording, RecordWriter
+from hw_adapter.execution.refusals import SentSetpoint, find_sent, first_refusal, refusal_stop
 from hw_adapter.execution.supervision import (
     CLOCK_DRIFT,
     FeedbackWatch,
@@ -46,6 +47,7 @@ from hw_adapter.execution.supervision import (
     stop_reason_for,
     underrun,
 )
+from hw_adapter.link import SetpointRefusal
 from hw_adapter.protocol import DriveState, Fault
 from hw_adapter.recorder import ExecutionEvent, FeedbackBatch, InMemoryRecorder, SetpointBatch
 from hw_adapter.safety import SafetyConfig
@@ -408,6 +410,75 @@ def test_settled_needs_position_and_rest() -> None:
     assert not settled(feedback(velocities=np.full((3, 2), 0.02)), AT, 1e-3)
 
 
+# Refused set-points --------------------------------------------------------------------
+
+
+def refusal(motor: int, seq: int | None, at: float, op: str = "LSP") -> SetpointRefusal:
+    return SetpointRefusal(f"motor{motor}", op, "JUMP", f"x 0.05 m (motor {motor})", seq, at)
+
+
+def test_the_first_refusal_to_arrive_is_the_one_named() -> None:
+    assert first_refusal((None, None, None)) is None
+    late, early = refusal(0, 7, START + 0.003), refusal(2, 9, START + 0.001)
+    assert first_refusal((late, None, early)) == (2, early)
+    tie = refusal(1, 8, START + 0.001)
+    assert first_refusal((late, tie, early)) == (1, tie)  # the lower motor on a tie
+
+
+def test_a_refusal_names_the_setpoint_its_frame_carried() -> None:
+    sent = [SentSetpoint((10 + k, 20 + k, 30 + k), k * 1e-3, k * 1e-3, "plan") for k in range(5)]
+    assert find_sent(sent, 1, 23) is sent[3]
+    assert find_sent(sent, 0, 23) is None  # motor 0's frame 23 was never sent
+    assert find_sent(sent, 2, None) is None  # refused before it was sent: not among these
+    again = SentSetpoint((12, 99, 99), 0.5, float("nan"), "stop")  # seq 12 wrapped around
+    assert find_sent([*sent, again], 0, 12) is again  # the newest
+
+
+@pytest.mark.parametrize(
+    ("setpoint", "seq", "when"),
+    [
+        (
+            SentSetpoint((1, 2, 3), 0.4625, 0.4125, "plan"),
+            2,
+            "at plan t = 0.4125 s (trajectory t = 0.4625 s, frame 2)",
+        ),
+        (
+            SentSetpoint((1, 2, 3), 0.0125, float("nan"), "approach"),
+            2,
+            "of the approach at trajectory t = 0.0125 s (frame 2)",
+        ),
+        (
+            SentSetpoint((1, 2, 3), 0.9, float("nan"), "stop"),
+            2,
+            "of the stop at trajectory t = 0.9000 s (frame 2)",
+        ),
+        (None, 2, "(frame 2, no longer known)"),
+        (
+            SentSetpoint((), 0.25, 0.25, "plan"),
+            None,
+            "at plan t = 0.2500 s (trajectory t = 0.2500 s, refused before it was sent)",
+        ),
+    ],
+)
+def test_a_refused_setpoint_stops_naming_controller_command_code_and_time(
+    setpoint, seq, when
+) -> None:
+    stop = refusal_stop(1, refusal(1, seq, START, op="SP"), setpoint)
+    assert stop.reason is EndReason.SETPOINT_REFUSED
+    assert stop.detail == (
+        f"motor 1: controller motor1 refused set-point SP {when}: JUMP x 0.05 m (motor 1)"
+    )
+    assert EndReason.SETPOINT_REFUSED.terminal_state is ExecutionState.ABORTED
+
+
+def test_a_synchronous_rejection_is_the_same_refusal() -> None:
+    exc = CommandRejectedError("motor2", "SP", "ORDER", "expected t = 0.1 s")
+    r = SetpointRefusal.of(exc, START)
+    assert (r.controller, r.op, r.code, r.detail, r.seq, r.at) == (
+        "motor2", "SP", "ORDER", "expected t = 0.1 s", None, START,
+    )  # fmt: skip
+
+
 # Errors ------------------------------------------------------------------------------
 
 
@@ -418,6 +489,8 @@ def test_settled_needs_position_and_rest() -> None:
         (ReplyTimeoutError("motor1", "END", 7, 0.25), EndReason.LINK_LOST),
         (ProtocolError(b"garbage", "bad checksum"), EndReason.LINK_LOST),
         (CommandRejectedError("motor2", "RUN", "STATE", "FAULT"), EndReason.CONTROLLER_FAULT),
+        (CommandRejectedError("motor2", "SP", "ORDER", "t"), EndReason.SETPOINT_REFUSED),
+        (CommandRejectedError("motor0", "LSP", "ARG", "x"), EndReason.SETPOINT_REFUSED),
         (ControllerFaultError("motor0", frozenset({"FOLLOWING"})), EndReason.CONTROLLER_FAULT),
     ],
 )
