@@ -616,7 +616,10 @@ class ExecutionResource(BaseModel):
     reason: str | None = Field(
         description="Why it ended or is stopping: completed, stop_requested, shutdown, estop, "
         "following_error, feedback_lost, feedback_stale, host_stall, link_lost, controller_fault, "
-        "end_tolerance, adapter_crash, internal_error."
+        "setpoint_refused, end_tolerance, adapter_crash, internal_error. setpoint_refused: a "
+        "controller refused a set-point (detail: controller, command LSP/SP, the drive's code and "
+        "text, plan time); the motion was stopped under control. Fix what the code names (a "
+        "plan or limits the drive cannot follow, its mode, its units) before running it again."
     )
     detail: str
     created_at: datetime

@@ -316,7 +316,10 @@ class ExecutionRun:
         self, motor: int, refusal: SetpointRefusal, setpoint: SentSetpoint | None
     ) -> StopRequest:
         stop = refusal_stop(motor, refusal, setpoint)
-        known = setpoint is not None
+        where: dict[str, Any] = {"t": None, "plan_t": None, "part": None}
+        if setpoint is not None:
+            plan_t = setpoint.plan_t if np.isfinite(setpoint.plan_t) else None
+            where = {"t": setpoint.t, "plan_t": plan_t, "part": setpoint.part}
         self.event(
             "refused",
             stop.detail,
@@ -327,9 +330,7 @@ class ExecutionRun:
             drive_detail=refusal.detail,
             seq=refusal.seq,
             arrived=refusal.at - self.started_at,
-            t=setpoint.t if known else None,
-            plan_t=setpoint.plan_t if known and np.isfinite(setpoint.plan_t) else None,
-            part=setpoint.part if known else None,
+            **where,
         )
         return stop
 
