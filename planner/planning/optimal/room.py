@@ -74,7 +74,10 @@ def force_room(
 ) -> np.ndarray | None:
     """Tighter force-bound factors (12, n+1) where a force peaks between nodes, or None.
 
-    Where an axis goes over the solver's bound (the limit times
+    Only when some force inside an interval goes over the limit itself (a
+    solution rejected for something else gets no force room: tighter forces
+    could not help it). Then, wherever an axis goes over the solver's bound
+    (the limit times
     :data:`~planner.planning.optimal.problem.FORCE_TIGHTENING`) inside an
     interval, that axis's bound at the interval's two ends (its outgoing
     force at the first node, its incoming one at the second) shrinks by the
@@ -89,9 +92,10 @@ def force_room(
     """
     st, n = inside
     f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
-    ratio = f.max(axis=1).T / (limits.force * FORCE_TIGHTENING)  # (6, n)
-    if not np.any(ratio > 1.0):
-        return None
+    peak = f.max(axis=1).T  # (6, n)
+    if not np.any(peak > limits.force):
+        return None  # within the limit itself: the solution was rejected for something else
+    ratio = peak / (limits.force * FORCE_TIGHTENING)
     shrink = np.where(ratio > 1.0, 1.0 / ratio, 1.0)
     out = scale.copy()
     out[6:12, :-1] *= shrink  # outgoing force at the interval's first node
