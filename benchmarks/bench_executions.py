@@ -70,11 +70,13 @@ class Server:
     env: dict[str, str]
     url: str = ""
     proc: subprocess.Popen | None = None
+    log_path: Path | None = None
 
     def start(self, timeout: float = 180.0) -> None:
         port = _port()
         self.url = f"http://127.0.0.1:{port}"
-        log = (self.folder / f"server-{port}.log").open("ab")
+        self.log_path = self.folder / f"server-{port}.log"
+        log = self.log_path.open("ab")
         command = [sys.executable, "-m", "api.cli", "serve", "--port", str(port)]
         self.proc = subprocess.Popen(
             [*command, "--log-level", "warning"],
@@ -93,6 +95,13 @@ class Server:
                 pass
             time.sleep(0.2)
         raise RuntimeError("the server did not become ready")
+
+    def log_tail(self, lines: int = 60) -> str:
+        """The last ``lines`` lines of the server's (and its adapter's) log."""
+        if self.log_path is None or not self.log_path.exists():
+            return "(no server log)"
+        text = self.log_path.read_text(errors="replace").splitlines()
+        return "\n".join(text[-lines:]) or "(the server log is empty)"
 
     def stop(self) -> None:
         """Stop the server, then make sure its adapter process is gone too (also on failure)."""
@@ -219,8 +228,77 @@ def _recover(c: httpx.Client) -> None:
         c.post("/v1/controller/home").raise_for_status()
 
 
+def lag_estimate(tracking: dict) -> dict:
+    """How the measured motors relate to the set-points of an execution that did not complete.
+
+    From its ``GET /v1/executions/{id}/tracking``: the largest tracking error
+    and where it was, how far the measured motors moved at all, and the time
+    shift that best explains the measured positions by the set-points (the
+    measured motor at ``t`` compared with the set-points due at ``t - lag``,
+    lags 0 to 300 ms): a lag far from 0 means the host compared measurements
+    with set-points of the wrong time (a clock offset), a motor that did not
+    move shows a large error at every lag.
+
+    Returns
+    -------
+    dict
+        ``samples``, ``max_error_mm``, ``at_s`` (execution time of the largest
+        error), ``moved_mm`` (largest distance any motor travelled),
+        ``best_lag_ms`` and ``error_at_best_lag_mm`` (over the last 100 ms of
+        feedback).
+    """
+    t = np.asarray(tracking.get("t") or [], dtype=float)
+    err = np.asarray(tracking.get("tracking_error") or [], dtype=float)
+    if len(t) == 0:
+        return {"samples": 0}
+    measured = np.asarray(tracking["measured"], dtype=float)  # (N, 3, 2)
+    sp_t = np.asarray(tracking["setpoints"]["t"], dtype=float)
+    sp = np.asarray(tracking["setpoints"]["positions"], dtype=float)  # (M, 3, 2)
+    out: dict = {
+        "samples": len(t),
+        "max_error_mm": round(float(np.nanmax(err)) * 1e3, 3),
+        "at_s": round(float(t[int(np.nanargmax(err))]), 4),
+        "moved_mm": round(float(np.linalg.norm(measured - measured[0], axis=2).max()) * 1e3, 3),
+    }
+    if len(sp_t) < 2:
+        return out
+    recent = t >= t[-1] - 0.1
+    best = None
+    for lag in np.arange(0.0, 0.301, 0.001):
+        ref = np.stack(
+            [[np.interp(t[recent] - lag, sp_t, sp[:, i, j]) for j in range(2)] for i in range(3)]
+        )  # (3, 2, n)
+        e = float(np.linalg.norm(measured[recent].transpose(1, 2, 0) - ref, axis=1).max())
+        if best is None or e < best[1]:
+            best = (lag, e)
+    assert best is not None
+    out["best_lag_ms"] = round(best[0] * 1e3, 1)
+    out["error_at_best_lag_mm"] = round(best[1] * 1e3, 3)
+    return out
+
+
+def evidence(c: httpx.Client, body: dict) -> dict:
+    """What the service knows of an execution that did not complete (its tracking's
+    :func:`lag_estimate`, and the controllers' state right after it ended)."""
+    out: dict = {}
+    try:
+        r = c.get(f"/v1/executions/{body['id']}/tracking")
+        out["tracking"] = lag_estimate(r.json()) if r.status_code == 200 else r.status_code
+    except (httpx.HTTPError, KeyError, ValueError) as exc:
+        out["tracking"] = f"unavailable: {exc!r}"
+    try:
+        ctl = c.get("/v1/controller").json()
+        out["controller"] = {k: ctl.get(k) for k in ("states", "faults", "homed", "error")}
+    except (httpx.HTTPError, ValueError) as exc:
+        out["controller"] = f"unavailable: {exc!r}"
+    return out
+
+
 def execute(url: str, plan_id: str, n: int, timeout: float = 60.0) -> list[dict]:
-    """Run the plan ``n`` times in a row (recovering after an abort); the final resource of each."""
+    """Run the plan ``n`` times in a row (recovering after an abort); the final resource of each.
+
+    One that did not complete also has ``evidence`` (see :func:`evidence`).
+    """
     out = []
     with httpx.Client(base_url=url, headers=_auth(ADMIN), timeout=30.0) as c:
         for _ in range(n):
@@ -237,6 +315,8 @@ def execute(url: str, plan_id: str, n: int, timeout: float = 60.0) -> list[dict]
                 if body["state"] in FINAL or time.monotonic() > end:
                     break
                 time.sleep(0.05)
+            if body["state"] != "completed":
+                body = {**body, "evidence": evidence(c, body)}
             out.append(body)
     return out
 
@@ -264,10 +344,26 @@ def report(label: str, results: list[dict], load: Load | None) -> None:
               f"({load.errors} errors), one CPU-bound process")  # fmt: skip
 
 
+def failure_report(results: list[dict], log_tail: str) -> str:
+    """Every execution that did not complete (reason, detail, evidence), then the log tail."""
+    lines = []
+    for k, r in enumerate(results):
+        if r["state"] == "completed":
+            continue
+        lines.append(f"execution {k}: {r['state']} {r['reason']}: {r.get('detail', '')}")
+        if r.get("evidence"):
+            lines.append(f"  evidence: {json.dumps(r['evidence'])}")
+    return "\n".join([*lines, "server log (tail):", log_tail])
+
+
 def run_case(
     executions: int, priority: int, folder: Path, loaded: bool = True
-) -> tuple[list[dict], Load]:
-    """One server, its plans, then ``executions`` executions (under load when ``loaded``)."""
+) -> tuple[list[dict], Load, str]:
+    """One server, its plans, then ``executions`` executions (under load when ``loaded``).
+
+    Returns the executions' final resources, the load, and, when one did not
+    complete, the :func:`failure_report` (also printed; empty otherwise).
+    """
     env = server_env(folder, priority)
     server = Server(folder, env)
     try:
@@ -281,7 +377,11 @@ def run_case(
             results = execute(server.url, plan_id, executions)
         label = f"PLANAR_REALTIME_PRIORITY={priority}{' under load' if loaded else ', idle'}"
         report(label, results, load if loaded else None)
-        return results, load
+        failure = ""
+        if any(r["state"] != "completed" for r in results):
+            failure = failure_report(results, server.log_tail())
+            print(failure)
+        return results, load, failure
     finally:
         server.stop()
 

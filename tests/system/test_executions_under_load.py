@@ -13,11 +13,10 @@ import importlib.util
 import sys
 from collections import Counter
 
+import numpy as np
 import pytest
 
 from tests.support.api import ROOT
-
-pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 
 def _bench():
@@ -31,6 +30,8 @@ def _bench():
     return module
 
 
+@pytest.mark.slow
+@pytest.mark.realtime
 @pytest.mark.xfail(
     strict=False,
     reason="issue 12, open: with SimRack.keep_up 39 of 40 looped runs passed on 2026-12-16 "
@@ -42,10 +43,43 @@ def _bench():
 )
 def test_ten_executions_under_cpu_and_read_load_all_complete(tmp_path) -> None:
     bench = _bench()
-    results, load = bench.run_case(10, priority=50, folder=tmp_path)
-    assert load.requests > 20 and load.errors == 0  # the read traffic ran beside
+    results, load, failure = bench.run_case(10, priority=50, folder=tmp_path)
     outcome = Counter((r["state"], r["reason"]) for r in results)
-    assert outcome == {("completed", "completed"): 10}, [
-        (r["state"], r["reason"], r["detail"]) for r in results if r["state"] != "completed"
-    ]
+    # The message carries every execution that did not complete (reason, detail, how the
+    # measured motors relate to the set-points, the controllers after it) and the
+    # server's and adapter's log tail: the evidence, kept when pytest's tmp folder is not.
+    assert outcome == {("completed", "completed"): 10}, failure
+    assert load.requests > 20 and load.errors == 0  # the read traffic ran beside
     assert sum(r["underruns"] or 0 for r in results) == 0
+
+
+def _tracking(t: np.ndarray, measured: np.ndarray) -> dict:
+    """A tracking resource of set-points along a parabola, 1 ms apart, and ``measured``."""
+    sp_t = np.arange(0.0, 0.6, 0.001)
+    sp = np.zeros((len(sp_t), 3, 2))
+    sp[:, :, 0] = (0.2 * sp_t**2)[:, None] + np.array([0.1, -0.1, 0.0])
+    ref = sp[np.searchsorted(sp_t, t)]
+    return {
+        "t": t.tolist(),
+        "tracking_error": np.linalg.norm(measured - ref, axis=2).max(axis=1).tolist(),
+        "measured": measured.tolist(),
+        "setpoints": {"t": sp_t.tolist(), "positions": sp.tolist()},
+    }
+
+
+def test_the_evidence_of_an_abort_tells_a_clock_offset_from_a_motor_standing_still() -> None:
+    """The failure message's lag estimate, on synthetic tracking with a known answer."""
+    bench = _bench()
+    t = np.arange(0.1, 0.5, 0.002)
+    sp_at = lambda tt: (0.2 * tt**2)[:, None] + np.array([0.1, -0.1, 0.0])  # noqa: E731
+    late = np.zeros((len(t), 3, 2))
+    late[:, :, 0] = sp_at(t - 0.037)  # measured = the set-points of 37 ms before
+    est = bench.lag_estimate(_tracking(t, late))
+    assert est["best_lag_ms"] == pytest.approx(37.0, abs=1.0)
+    assert est["error_at_best_lag_mm"] < 0.05 < est["max_error_mm"]
+    still = np.zeros((len(t), 3, 2))
+    still[:, :, 0] = sp_at(np.full_like(t, 0.1))  # the motors never moved
+    est = bench.lag_estimate(_tracking(t, still))
+    assert est["moved_mm"] == 0.0
+    assert est["error_at_best_lag_mm"] > 5.0  # no time shift up to 300 ms explains it
+    assert bench.lag_estimate({"t": [], "tracking_error": []}) == {"samples": 0}
