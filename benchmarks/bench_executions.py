@@ -96,12 +96,18 @@ class Server:
             time.sleep(0.2)
         raise RuntimeError("the server did not become ready")
 
-    def log_tail(self, lines: int = 60) -> str:
-        """The last ``lines`` lines of the server's (and its adapter's) log."""
+    def log_tail(self, lines: int = 40, notable: int = 80) -> str:
+        """The server's (and its adapter's) log: its last ``notable`` lines that are not
+        ``INFO`` (warnings, errors, tracebacks), then its last ``lines`` lines."""
         if self.log_path is None or not self.log_path.exists():
             return "(no server log)"
         text = self.log_path.read_text(errors="replace").splitlines()
-        return "\n".join(text[-lines:]) or "(the server log is empty)"
+        if not text:
+            return "(the server log is empty)"
+        other = [line for line in text if not line.startswith("INFO ")]
+        return "\n".join(
+            ["-- not INFO:", *other[-notable:], f"-- last {lines} lines:", *text[-lines:]]
+        )
 
     def stop(self) -> None:
         """Stop the server, then make sure its adapter process is gone too (also on failure)."""
