@@ -94,12 +94,9 @@ class SimRack:
         Pause of the clock thread between two ticks of a backlog, s: it holds
         the controllers' locks cycle by cycle, and a host thread waiting for
         one must get its turn.
-    max_lag : float
-        Longest gap the twin integrates, s.
-    replay : int
-        Longest backlog replayed cycle by cycle (0.25 s); an older part is
-        covered by the first cycle replayed (a process too starved to keep up
-        stays current, at the cost of a straight-line reference over the gap).
+    lag_warning : float
+        A backlog longer than this (s) while the robot is not at rest is
+        logged at WARNING, once until the rack has caught up.
     keep_up_wait : float
         Longest wait of a receiving thread for the clock thread's tick, s
         (see :meth:`keep_up`; a tick of twenty cycles takes 2-4 ms).
@@ -107,9 +104,9 @@ class SimRack:
         A backlog of more cycles than this is skipped, not replayed, while
         every drive is idle (:meth:`SimController.idle`) and every motor is
         slower than ``rest_speed`` (m/s): a robot at rest stays at rest.
-    merged, skipped : int
-        Drive cycles covered by a later one, and skipped with the robot at rest
-        (a rack that was not running, or a backlog while idle).
+    skipped : int
+        Drive cycles skipped with the robot at rest (a rack that was not
+        running, or a backlog while idle).
     kept_up : int
         Drive cycles :meth:`keep_up` brought the rack through on a receiving
         thread (run, or skipped at rest), not the clock thread.
@@ -121,15 +118,22 @@ class SimRack:
     common on shared machines, see docs/hw_adapter.md, "The simulator's
     clock"). So whatever thread delivers a request first runs the cycles due
     by now (:meth:`keep_up`), and every reply describes the robot at the last
-    cycle due: a host never sees the past.
+    cycle due: a host never sees the past. And while the robot is not at rest
+    every missed cycle is run, however long the backlog: time never passes
+    for the drives without passing for the twin. (Covering a backlog by fewer
+    cycles, or skipping it, held the motors where they were while the drives'
+    references ran on; the drives then pulled them at their force limits
+    from centimetres behind, which could throw the platform into another
+    assembly of the same motor positions, where every later motion failed.)
+    A drive whose host went silent meanwhile stops on its watchdog within the
+    replay, and the rest of a long backlog is then skipped at rest.
     """
 
     tick_period = 0.001
     catch_up = 20
-    replay = 250
     yield_time = 1e-4
     keep_up_wait = 0.01
-    max_lag = 0.5
+    lag_warning = 0.1
     idle_skip = 5
     rest_speed = 1e-4
 
@@ -151,8 +155,8 @@ class SimRack:
         names = list(names or [f"motor{i}" for i in range(3)])
         self.controllers = [SimController(self.twin.motor(i), names[i], params) for i in range(3)]
         self._cycle = 0
-        self.merged = 0
         self.skipped = 0
+        self._lag_logged = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._servers: list[socket.socket] = []
@@ -194,13 +198,12 @@ class SimRack:
         twin moves up to it, every controller supervises. Cycles a stalled
         thread missed are run late, in order, each seeing only the set-points
         received by its time, so a stall changes nothing in the motion, as a
-        real drive's own clock would not stall (up to ``replay`` cycles; an
-        older backlog is merged into its first cycle). A backlog longer than
-        ``catch_up`` is left for the next ticks (the clock thread then runs
-        them back to back, yielding in between so that a host waiting for a
-        controller's lock is not starved). Beyond ``max_lag`` (a rack that was
-        not running) the twin's time skips ahead with the robot at rest
-        (counted in ``skipped``). Returns whether cycles are still due.
+        real drive's own clock would not stall, however long the backlog. A
+        backlog longer than ``catch_up`` is left for the next ticks (the clock
+        thread then runs them back to back, yielding in between so that a host
+        waiting for a controller's lock is not starved). While the robot is at
+        rest (see ``idle_skip``) a backlog is skipped instead, counted in
+        ``skipped``. Returns whether cycles are still due.
         """
         with self._tick_lock:
             return self._tick()
@@ -241,20 +244,12 @@ class SimRack:
             self.skipped += due - self._cycle - 1
             self._cycle = due - 1
             self.twin.skip(self._cycle * self.tick_period)
-        if due - self._cycle > self.max_lag / self.tick_period:
-            if self._cycle:
-                log.warning(
-                    "simulator %.0f ms behind its clock: skipped",
-                    1e3 * (now - self._cycle * self.tick_period),
-                )
-            self.skipped += due - self._cycle - 1
-            self._cycle = due - 1
-            self.twin.skip(self._cycle * self.tick_period)
-        if due - self._cycle > self.replay:
-            # Too far behind to replay (a starved process): the first cycle kept
-            # covers the older ones, its reference reconstructed backwards.
-            self.merged += due - self._cycle - self.replay
-            self._cycle = due - self.replay
+        behind = (due - self._cycle) * self.tick_period
+        if behind > self.lag_warning and not self._lag_logged:
+            self._lag_logged = True  # the robot is not at rest: every cycle is run
+            log.warning("simulator %.0f ms behind its clock while moving: replaying", 1e3 * behind)
+        elif behind <= self.lag_warning:
+            self._lag_logged = False
         last = min(due, self._cycle + self.catch_up)
         while self._cycle < last:
             self._cycle += 1
