@@ -5,6 +5,13 @@ fifty and prints the figures): a real server (``planar-robot serve``: the
 adapter process, the in-process simulator, buffered mode), one CPU-bound
 process and two threads reading ``GET /v1/plans?limit=200`` with a
 read-scope token while the executions run one after the other.
+
+It was ``xfail`` until the simulator's persisting failure was found (all ten
+aborted: a backlog of drive cycles covered by one, the platform thrown into
+another assembly; tests/hw_adapter/test_sim_clock_stall.py): 20 of 20 looped
+runs passed after the fix (docs/hw_adapter.md, "Measured under load"). When it
+fails, its message carries the evidence (see ``failure_report`` in the
+benchmark).
 """
 
 from __future__ import annotations
@@ -32,15 +39,6 @@ def _bench():
 
 @pytest.mark.slow
 @pytest.mark.realtime
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 12, open: with SimRack.keep_up 39 of 40 looped runs passed on 2026-12-16 "
-    "(20 of 20, then 19 of 20 with keep_up_wait beside a loop of the hw_adapter tests, "
-    "load 4-8, 6-7 % of CPU time stolen by the hypervisor); the one failure aborted all 10: "
-    "first the drives' own following-error fault (motor 2), then host following errors of "
-    "~15 mm for 20 ms in every later execution, the signature of one of the 3 failures "
-    "before the fix; cause not found (docs/hw_adapter.md, Measured under load)",
-)
 def test_ten_executions_under_cpu_and_read_load_all_complete(tmp_path) -> None:
     bench = _bench()
     results, load, failure = bench.run_case(10, priority=50, folder=tmp_path)
