@@ -10,6 +10,7 @@ the refusal arrived; a stop set-point refused hands the stop to the controllers.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections import deque
 from dataclasses import replace
@@ -22,11 +23,9 @@ from hw_adapter.errors import HardwareError
 from hw_adapter.execution.refusals import SentSetpoint
 from hw_adapter.execution.supervision import (
     StopRequest,
-    clock_offsets,
     host_stall,
     judge,
     live_reference,
-    measured_at,
 )
 from hw_adapter.safety import SetpointTrack, stop_track
 from hw_adapter.states import EndReason, ExecutionState
@@ -93,10 +92,9 @@ def run_live(run: ExecutionRun) -> None:
                     run.fail(exc)
                     return
                 fb = driver.feedback()
-                ref = None
-                if fb is not None:  # where the motors should have been when measured
-                    at = measured_at(fb, clock_offsets(fb, run.watch))
-                    ref = live_reference(fb, sent, at)
+                # Where the motors should have been when measured (judge places
+                # the measurements on the host's clock, once, for a new feedback).
+                ref = None if fb is None else functools.partial(live_reference, fb, sent)
                 verdict = judge(fb, ref, now, sc, run.watch)
                 run.watch = verdict.watch
                 if verdict.tracking is not None:

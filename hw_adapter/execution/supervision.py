@@ -10,7 +10,7 @@ call these once per cycle; the tests call them with synthetic feedback.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -188,7 +188,7 @@ def drive_fault(fb: RobotFeedback) -> StopRequest | None:
 
 def judge(
     fb: RobotFeedback | None,
-    reference: np.ndarray | None,
+    reference: np.ndarray | Callable[[np.ndarray], np.ndarray] | None,
     now: float,
     config: SafetyConfig,
     watch: FeedbackWatch,
@@ -209,10 +209,12 @@ def judge(
     ----------
     fb : RobotFeedback or None
         The newest feedback of the three controllers (None until each answered).
-    reference : ndarray, shape (3, 2), or None
+    reference : ndarray, shape (3, 2), callable, or None
         Where the motors should be for this feedback, m (see
-        :func:`live_reference` and :func:`buffered_reference`); None when
-        ``fb`` is None.
+        :func:`buffered_reference`); or a function of the host times each
+        motor was measured, shape (3,) s, that returns it (see
+        :func:`live_reference`), called only when a new feedback is judged,
+        with the times placed once here; None when ``fb`` is None.
     now : float
         Host time, s.
     config : SafetyConfig
@@ -285,6 +287,8 @@ def judge(
             watch,
         )
     assert reference is not None
+    if callable(reference):
+        reference = reference(measured_at(fb, offsets))
     dist = np.linalg.norm(fb.positions - reference, axis=1)
     motor = int(np.argmax(dist))
     tracking = Tracking(newest, fb.positions, float(dist[motor]), motor)

@@ -228,9 +228,30 @@ class LiveMotion:
         )
 
     def judge(self, fb: RobotFeedback, w: FeedbackWatch):
+        """As the live loop judges: the reference a function of the measurement times."""
         sent = [(at, p) for at, p in self.sent if at <= fb.received.max()]
-        ref = live_reference(fb, sent, measured_at(fb, clock_offsets(fb, w)))
-        return judge(fb, ref, float(fb.received.max()), CFG, w)
+        return judge(fb, lambda at: live_reference(fb, sent, at), float(fb.received.max()), CFG, w)
+
+
+def test_a_reference_function_is_asked_once_per_new_feedback_at_the_measured_times() -> None:
+    m = LiveMotion()
+    asked: list[np.ndarray] = []
+
+    def reference(at: np.ndarray) -> np.ndarray:
+        asked.append(at)
+        return live_reference(fb, m.sent, at)
+
+    fb = m.sample(START + 0.005)
+    v = judge(fb, reference, START + 0.005, CFG, watch())  # prompt: sets the offsets
+    fb = m.sample(START + 0.05, lag=0.01)
+    v = judge(fb, reference, START + 0.05, CFG, v.watch)
+    assert v.stop is None and v.tracking is not None and v.tracking.error < 1e-9
+    expected = fb.received - staleness(fb, np.asarray(v.watch.offsets))
+    np.testing.assert_allclose(asked[-1], expected, atol=1e-12)
+    np.testing.assert_allclose(asked[-1], START + 0.04, atol=1e-9)  # measured 10 ms late
+    assert len(asked) == 2
+    judge(fb, reference, START + 0.051, CFG, v.watch)  # the same feedback: judged already
+    assert len(asked) == 2
 
 
 def test_stale_feedback_is_feedback_stale_not_a_following_error() -> None:
