@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time as _time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -59,7 +60,7 @@ class RackTime:
         self._lock = threading.RLock()
 
     def __call__(self) -> float:
-        return self.clock.t
+        return self.clock()
 
     def sleep(self, seconds: float) -> None:
         """Move the clock ``seconds`` on, running every drive cycle due on the way, in order.
@@ -144,10 +145,8 @@ def sim_manager(
     """
     robot = Robot.paper()
     first = demo_plan().motors[0] if start is None else np.asarray(start)
-    if time is None:
-        rack = SimRack.for_robot(first)
-    else:
-        rack = SimRack.for_robot(first, clock=time.clock)
+    rack = SimRack.for_robot(first, clock=_time.monotonic if time is None else time.clock)
+    if time is not None:
         time.rack = rack
     transports: list[Transport] = []
     controllers: list[Controller] = []
