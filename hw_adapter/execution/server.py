@@ -44,7 +44,7 @@ from hw_adapter.execution.channel import (
 from hw_adapter.execution.manager import ExecutionManager
 from hw_adapter.execution.status import ControllerSummary
 
-__all__ = ["AdapterServer"]
+__all__ = ["AdapterServer", "IdleTimer"]
 
 log = logging.getLogger(__name__)
 
@@ -334,21 +334,48 @@ class AdapterServer:
     def _watch_idle(self) -> None:
         if self.linger is None:
             return
-        # Until the first service connects (the one that started it), the linger
-        # is at least FIRST_CLIENT_S.
-        linger = max(self.linger, FIRST_CLIENT_S)
-        idle_since: float | None = time.monotonic()
+        idle = IdleTimer(self.linger, time.monotonic())
         while not self._stopping.wait(min(0.2, max(self.linger, 0.01))):
             with self._count_lock:
                 busy = self._clients > 0 or self._pending > 0
             busy = busy or self.manager.running is not None
-            if busy:
-                idle_since = None
-                linger = self.linger
-                continue
-            now = time.monotonic()
-            idle_since = idle_since if idle_since is not None else now
-            if now - idle_since >= linger:
-                log.info("adapter: no service connected for %.1f s and nothing moving", linger)
+            if idle.expired(time.monotonic(), busy):
+                log.info("adapter: no service connected for %.1f s and nothing moving", idle.limit)
                 self.shutdown()
                 return
+
+
+class IdleTimer:
+    """When an adapter with no service and nothing moving has lingered long enough.
+
+    A pure state machine on the times it is given (no clock of its own). Until
+    the first service has connected (the one that started the adapter), the
+    linger is at least ``first_client``.
+
+    Parameters
+    ----------
+    linger : float
+        s.
+    now : float
+        When the adapter started listening, s (any monotonic clock).
+    first_client : float
+        s (:data:`FIRST_CLIENT_S`).
+    """
+
+    def __init__(self, linger: float, now: float, first_client: float = FIRST_CLIENT_S) -> None:
+        self.linger = linger
+        self.limit = max(linger, first_client)
+        self._idle_since: float | None = now
+
+    def expired(self, now: float, busy: bool) -> bool:
+        """Whether to exit, seen at ``now`` (s): idle for :attr:`limit` s without a break.
+
+        ``busy``: a service is connected, a command runs or a motion is under way.
+        """
+        if busy:
+            self._idle_since = None
+            self.limit = self.linger
+            return False
+        if self._idle_since is None:
+            self._idle_since = now
+        return now - self._idle_since >= self.limit
