@@ -1,6 +1,11 @@
-"""Adapter processes (``python -m api.adapter``) a test run leaves behind.
+"""Child processes of the tests: how long to wait for them, and the adapters left behind.
 
-An adapter outlives the server that started it by design (a restart of the
+The waits are liveness bounds (:data:`START_S`, :data:`RUN_S`,
+:data:`EXIT_SLACK_S`): generous, they only catch a hang, and nothing timed is
+asserted with them.
+
+Adapter processes (``python -m api.adapter``) a test run leaves behind: an
+adapter outlives the server that started it by design (a restart of the
 web workers keeps it), so a test harness that starts a server must also end
 its adapter (:func:`hw_adapter.execution.process.stop_adapter`). The session
 of ``tests/conftest.py`` notes every adapter that appears during a test and
@@ -15,7 +20,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from hw_adapter.execution.process import process_alive
+from hw_adapter.execution.process import ADAPTER_START_S, process_alive
 
 SESSION_ENV = "PYTEST_PLANAR_SESSION"
 """Environment variable tagging the processes a test session starts (not ``PLANAR_*``:
@@ -23,6 +28,15 @@ the start-up tests hand their servers an environment without those)."""
 
 ADAPTER_MODULE = b"api.adapter"
 """What an adapter's command line holds (``python -m api.adapter``)."""
+
+START_S = ADAPTER_START_S
+"""Longest wait for a child process (a simulator, an adapter) to say it is ready, or for
+the next line it prints, s: its first start in a checkout compiles numba kernels, several
+minutes of a loaded machine (a liveness bound)."""
+
+RUN_S = 120.0
+"""Longest wait for a child to run its plan to the end and exit, or for a drive to come
+to rest, s (a liveness bound: the plans of these tests last a few seconds)."""
 
 EXIT_SLACK_S = 15.0
 """Longest wait at the end of the session for adapters still stopping, s (a liveness

@@ -1,4 +1,14 @@
-"""The simulator and the adapter as separate processes: TCP, pseudo-terminals, SIGTERM, kill -9."""
+"""The simulator and the adapter as separate processes: TCP, pseudo-terminals, SIGTERM, kill -9.
+
+Real processes on the wall clock, so nothing timed is asserted: every wait is a
+liveness bound (:data:`~tests.support.processes.START_S`,
+:data:`~tests.support.processes.RUN_S`) that only catches a hang, and each test
+moves on when an event shows (a line printed, a state recorded), never after a
+sleep. The executions are buffered (the default): the controllers run from
+their queues through host stalls up to the buffered watchdog, the way the
+adapter runs beside a loaded service. The watchdogs' timing itself is tested on
+virtual time (tests/hw_adapter/test_execution.py).
+"""
 
 from __future__ import annotations
 
@@ -18,10 +28,11 @@ import pytest
 from hw_adapter.addresses import parse_line_endpoint
 from hw_adapter.controller import ProtocolController
 from hw_adapter.drivers import transport_for
-from hw_adapter.execution import ExecutionConfig
 from hw_adapter.protocol import DriveState, Fault
 from hw_adapter.recorder import JsonlRecorder
-from hw_adapter.safety import SafetyConfig
+from tests.support.processes import RUN_S, START_S
+
+pytestmark = pytest.mark.realtime
 
 PY = sys.executable
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,14 +62,14 @@ def _read_line(proc: subprocess.Popen, timeout: float) -> str:
     return line.strip()
 
 
-def _rest(proc: subprocess.Popen, timeout: float) -> str:
-    """Wait for a child to exit; everything it printed that was not read yet."""
+def _rest(proc: subprocess.Popen, timeout: float = RUN_S) -> str:
+    """Wait for a child to exit; everything it printed that was not read yet (to its end)."""
     proc.wait(timeout)
     out = []
     while True:
         try:
-            out.append(_read_line(proc, 2))
-        except (EOFError, TimeoutError):
+            out.append(_read_line(proc, START_S))
+        except EOFError:
             return "\n".join(out)
 
 
@@ -83,7 +94,7 @@ def start_sim(*args: str) -> tuple[subprocess.Popen, list[str]]:
     )
     addrs = []
     while True:
-        line = _read_line(proc, 30)
+        line = _read_line(proc, START_S)
         if line == "ready":
             return proc, addrs
         addrs.append(line.split()[1])
@@ -133,7 +144,7 @@ def start_adapter(addrs: list[str], record: Path, loops: int) -> subprocess.Pope
 
 def wait_started(proc: subprocess.Popen) -> str:
     while True:
-        line = _read_line(proc, 60)
+        line = _read_line(proc, START_S)
         if line.startswith("started"):
             return line.split()[1]
 
@@ -143,27 +154,11 @@ def test_full_plan_against_the_simulator_process(transport: str, tmp_path: Path)
     proc, addrs = start_sim("--tcp", "127.0.0.1:0") if transport == "tcp" else start_sim("--pty")
     try:
         adapter = start_adapter(addrs, tmp_path / "rec.jsonl", 0)
-        out = _rest(adapter, 90)
+        out = _rest(adapter)
         assert adapter.returncode == 0
         assert "ended completed" in out, out
     finally:
         stop(proc)
-
-
-@pytest.mark.slow
-def test_sigterm_stops_the_motion_before_the_process_exits(tcp_sim, tmp_path: Path) -> None:
-    record = tmp_path / "rec.jsonl"
-    adapter = start_adapter(tcp_sim, record, 6)
-    eid = wait_started(adapter)
-    time.sleep(0.5)
-    adapter.send_signal(signal.SIGTERM)
-    adapter.wait(30)
-    assert JsonlRecorder(record).final_state(eid) == ("stopped", "shutdown")
-    for addr in tcp_sim:
-        st = controller_status(addr)
-        # Stopped by the host (no watchdog fault), at rest, disabled.
-        assert st.feedback.state is DriveState.DISABLED and not st.feedback.faults
-        assert np.abs(st.feedback.velocity).max() < 1e-3
 
 
 def _recorded_state(record: Path, eid: str, state: str) -> bool:
@@ -178,6 +173,38 @@ def _recorded_state(record: Path, eid: str, state: str) -> bool:
         if r.get("id") == eid and r.get("kind") == "state" and r.get("detail") == state:
             return True
     return False
+
+
+def wait_running(adapter: subprocess.Popen, record: Path, eid: str) -> None:
+    """Until the execution's record shows it running: the controllers past the approach.
+
+    Not a fixed sleep: on a busy machine the host may still be queueing when a
+    sleep ends, and an enabled drive that was never started has no motion to
+    stop. The controllers serve one connection at a time: the record tells, not
+    a probe. A liveness bound.
+    """
+    deadline = time.monotonic() + START_S
+    while not _recorded_state(record, eid, "running"):
+        if adapter.poll() is not None:
+            pytest.fail(f"the execution ended before it was seen running: {_rest(adapter)}")
+        assert time.monotonic() < deadline, "the plan never started running"
+        time.sleep(0.01)
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_motion_before_the_process_exits(tcp_sim, tmp_path: Path) -> None:
+    record = tmp_path / "rec.jsonl"
+    adapter = start_adapter(tcp_sim, record, 6)
+    eid = wait_started(adapter)
+    wait_running(adapter, record, eid)
+    adapter.send_signal(signal.SIGTERM)
+    adapter.wait(RUN_S)
+    assert JsonlRecorder(record).final_state(eid) == ("stopped", "shutdown")
+    for addr in tcp_sim:
+        st = controller_status(addr)
+        # Stopped by the host (no watchdog fault), at rest, disabled.
+        assert st.feedback.state is DriveState.DISABLED and not st.feedback.faults
+        assert np.abs(st.feedback.velocity).max() < 1e-3
 
 
 def wait_stopped(addr: str, timeout: float):
@@ -211,28 +238,18 @@ def test_kill_9_leaves_the_sim_stopped_by_its_watchdog_and_the_execution_aborted
     record = tmp_path / "rec.jsonl"
     adapter = start_adapter(tcp_sim, record, 6)
     eid = wait_started(adapter)
-    # Mid-move: the controllers past the approach, running the plan (not a fixed
-    # sleep: on a busy machine the host may still be queueing when a sleep ends,
-    # and an enabled drive that was never started has no motion to stop). The
-    # controllers serve one connection at a time: the record tells, not a probe.
-    deadline = time.monotonic() + 60.0  # a liveness bound
-    while not _recorded_state(record, eid, "running"):
-        if adapter.poll() is not None:
-            pytest.fail(f"the execution ended before the kill: {_rest(adapter, 10)}")
-        assert time.monotonic() < deadline, "the plan never started running"
-        time.sleep(0.01)
+    wait_running(adapter, record, eid)  # mid-move
     os.kill(adapter.pid, signal.SIGKILL)
-    adapter.wait(10)
-    bound = SafetyConfig().buffered_watchdog + ExecutionConfig().lookahead + 10.0
+    adapter.wait(RUN_S)
     for addr in tcp_sim:
-        st = wait_stopped(addr, bound)
+        st = wait_stopped(addr, RUN_S)
         assert st.feedback.faults & Fault.WATCHDOG, st.feedback.faults
         assert not st.feedback.faults & Fault.UNDERRUN  # stopped before its queue ran dry
         assert st.feedback.state is DriveState.FAULT
         assert np.abs(st.feedback.velocity).max() < 1e-3
     assert eid in JsonlRecorder(record).unfinished()
     restart = start_adapter(tcp_sim, record, 0)
-    out = _rest(restart, 90)
+    out = _rest(restart)
     assert f"recovered {eid}" in out
     assert JsonlRecorder(record).final_state(eid) == ("aborted", "adapter_crash")
     assert "ended completed" in out  # after reset and homing, a new execution runs
