@@ -1,9 +1,15 @@
-"""What the tests that run against the clock share (``@pytest.mark.realtime``).
+"""What the tests that run on the wall clock share (``@pytest.mark.realtime``).
 
-These tests stream to the in-process simulator in real time. The only
-wall-clock bound any of them asserts is "within the watchdog plus
-:data:`SLACK`"; every other check is on what was sent and recorded, not on
-when.
+These tests run against real time: the in-process simulator's clock thread
+(one buffered execution in tests/hw_adapter/test_execution.py) or real
+processes (tests/system). None of them asserts anything timed: every
+wall-clock wait is a liveness bound (:data:`TIMEOUT` here;
+:data:`~tests.support.processes.START_S` and
+:data:`~tests.support.processes.RUN_S` for child processes) that only catches a
+hang, and what is asserted is what was sent, recorded and ended in. The timing
+bounds themselves (watchdogs, stalls, stops) are tested on virtual time
+(tests/support/hw.py, tests/support/virtual.py, tests/support/canopen.py) and
+as pure functions (tests/hw_adapter/test_supervision.py).
 """
 
 from __future__ import annotations
@@ -14,12 +20,9 @@ from contextlib import contextmanager
 
 from hw_adapter.realtime import set_fifo
 
-SLACK = 0.005
-"""Tolerance of a wall-clock bound, s: the simulator's clock ticks every 1 ms,
-and a thread on two shared cores wakes a few ms late now and then."""
-
 TIMEOUT = 20.0
-"""Longest wait for an execution to end, s (a bound on the test, never an assertion)."""
+"""Longest wait for an execution to end, or for a thread to reach a point, s (a liveness
+bound on the test, never an assertion)."""
 
 PRIORITY = 10
 """SCHED_FIFO priority of a real-time test's threads, where the process may have it
