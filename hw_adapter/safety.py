@@ -65,6 +65,13 @@ class SafetyConfig:
     stop_timeout : float
         Longest wait for the controllers' own controlled stops (watchdog,
         ``STOP``, ``ESTOP``) to end, s.
+    rest_timeout : float
+        After a host stop's last set-point, longest time the host holds it
+        (still streamed live, queued as the last one buffered) waiting for
+        every motor to come to rest (below
+        :data:`~hw_adapter.execution.supervision.STILL`) before disabling the
+        drives anyway, s. A drive disabled while its motor moves is named in
+        the execution's detail and an event (``not_at_rest``).
     limit_tolerance : float
         Relative tolerance on the velocity and acceleration of set-points.
     """
@@ -78,6 +85,7 @@ class SafetyConfig:
     watchdog: float = 0.02
     buffered_watchdog: float = 0.3
     stop_timeout: float = 2.0
+    rest_timeout: float = 0.5
     limit_tolerance: float = 0.01
 
 

@@ -5,7 +5,10 @@ time, so a host that stalls for less than that changes nothing in the motion.
 An approach move, when asked, is queued before the plan.
 
 A host stop cuts the queues just ahead of where the controllers are and
-queues a ruckig stopping profile from the last queued state. When that
+queues a ruckig stopping profile from the last queued state; once the
+controllers executed it, its last set-point holds until every motor is at
+rest (or ``SafetyConfig.rest_timeout`` passed: then the motors still moving
+are named) before they are disabled. When that
 cannot work, the controllers' own controlled stops (``STOP``) end the motion
 instead: a controller not answering (the cut needs every answer), a cut
 refused, a controller that faults or stops itself during the stop, the stop
@@ -78,6 +81,7 @@ class _BufferedLoop:
         self.ended = False
         self.stopping: StopRequest | None = None
         self.stop_deadline = math.inf
+        self.rest_since: float | None = None  # host trajectory time the queued stop was done
         self.last_j = np.zeros(3, dtype=int)
         self.underruns_before = 0
         self.t_run = 0.0
@@ -195,7 +199,8 @@ class _BufferedLoop:
         ):
             states = ", ".join(f"motor {i} {s.value}" for i, s in enumerate(fb.states))
             why = f"a controller left the queued stop ({states})"
-        elif now > self.stop_deadline:
+        elif now > self.stop_deadline and self.rest_since is None:
+            # (once done, the wait for rest has its own bound: verdict_at_end)
             why = "the queued stop did not finish in time"
         if not why:
             return False
@@ -222,7 +227,14 @@ class _BufferedLoop:
             return False
         sc = run.cfg.safety
         if self.stopping is not None:
-            run.disable()
+            # The queued stop is done: its last set-point holds until every motor
+            # is at rest, then they are disabled; past the bound, anyway and named.
+            if self.rest_since is None:
+                self.rest_since = tau_host
+            held = tau_host - self.rest_since
+            if not (run.at_rest() or held >= sc.rest_timeout):
+                return False
+            run.disable_after_stop(held)
             run.finish(self.stopping.reason, self.stopping.detail)
             return True
         if run.settled(self.positions[-1], sc.end_tolerance):

@@ -3,7 +3,10 @@
 For controllers without a trajectory queue. The host is in the loop every
 cycle: a host stall past the controllers' watchdog stops the motion (they stop
 themselves; the host then sends nothing more). Stops the host commands are a
-ruckig stopping profile from the last commanded state, streamed like the plan.
+ruckig stopping profile from the last commanded state, streamed like the plan;
+its last set-point is streamed on until every motor is at rest (or
+``SafetyConfig.rest_timeout`` passed: then the motors still moving are named)
+before they are disabled.
 A refused set-point is such a stop (``setpoint_refused``), begun the cycle after
 the refusal arrived; a stop set-point refused hands the stop to the controllers.
 """
@@ -41,9 +44,6 @@ SENT_KEPT = 16
 REFUSAL_WINDOW = 1024
 """Recent set-points kept to name the one a refusal answers (1 s at 1 kHz: far
 beyond any reply's delay)."""
-
-STOP_HOLD = 0.02
-"""After a host stop's last set-point, how long to wait for rest before disabling, s."""
 
 
 def run_live(run: ExecutionRun) -> None:
@@ -145,8 +145,11 @@ def run_live(run: ExecutionRun) -> None:
         if at_end:
             end_since = end_since if end_since is not None else now
             if stopping is not None:
-                if now - end_since >= STOP_HOLD or run.settled(pos, np.inf):
-                    run.disable()
+                # Held (and streamed: no watchdog fires) until every motor is at
+                # rest, then disabled; past the bound, disabled anyway and named.
+                held = now - end_since
+                if run.at_rest() or held >= sc.rest_timeout:
+                    run.disable_after_stop(held)
                     run.finish(stopping.reason, stopping.detail)
                     return
             elif seg is run.approach:

@@ -34,6 +34,7 @@ from hw_adapter.execution.supervision import (
     FeedbackWatch,
     StopRequest,
     Tracking,
+    moving_motors,
     settled,
     stop_reason_for,
 )
@@ -348,6 +349,41 @@ class ExecutionRun:
     def disable(self) -> None:
         """Disable the three (best effort: never raises)."""
         self.driver.disable(best_effort=True)
+
+    def disable_after_stop(self, held: float) -> None:
+        """A host stop streamed to its end: disable, naming any motor not at rest.
+
+        The loops call it once every motor is at rest, or once they held the
+        stop's last set-point ``held`` s (``SafetyConfig.rest_timeout``) and
+        some motor still moves (or no feedback tells): then an event
+        ``not_at_rest`` names the motors and their speeds, and the
+        execution's detail says it.
+        """
+        moving = moving_motors(self.driver.feedback())
+        if moving != ():
+            what = (
+                "no feedback"
+                if moving is None
+                else ", ".join(f"motor {i} at {v * 1e3:.1f} mm/s" for i, v in moving)
+            )
+            note = (
+                f"disabled not at rest after holding the stop's last set-point "
+                f"{held * 1e3:.0f} ms: {what}"
+            )
+            self.event(
+                "not_at_rest",
+                note,
+                held=held,
+                motors=None if moving is None else [i for i, _ in moving],
+                speeds=None if moving is None else [v for _, v in moving],
+            )
+            with self._lock:
+                self.detail = f"{self.detail}; {note}" if self.detail else note
+        self.disable()
+
+    def at_rest(self) -> bool:
+        """Every motor below ``STILL`` by the latest feedback (False without any)."""
+        return moving_motors(self.driver.feedback()) == ()
 
     def settled(self, target: np.ndarray, tolerance: float) -> bool:
         """Every motor within ``tolerance`` (m) of ``target`` and at rest."""

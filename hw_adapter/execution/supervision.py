@@ -31,6 +31,7 @@ from hw_adapter.states import EndReason
 
 __all__ = [
     "CLOCK_DRIFT",
+    "STILL",
     "FeedbackWatch",
     "StopRequest",
     "Tracking",
@@ -43,6 +44,7 @@ __all__ = [
     "judge",
     "live_reference",
     "measured_at",
+    "moving_motors",
     "settled",
     "staleness",
     "stop_reason_for",
@@ -467,3 +469,15 @@ def settled(fb: RobotFeedback | None, target: np.ndarray, tolerance: float) -> b
         np.linalg.norm(fb.positions - target, axis=1).max() <= tolerance
         and np.abs(fb.velocities).max() < STILL
     )
+
+
+def moving_motors(fb: RobotFeedback | None) -> tuple[tuple[int, float], ...] | None:
+    """The motors not at rest and their speeds: ``(motor, m/s)`` each (None without feedback).
+
+    A motor's speed here is the larger of its two axes' (what :data:`STILL`
+    bounds). Empty when every motor is at rest.
+    """
+    if fb is None:
+        return None
+    speeds = np.abs(fb.velocities).max(axis=1)
+    return tuple((i, float(v)) for i, v in enumerate(speeds) if not v < STILL)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import re
 from contextlib import ExitStack
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -32,9 +33,11 @@ from hw_adapter.errors import (
     ResetRefusedError,
 )
 from hw_adapter.execution import ExecutionConfig, ExecutionManager, approve
-from hw_adapter.protocol import DriveState, Fault, LineCodec
+from hw_adapter.execution.supervision import STILL
+from hw_adapter.protocol import DriveState, Fault, LineCodec, Op
 from hw_adapter.recorder import InMemoryRecorder
 from hw_adapter.safety import SafetyConfig
+from hw_adapter.sim.engine import COMMANDS, Command
 from hw_adapter.states import EndReason, ExecutionState, check_transition
 from planner.planning.motor_profiles import motor_acceleration_limit
 from planner.robot import Robot
@@ -372,6 +375,148 @@ def test_stop_is_controlled_within_the_motor_limits(make, plan, mode) -> None:
     for sim in rack.controllers:
         snap = sim.snapshot()
         assert snap.state is DriveState.DISABLED and not snap.faults  # the host stopped it
+
+
+@pytest.fixture
+def disables(monkeypatch):
+    """Every ``DISABLE`` a simulated drive receives: (drive, sim time, its motor's speed).
+
+    The speed is the drive's measured one at that instant (the larger axis', m/s),
+    read by the drive itself as the request arrives, before it powers off. Starts
+    empty; ``clear()`` it to count from a later point (e.g. the first cycle).
+    """
+    seen: list[tuple[str, float, float]] = []
+    command = COMMANDS[Op.DISABLE]
+
+    def disable(sim, seq, now) -> None:
+        speed = float(np.abs(sim.snapshot().velocity).max())
+        seen.append((sim.name, now, speed))
+        command.handler(sim, seq, now)
+
+    monkeypatch.setitem(COMMANDS, Op.DISABLE, Command(command.signature, disable))
+    return seen
+
+
+def from_first_cycle(hook, seen: list) -> object:
+    """``hook`` after forgetting what ``seen`` held before the execution's first cycle."""
+
+    def wrapped(k: int) -> None:
+        if not wrapped.started:
+            wrapped.started = True
+            seen.clear()
+        hook(k)
+
+    wrapped.started = False
+    return wrapped
+
+
+def freed_before_the_stop_ends(m, sim, axis: int):
+    """A hook: on a stop at cycle 250, jam ``axis`` of ``sim`` as its reference slows below
+    200 mm/s, free it as it slows below 20 mm/s, just before the stop's last set-point.
+
+    The drive pushed at its force limit meanwhile: freed, the motor lurches after its
+    reference and comes to rest some 30 ms after the stop's end (measured: 35 ms).
+    ``hook.freed`` holds the cycle it was freed in.
+    """
+    dt = 1.0 / m.config.rate_hz
+    last: list[np.ndarray] = []
+    jammed: list[int] = []
+    freed: list[int] = []
+
+    def hook(k: int) -> None:
+        if k == 250:
+            m.stop()
+        if k <= 250 or freed:
+            return
+        ref = sim.snapshot().reference.copy()
+        if last:
+            speed = float(np.abs(ref - last[0]).max()) / dt
+            if not jammed and speed < 0.2:
+                sim.block(axis)
+                jammed.append(k)
+            elif jammed and speed < 0.02:
+                sim.block(axis, False)
+                freed.append(k)
+        last[:] = [ref]
+
+    hook.freed = freed  # type: ignore[attr-defined]
+    return hook
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("cause", ["stop", "refused", "following"])
+def test_a_host_stop_disables_every_motor_at_rest(make, plan, disables, mode, cause) -> None:
+    """After a host stop (and the controllers' own, when one faults first), every drive
+    is disabled with its motor at rest (below STILL), read by the drive at the DISABLE."""
+    m, rack, _, _ = make(config=MODES[mode])
+    i, j = moving_axis(plan)
+    actions = {
+        "stop": lambda: m.stop(),
+        "refused": lambda: m.driver.controllers[1].sim("REFUSE", 1, "JUMP"),
+        "following": lambda: rack.controllers[i].block(j),
+    }
+    hook = once_at(150 if cause != "following" else 100, actions[cause])
+    _, st = run(m, plan, from_first_cycle(hook, disables))
+    reasons = {
+        "stop": EndReason.STOP_REQUESTED,
+        "refused": EndReason.SETPOINT_REFUSED,
+        "following": EndReason.FOLLOWING_ERROR,
+    }
+    assert st.reason is reasons[cause], st.detail
+    assert sorted(name for name, _, _ in disables) == ["motor0", "motor1", "motor2"]
+    for name, at, speed in disables:
+        assert speed < STILL, (name, at, speed)
+    assert "not at rest" not in st.detail
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_motor_still_moving_at_the_stops_end_is_held_until_at_rest(
+    make, plan, disables, mode
+) -> None:
+    """A jammed axis freed just before the stop's last set-point is still moving when
+    the stop ends: the host holds the last set-point (streamed, or queued last: no
+    watchdog fires) until every motor is at rest, and only then disables them. Before,
+    it disabled them 20 ms after the stop's end, the freed motor still moving."""
+    m, rack, _, rec = make(config=MODES[mode])
+    i, j = moving_axis(plan)
+    hook = freed_before_the_stop_ends(m, rack.controllers[i], j)
+    eid, st = run(m, plan, from_first_cycle(hook, disables))
+    assert hook.freed, "the axis was never freed"
+    assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
+    assert len(disables) == 3
+    for name, at, speed in disables:
+        assert speed < STILL, (name, at, speed)
+    assert st.detail == "stop requested"
+    for sim in rack.controllers:  # disabled by the host, not by a fault of their own
+        snap = sim.snapshot()
+        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
+    assert not [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_motors_not_at_rest_within_the_bound_are_disabled_and_named(
+    make, plan, disables, mode
+) -> None:
+    """The same freed axis with a bound (``rest_timeout``) shorter than it needs to come
+    to rest: the drives are disabled when the bound passes, and the execution's detail
+    and an event name the motor still moving and its speed."""
+    bound = 0.005
+    safety = replace(SAFETY, rest_timeout=bound)
+    m, rack, _, rec = make(config=replace(MODES[mode], safety=safety))
+    i, j = moving_axis(plan)
+    hook = freed_before_the_stop_ends(m, rack.controllers[i], j)
+    eid, st = run(m, plan, from_first_cycle(hook, disables))
+    assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
+    fast = {name: speed for name, _, speed in disables if speed >= STILL}
+    assert list(fast) == [f"motor{i}"], disables  # the freed one, and only it
+    (ev,) = [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    assert ev.data["motors"] == [i]
+    # The speed named is the host's last feedback, a drive cycle before the DISABLE.
+    (named,) = ev.data["speeds"]
+    assert named >= STILL and named == pytest.approx(fast[f"motor{i}"], rel=0.2)
+    assert bound - EPS <= ev.data["held"] <= bound + 1.0 / m.config.rate_hz + EPS
+    assert st.detail.startswith("stop requested; disabled not at rest after holding")
+    assert f"motor {i} at {named * 1e3:.1f} mm/s" in st.detail, st.detail
 
 
 @pytest.mark.parametrize("mode", MODES)

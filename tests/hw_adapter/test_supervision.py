@@ -33,6 +33,7 @@ from hw_adapter.execution.recording import Finish, Recording, RecordWriter
 from hw_adapter.execution.refusals import SentSetpoint, find_sent, first_refusal, refusal_stop
 from hw_adapter.execution.supervision import (
     CLOCK_DRIFT,
+    STILL,
     FeedbackWatch,
     buffered_reference,
     clock_offsets,
@@ -42,6 +43,7 @@ from hw_adapter.execution.supervision import (
     judge,
     live_reference,
     measured_at,
+    moving_motors,
     settled,
     staleness,
     stop_reason_for,
@@ -429,6 +431,17 @@ def test_settled_needs_position_and_rest() -> None:
     assert settled(feedback(), AT + 5e-4, 1e-3)
     assert not settled(feedback(), AT + 2e-3, 1e-3)
     assert not settled(feedback(velocities=np.full((3, 2), 0.02)), AT, 1e-3)
+
+
+def test_moving_motors_names_each_motor_at_or_above_still_by_its_faster_axis() -> None:
+    assert moving_motors(None) is None  # no feedback: nothing is known to be at rest
+    assert moving_motors(feedback()) == ()
+    v = np.zeros((3, 2))
+    v[0, 1] = -0.999 * STILL  # just below: at rest
+    v[1, 0], v[1, 1] = 0.004, -0.3  # the faster axis counts, whatever its sign
+    v[2, 0] = STILL  # at the threshold: not at rest (settled needs below it)
+    assert moving_motors(feedback(velocities=v)) == ((1, 0.3), (2, STILL))
+    assert not settled(feedback(velocities=v), AT, np.inf)
 
 
 # Refused set-points --------------------------------------------------------------------
