@@ -220,15 +220,19 @@ class SimController:
 
     # Receive ----------------------------------------------------------------
 
-    def feed(self, data: bytes) -> None:
+    def feed(self, data: bytes, at: float | None = None) -> None:
         """Bytes from the host (the controller's single receive entry point).
+
+        ``at`` is their arrival time, s (the clock's now by default): a rack
+        hands them over once the drive cycles due by then have run
+        (:meth:`SimRack.deliver`), maybe later than they came.
 
         Never raises: a corrupted frame gets no reply (the host times out), a
         well-framed bad request gets ``ERR``, and an error of the simulator
         itself gets ``ERR INTERNAL`` and a log record.
         """
         with self.lock:
-            self._now = self.now()
+            self._now = self.now() if at is None else at
             for item in self._codec.decode_requests(data):
                 if isinstance(item, ProtocolError):
                     log.debug("%s: %s", self.name, item)

@@ -13,6 +13,7 @@ import socket
 import threading
 import time
 import tty
+from collections import deque
 from collections.abc import Callable, Sequence
 from types import TracebackType
 
@@ -44,14 +45,13 @@ class _Feeder:
 
 
 def _feed(rack: SimRack, sim: SimController, data: bytes) -> None:
-    """Hand received bytes to a controller, its clock brought up to now first.
+    """Hand received bytes to a controller at the cycle of their arrival (:meth:`SimRack.deliver`).
 
     Nothing it does may end the server.
     """
     try:
-        rack.keep_up()
-        sim.feed(data)
-    except Exception:  # neither raises; this is the last line of defence
+        rack.deliver(sim, data)
+    except Exception:  # it does not raise; this is the last line of defence
         log.exception("%s: receive failed", sim.name)
 
 
@@ -99,7 +99,9 @@ class SimRack:
         logged at WARNING, once until the rack has caught up.
     keep_up_wait : float
         Longest wait of a receiving thread for the clock thread's tick, s
-        (see :meth:`keep_up`; a tick of twenty cycles takes 2-4 ms).
+        (see :meth:`deliver`; a tick of twenty cycles takes 2-4 ms). Past it
+        the request is left to the thread inside the tick, which handles it
+        at its arrival's cycle: the host's send returns, the reply comes late.
     idle_skip : int
         A backlog of more cycles than this is skipped, not replayed, while
         every drive is idle (:meth:`SimController.idle`) and every motor is
@@ -108,23 +110,27 @@ class SimRack:
         Drive cycles skipped with the robot at rest (a rack that was not
         running, or a backlog while idle).
     kept_up : int
-        Drive cycles :meth:`keep_up` brought the rack through on a receiving
-        thread (run, or skipped at rest), not the clock thread.
+        Drive cycles a receiving thread brought the rack through (run, or
+        skipped at rest) to handle a request (:meth:`deliver`), not the clock
+        thread.
 
     Notes
     -----
     A real drive's clock never falls behind; this one's thread can (a vCPU the
     hypervisor takes away for ~100 ms while the host runs on the other one is
     common on shared machines, see docs/hw_adapter.md, "The simulator's
-    clock"). So whatever thread delivers a request first runs the cycles due
-    by now (:meth:`keep_up`), and every reply describes the robot at the last
-    cycle due: a host never sees the past. And while the robot is not at rest
-    every missed cycle is run, however long the backlog: time never passes
-    for the drives without passing for the twin. (Covering a backlog by fewer
-    cycles, or skipping it, held the motors where they were while the drives'
-    references ran on; the drives then pulled them at their force limits
-    from centimetres behind, which could throw the platform into another
-    assembly of the same motor positions, where every later motion failed.)
+    clock"). So every request is stamped with the clock on arrival and
+    handled after every cycle due by then and before any later one
+    (:meth:`deliver`), by whichever thread runs the cycles, and every reply
+    describes the robot at the last cycle due before it arrived: a host never
+    sees the past, and a drive never sees a request before its time. And
+    while the robot is not at rest every missed cycle is run, however long
+    the backlog: time never passes for the drives without passing for the
+    twin. (Covering a backlog by fewer cycles, or skipping it, held the
+    motors where they were while the drives' references ran on; the drives
+    then pulled them at their force limits from centimetres behind, which
+    could throw the platform into another assembly of the same motor
+    positions, where every later motion failed.)
     A drive whose host went silent meanwhile stops on its watchdog within the
     replay, and the rest of a long backlog is then skipped at rest.
     """
@@ -164,6 +170,11 @@ class SimRack:
         self.max_tick_gap = 0.0
         self.kept_up = 0
         self._tick_lock = threading.Lock()  # one thread runs cycles at a time
+        self._ticking: int | None = None  # the thread holding it
+        # Requests received and not handled yet: (controller, bytes, arrival time), in
+        # order of arrival (stamped and appended under one lock).
+        self._inbox: deque[tuple[SimController, bytes, float]] = deque()
+        self._inbox_lock = threading.Lock()
         self._users = 0
         self._users_lock = threading.Lock()
 
@@ -195,41 +206,84 @@ class SimRack:
         """Run the next drive cycles due by now (at most ``catch_up``), one ``tick_period`` apart.
 
         A cycle: every controller sets its reference for the cycle's time, the
-        twin moves up to it, every controller supervises. Cycles a stalled
-        thread missed are run late, in order, each seeing only the set-points
-        received by its time, so a stall changes nothing in the motion, as a
-        real drive's own clock would not stall, however long the backlog. A
-        backlog longer than ``catch_up`` is left for the next ticks (the clock
-        thread then runs them back to back, yielding in between so that a host
-        waiting for a controller's lock is not starved). While the robot is at
-        rest (see ``idle_skip``) a backlog is skipped instead, counted in
-        ``skipped``. Returns whether cycles are still due.
+        twin moves up to it, every controller supervises; then the requests
+        that arrived by the cycle's time are handled (see :meth:`deliver`).
+        Cycles a stalled thread missed are run late, in order, each seeing
+        only the requests received by its time, so a stall changes nothing in
+        the motion, as a real drive's own clock would not stall, however long
+        the backlog. A backlog longer than ``catch_up`` is left for the next
+        ticks (the clock thread then runs them back to back, yielding in
+        between so that a host waiting for a controller's lock is not
+        starved). While the robot is at rest (see ``idle_skip``) a backlog is
+        skipped instead, counted in ``skipped``. Returns whether cycles are
+        still due.
         """
         with self._tick_lock:
-            return self._tick()
+            self._ticking = threading.get_ident()
+            try:
+                behind = self._tick()
+            finally:
+                self._ticking = None
+        if not behind:
+            self._take_inbox(0.0, receiving=False)  # what arrived as the tick ended
+        return behind
 
-    def keep_up(self) -> int:
-        """Run every cycle due by now on the calling thread; returns how many ran.
+    def deliver(self, sim: SimController, data: bytes) -> bool:
+        """Bytes ``sim`` received, handled at the cycle of their arrival; whether on this thread.
 
-        Called with each request received, before it is handled, so that the
-        request comes after every cycle due before it (as on a drive, whose
-        clock does not wait) and its reply describes the robot now, even when
-        the clock thread was held up. While another thread is running cycles,
-        waits for it at most ``keep_up_wait`` (a thread held up inside a tick
-        must not hold up the host: the request is then handled at once, ahead
-        of the cycles still due).
+        Stamped with the rack's clock as they arrive and queued; the thread
+        that runs the cycles handles them in order of arrival, each after every
+        cycle due by its arrival and before any later one, at its arrival time.
+        As on a drive, whose clock does not wait, a request comes after every
+        cycle due before it (an ``LSP`` after a host stall does not feed the
+        watchdog of the cycles that should have seen the stall; a ``CUT`` drops
+        nothing those cycles execute), and its reply describes the robot at the
+        last cycle due. The receiving thread runs the cycles due itself unless
+        another thread is running them: it waits for that one at most
+        ``keep_up_wait``, then leaves the request to it and returns (a thread
+        held up inside a tick must not hold up the host's sends; the reply
+        then comes when the tick goes on, as late as the drive's clock is).
         """
-        if not self._tick_lock.acquire(timeout=self.keep_up_wait):
-            return 0
+        with self._inbox_lock:
+            self._inbox.append((sim, data, self.twin.now()))
+        if self._ticking == threading.get_ident():
+            return False  # sent from inside a cycle (a reply's receiver): handled after it
+        return self._take_inbox(self.keep_up_wait)
+
+    def _take_inbox(self, wait: float, receiving: bool = True) -> bool:
+        """Run what the queued requests need unless another thread does; True if this one did.
+
+        After letting go of the clock it looks again: a request left to this
+        thread while it ran cycles (its sender found the clock busy) is not left
+        behind when no other thread ticks (a rack on a fake clock).
+        """
+        done = False
+        while self._inbox:
+            if wait > 0:
+                got = self._tick_lock.acquire(timeout=wait)
+            else:
+                got = self._tick_lock.acquire(blocking=False)
+            if not got:
+                return done  # the thread inside a tick handles them, in order
+            try:
+                ran = self._keep_up_locked()
+                if receiving:
+                    self.kept_up += ran
+                done = True
+            finally:
+                self._tick_lock.release()
+            wait = 0.0
+        return done
+
+    def _keep_up_locked(self) -> int:
+        self._ticking = threading.get_ident()
         try:
             before = self._cycle
             while self._tick():
                 pass
-            ran = self._cycle - before
-            self.kept_up += ran
-            return ran
+            return self._cycle - before
         finally:
-            self._tick_lock.release()
+            self._ticking = None
 
     def _tick(self) -> bool:
         now = self.twin.now()
@@ -251,6 +305,7 @@ class SimRack:
         elif behind <= self.lag_warning:
             self._lag_logged = False
         last = min(due, self._cycle + self.catch_up)
+        self._handle_arrived()
         while self._cycle < last:
             self._cycle += 1
             t = self._cycle * self.tick_period
@@ -259,7 +314,22 @@ class SimRack:
             self.twin.advance(t)
             for c in self.controllers:
                 c.supervise(t)
+            self._handle_arrived()
         return last < due
+
+    def _handle_arrived(self) -> None:
+        """Handle, in order, the requests that arrived by the time of the last cycle run."""
+        period = self.tick_period
+        while self._inbox:
+            sim, data, at = self._inbox[0]
+            if math.floor(at / period + 1e-9) > self._cycle:
+                return  # arrived after this cycle's time: after the next one
+            with self._inbox_lock:
+                self._inbox.popleft()
+            try:
+                sim.feed(data, at)
+            except Exception:  # it does not raise; the clock must go on
+                log.exception("%s: receive failed", sim.name)
 
     def _at_rest(self) -> bool:
         """Every drive idle and every motor slower than :attr:`rest_speed`."""

@@ -9,6 +9,7 @@ cycle; nothing here waits on the wall clock except the TCP test's replies.
 from __future__ import annotations
 
 import socket
+import threading
 import time
 
 import numpy as np
@@ -37,6 +38,7 @@ from hw_adapter.sim import DriveParams, RobotTwin, SimRack, engine
 from hw_adapter.sim.commands import Signature
 from hw_adapter.transport import TcpTransport
 from planner import Limits, Plan, Pose, Robot, plan_path
+from tests.support.realtime import TIMEOUT
 
 PERIOD = 1e-3
 FOLLOWING = DriveParams().following_limit
@@ -646,6 +648,89 @@ class _Frames:
 
     def on_error(self, exc: BaseException) -> None:
         pass
+
+
+class _HeldTick:
+    """A thread inside a tick, held there (its vCPU taken away) until :meth:`go_on`.
+
+    It enters the rack's next cycle and stops in the middle of it, holding the
+    clock, as the rack's clock thread does when the hypervisor takes its vCPU.
+    """
+
+    def __init__(self, rack: SimRack) -> None:
+        self.rack = rack
+        self.entered = threading.Event()
+        self._go_on = threading.Event()
+        sim = rack.controllers[-1]
+        supervise = sim.supervise
+
+        def held(t: float) -> None:
+            if not self.entered.is_set():
+                self.entered.set()
+                self._go_on.wait()
+            supervise(t)
+
+        sim.supervise = held  # type: ignore[method-assign]
+        self.thread = threading.Thread(target=rack.tick, name="held-clock", daemon=True)
+        self.thread.start()
+        assert self.entered.wait(TIMEOUT), "never entered the tick"
+
+    def go_on(self) -> None:
+        self._go_on.set()
+        self.thread.join(TIMEOUT)
+
+
+def test_a_request_received_while_the_clock_is_held_is_applied_at_its_arrival() -> None:
+    """The clock thread is held inside a tick while the host stalls 80 ms, past the
+    drive's 50 ms watchdog, and then sends a set-point: the host's send returns within
+    ``keep_up_wait`` (the held thread does not hold it up), and the set-point is
+    applied at its arrival, after the cycles due before it, which see the stall: the
+    watchdog stops the drive at 50 ms, the late set-point is refused (``STATE``), and
+    its reply, sent when the clock goes on, describes the robot at the arrival's cycle.
+
+    Before, the set-point was applied at once, ahead of the 80 cycles still due: it
+    fed their watchdog (the drive ran on, MOVING, as if the host had never stalled).
+    """
+    b = Bench()
+    b.ready("LIVE")  # watchdog 50 ms
+    host, rx = b.rack.loopback(0), _Frames()
+    host.open(rx)
+    v = np.array([0.05, 0.0])
+    seq = 100
+
+    def lsp(t: float) -> int:
+        nonlocal seq
+        seq += 1
+        host.write(LineCodec().encode(seq, Request(Op.LSP, (*(b.start[0] + v * t), *v))))
+        return seq
+
+    t0 = b.clock.t
+    for k in range(1, 21):  # streaming, the clock ticking
+        b.clock.t = t0 + k * PERIOD
+        b.rack.tick()
+        lsp(k * PERIOD)
+    sim = b.rack.controllers[0]
+    assert sim.state is DriveState.MOVING
+    last_rx = sim.snapshot().last_rx
+    b.clock.t += PERIOD
+    held = _HeldTick(b.rack)  # inside cycle 21
+    b.clock.t += 0.08  # the host stalls 80 ms, then sends
+    arrived = b.clock.t
+    started = time.monotonic()
+    late = lsp(arrived - t0)
+    waited = time.monotonic() - started
+    assert not held._go_on.is_set()  # the send returned while the clock was still held
+    assert waited < 1.0, waited  # about keep_up_wait (10 ms), not the held thread's time
+    assert not [f for f in rx.frames if f.ack == late]  # not handled ahead of its cycles
+    held.go_on()
+    while b.rack.tick():  # the clock goes on: the backlog, then the request at its cycle
+        pass
+    stops = [t for t, h in sim.history if h.startswith("STOPPING WATCHDOG")]
+    assert stops, sim.history[-5:]
+    assert 0.05 < stops[0] - last_rx <= 0.05 + PERIOD + 1e-9, (stops, last_rx)
+    (reply,) = [f for f in rx.frames if f.ack == late]
+    assert reply.kind is Kind.ERR and reply.payload[0] == "STATE", reply.payload
+    assert sim.snapshot().last_rx == last_rx  # the refused set-point fed no watchdog
 
 
 def test_requests_bring_a_held_up_clock_up_to_now() -> None:
