@@ -32,7 +32,7 @@ from hw_adapter.errors import (
     ReplyTimeoutError,
     ResetRefusedError,
 )
-from hw_adapter.execution import ExecutionConfig, ExecutionManager, approve
+from hw_adapter.execution import ExecutionConfig, approve
 from hw_adapter.execution.supervision import STILL
 from hw_adapter.protocol import DriveState, Fault, LineCodec, Op
 from hw_adapter.recorder import InMemoryRecorder
@@ -41,8 +41,8 @@ from hw_adapter.sim.engine import COMMANDS, Command
 from hw_adapter.states import EndReason, ExecutionState, check_transition
 from planner.planning.motor_profiles import motor_acceleration_limit
 from planner.robot import Robot
-from tests.support.hw import RackTime, sim_manager, virtual_execution
-from tests.support.realtime import TIMEOUT, realtime_threads
+from tests.support.hw import RackTime, execute, once_at, sim_manager, virtual_execution
+from tests.support.realtime import realtime_threads
 
 # The watchdogs the wall-clock version of these tests had (wider than the defaults);
 # the live one is shorter than the 50 ms stall, longer than the 30 ms one.
@@ -90,31 +90,6 @@ def make(clock):
         yield factory
 
 
-def run(m: ExecutionManager, plan, hook=None, approach=False):
-    m.cycle_hook = hook
-    eid = m.start(plan, approach=approach)
-    st = m.wait(eid, TIMEOUT)
-    assert st.finished, st
-    return eid, st
-
-
-def once_at(n: int, action):
-    """A cycle hook running ``action()`` once, in the first cycle ``k >= n``.
-
-    On virtual time that is cycle ``n`` unless a stall before it skipped cycles
-    (the ticker never sends them late). ``hook.fired`` holds the cycle it ran in.
-    """
-    fired: list[int] = []
-
-    def hook(k: int) -> None:
-        if k >= n and not fired:
-            fired.append(k)
-            action()
-
-    hook.fired = fired  # type: ignore[attr-defined]
-    return hook
-
-
 def assert_watchdog_stop(sim, rack, watchdog: float) -> None:
     """``sim`` began its watchdog's stop in its first cycle more than ``watchdog`` s after
     the last set-point it accepted (a drive cycle is ``rack.tick_period``)."""
@@ -139,7 +114,7 @@ def test_buffered_is_the_default_mode() -> None:
 @pytest.mark.parametrize("mode", MODES)
 def test_full_plan_ends_at_the_last_setpoint(make, plan, mode) -> None:
     m, rack, _, rec = make(config=MODES[mode])
-    eid, st = run(m, plan)
+    eid, st = execute(m, plan)
     assert st.state is ExecutionState.COMPLETED, st.detail
     assert st.underruns == 0
     final = np.array([s.snapshot().position for s in rack.controllers])
@@ -174,7 +149,7 @@ def test_a_buffered_execution_completes_on_the_wall_clock(plan) -> None:
         try:
             with m:
                 m.home()
-                eid, st = run(m, plan)
+                eid, st = execute(m, plan)
         finally:
             rack.close()
     assert st.state is ExecutionState.COMPLETED, st.detail
@@ -188,7 +163,7 @@ def test_buffered_rides_through_a_host_stall_of_200_ms(make, clock, plan) -> Non
     """The host stalls 200 ms mid-plan: the controllers go on from their queues."""
     m, rack, _, rec = make(config=BUFFERED)
     hook = once_at(100, lambda: clock.sleep(0.2))
-    eid, st = run(m, plan, hook)
+    eid, st = execute(m, plan, hook)
     assert hook.fired == [100]
     assert st.state is ExecutionState.COMPLETED, st.detail
     assert st.underruns == 0
@@ -203,7 +178,7 @@ def test_buffered_rides_through_a_host_stall_of_200_ms(make, clock, plan) -> Non
 def test_buffered_and_live_make_approach_moves(make, plan, mode) -> None:
     start = plan.motors[0] + np.array([[0.005, 0.0], [0.0, 0.0], [0.0, -0.004]])
     m, _rack, _, rec = make(config=MODES[mode], start=start)
-    eid, st = run(m, plan, approach=True)
+    eid, st = execute(m, plan, approach=True)
     assert st.state is ExecutionState.COMPLETED, st.detail
     assert st.progress == 1.0
     states = [e.detail for e in rec.executions[eid].events if e.kind == "state"]
@@ -223,7 +198,7 @@ def test_live_host_stall_causes_no_catch_up_and_past_the_watchdog_a_stop(
     # Half a period more: the stall ends between two deadlines, not on one (where the
     # cycle the loop wakes to would be decided by rounding).
     hook = once_at(200, lambda: clock.sleep(stall + dt / 2))
-    eid, st = run(m, plan, hook)
+    eid, st = execute(m, plan, hook)
     assert hook.fired == [200]
     at = 200
     r = rec.executions[eid]
@@ -269,7 +244,7 @@ def test_live_host_held_up_while_sending_is_a_host_stall(make, clock, plan) -> N
         return send(*args, **kw)
 
     m.driver.send_live = held_up  # type: ignore[method-assign]
-    _, st = run(m, plan)
+    _, st = execute(m, plan)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.HOST_STALL, st.detail
     assert len(calls) == 100  # the frames of the held-up send were the last
     for sim in rack.controllers:
@@ -283,7 +258,7 @@ def test_buffered_host_stall_past_the_watchdog_is_a_host_stall(make, clock, plan
     while their queues still hold set-points; the host then sends nothing more."""
     m, rack, _, _ = make(config=BUFFERED)
     stall = m.config.safety.buffered_watchdog + 0.005
-    _, st = run(m, plan, once_at(100, lambda: clock.sleep(stall)))
+    _, st = execute(m, plan, once_at(100, lambda: clock.sleep(stall)))
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.HOST_STALL, st.detail
     assert st.underruns == 0  # stopped by the watchdog, not by running dry
     for sim in rack.controllers:
@@ -300,7 +275,7 @@ def test_underruns_are_counted_per_execution(make, clock, plan) -> None:
     short = SafetyConfig(watchdog=0.035, feedback_timeout=0.1, buffered_watchdog=0.4)
     cfg = ExecutionConfig(mode=StreamMode.BUFFERED, safety=short, lookahead=0.1)
     m, rack, _, _ = make(config=cfg)
-    _, first = run(m, plan, once_at(100, lambda: clock.sleep(cfg.lookahead + 0.1)))
+    _, first = execute(m, plan, once_at(100, lambda: clock.sleep(cfg.lookahead + 0.1)))
     assert first.underruns >= 1
     assert first.state is ExecutionState.ABORTED and first.reason is EndReason.HOST_STALL
     assert "ran dry" in first.detail
@@ -311,7 +286,7 @@ def test_underruns_are_counted_per_execution(make, clock, plan) -> None:
     # Each drive stopped on its own, so the platform may be tilted out of the work
     # volume: an approach (motor space) brings the robot back onto the plan.
     m.config = BUFFERED  # the default queue for the next one
-    _, second = run(m, plan, approach=True)
+    _, second = execute(m, plan, approach=True)
     assert second.state is ExecutionState.COMPLETED, second.detail
     assert second.underruns == 0
     assert sum(s.snapshot().underruns for s in rack.controllers) == first.underruns
@@ -320,7 +295,7 @@ def test_underruns_are_counted_per_execution(make, clock, plan) -> None:
 def test_link_vanishing_stops_the_motion_within_one_watchdog_period(make, clock, plan) -> None:
     m, rack, transports, _ = make(config=LIVE)
     hook = once_at(200, lambda: transports[0].cut())
-    _, st = run(m, plan, hook)
+    _, st = execute(m, plan, hook)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.LINK_LOST
     watchdog = m.config.safety.watchdog
     for _ in range(2000):  # the unreachable controller is not waited for: let time pass
@@ -348,7 +323,7 @@ def test_blocked_axis_trips_the_following_error_limit(make, plan, mode) -> None:
     def action() -> None:
         rack.controllers[i].block(j)
 
-    _, st = run(m, plan, once_at(100, action))
+    _, st = execute(m, plan, once_at(100, action))
     assert st.state is ExecutionState.ABORTED
     assert st.reason is EndReason.FOLLOWING_ERROR, st.detail
     assert f"motor {i}" in st.detail
@@ -357,7 +332,7 @@ def test_blocked_axis_trips_the_following_error_limit(make, plan, mode) -> None:
 @pytest.mark.parametrize("mode", MODES)
 def test_stop_is_controlled_within_the_motor_limits(make, plan, mode) -> None:
     m, rack, _, rec = make(config=MODES[mode])
-    eid, st = run(m, plan, once_at(250, lambda: m.stop()))
+    eid, st = execute(m, plan, once_at(250, lambda: m.stop()))
     assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
     r = rec.executions[eid]
     p = r.setpoint_positions()
@@ -456,7 +431,7 @@ def test_a_host_stop_disables_every_motor_at_rest(make, plan, disables, mode, ca
         "following": lambda: rack.controllers[i].block(j),
     }
     hook = once_at(150 if cause != "following" else 100, actions[cause])
-    _, st = run(m, plan, from_first_cycle(hook, disables))
+    _, st = execute(m, plan, from_first_cycle(hook, disables))
     reasons = {
         "stop": EndReason.STOP_REQUESTED,
         "refused": EndReason.SETPOINT_REFUSED,
@@ -480,7 +455,7 @@ def test_a_motor_still_moving_at_the_stops_end_is_held_until_at_rest(
     m, rack, _, rec = make(config=MODES[mode])
     i, j = moving_axis(plan)
     hook = freed_before_the_stop_ends(m, rack.controllers[i], j)
-    eid, st = run(m, plan, from_first_cycle(hook, disables))
+    eid, st = execute(m, plan, from_first_cycle(hook, disables))
     assert hook.freed, "the axis was never freed"
     assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
     assert len(disables) == 3
@@ -505,7 +480,7 @@ def test_motors_not_at_rest_within_the_bound_are_disabled_and_named(
     m, rack, _, rec = make(config=replace(MODES[mode], safety=safety))
     i, j = moving_axis(plan)
     hook = freed_before_the_stop_ends(m, rack.controllers[i], j)
-    eid, st = run(m, plan, from_first_cycle(hook, disables))
+    eid, st = execute(m, plan, from_first_cycle(hook, disables))
     assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
     fast = {name: speed for name, _, speed in disables if speed >= STILL}
     assert list(fast) == [f"motor{i}"], disables  # the freed one, and only it
@@ -527,7 +502,7 @@ def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
     def action() -> None:
         sim.mute(0.4)  # what "SIM MUTE 400" does
 
-    _, st = run(m, plan, once_at(50, action))
+    _, st = execute(m, plan, once_at(50, action))
     assert st.state is ExecutionState.ABORTED
     # On virtual time the feedback timeout (0.1 s) expires before any request to the
     # muted controller is left unanswered: lost feedback, never the link.
@@ -556,7 +531,7 @@ def test_a_failed_end_is_named_after_the_error_not_internal_error(
         raise error
 
     m.driver.end = end  # type: ignore[method-assign]
-    _, st = run(m, plan)
+    _, st = execute(m, plan)
     assert st.state is ExecutionState.ABORTED and st.reason is reason, st.detail
     assert type(error).__name__ in st.detail
     for sim in rack.controllers:  # stopped by their own STOP, then disabled
@@ -587,7 +562,9 @@ def test_a_refused_setpoint_stops_the_motion_naming_it(make, clock, plan, mode) 
     m, rack, transports, rec = make(config=MODES[mode], record_bytes=True)
     op = "LSP" if mode == "live" else "SP"
     dt = 1.0 / m.config.rate_hz
-    eid, st = run(m, plan, once_at(150, lambda: m.driver.controllers[1].sim("REFUSE", 1, "JUMP")))
+    eid, st = execute(
+        m, plan, once_at(150, lambda: m.driver.controllers[1].sim("REFUSE", 1, "JUMP"))
+    )
     assert st.state is ExecutionState.ABORTED, st.detail
     assert st.reason is EndReason.SETPOINT_REFUSED, st.detail
     # The set-point refused: motor 1's first set-point frame after the SIM frame, the
@@ -652,7 +629,7 @@ def test_a_controller_refusing_the_stop_too_gets_its_own_stop(make, clock, plan,
     """Motor 1 refuses every set-point from mid-plan on, the host's stop's too: the
     controllers' own stops (``STOP``) end the motion, still named after the first refusal."""
     m, rack, _, rec = make(config=MODES[mode])
-    eid, st = run(
+    eid, st = execute(
         m, plan, once_at(150, lambda: m.driver.controllers[1].sim("REFUSE", 1000, "LIMIT"))
     )
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.SETPOINT_REFUSED
@@ -675,7 +652,7 @@ def test_a_refusal_from_before_the_execution_does_not_stop_it(make, plan) -> Non
     c = m.driver.controllers[0]
     c.configure(StreamMode.LIVE, 0.035)
     c.send_live(np.array([5.0, 0.0]), np.zeros(2))  # refused: LIMIT (the motor is disabled)
-    _, st = run(m, plan)
+    _, st = execute(m, plan)
     assert st.state is ExecutionState.COMPLETED, st.detail
 
 
@@ -683,7 +660,7 @@ def test_a_refusal_from_before_the_execution_does_not_stop_it(make, plan) -> Non
 def test_estop_goes_to_the_controllers_at_once_and_latches(make, plan, mode) -> None:
     m, rack, _, rec = make(config=MODES[mode])
     outcome = []
-    eid, st = run(m, plan, once_at(150, lambda: outcome.append(m.estop("test"))))
+    eid, st = execute(m, plan, once_at(150, lambda: outcome.append(m.estop("test"))))
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.ESTOP, (st.detail, outcome)
     (done,) = outcome
     assert done.execution_id == eid and done.escalated is None and not done.already_latched
@@ -706,7 +683,7 @@ def test_an_estop_during_a_controlled_stop_escalates_it(make, plan, mode) -> Non
             outcome.append(m.estop("during the stop"))
 
     hook.stopped = False
-    eid, st = run(m, plan, hook)
+    eid, st = execute(m, plan, hook)
     assert outcome and outcome[0].escalated == "stop_requested"
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.ESTOP, st.detail
     assert "during a stop for stop_requested" in st.detail
@@ -717,7 +694,7 @@ def test_an_estop_during_a_controlled_stop_escalates_it(make, plan, mode) -> Non
 
 def test_estop_latches_until_reset_and_reset_refused_while_fault_persists(make, plan) -> None:
     m, rack, _, _ = make()
-    _, st = run(m, plan, once_at(150, lambda: m.estop("test")))
+    _, st = execute(m, plan, once_at(150, lambda: m.estop("test")))
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.ESTOP
     again = m.estop("second")
     assert again.already_latched and again.reason == "test" and again.execution_id is None
@@ -732,7 +709,7 @@ def test_estop_latches_until_reset_and_reset_refused_while_fault_persists(make, 
     with rack.controllers[1].lock:
         rack.controllers[1].estop_input = False
     m.reset()
-    _, st = run(m, plan, approach=True)
+    _, st = execute(m, plan, approach=True)
     assert st.state is ExecutionState.COMPLETED, st.detail
 
 
@@ -756,14 +733,14 @@ def test_start_beyond_tolerance_is_refused_unless_an_approach_is_asked(make, pla
     assert info.value.refusals[0].motor_axis == "motor 0"
     for tr in transports:
         assert not {"LSP", "SP"} & set(tr.sent_ops())
-    _, st = run(m, plan, approach=True)
+    _, st = execute(m, plan, approach=True)
     assert st.state is ExecutionState.COMPLETED, st.detail
 
 
 def test_launch_checks_again_that_the_motors_did_not_move_since_the_approval(make, plan) -> None:
     m, _rack, _, _ = make()
     approved = approve(plan, m.robot, m.limits, m.admit())
-    _, st = run(m, plan)  # the motors end 10 cm away
+    _, st = execute(m, plan)  # the motors end 10 cm away
     assert st.state is ExecutionState.COMPLETED
     with pytest.raises(ExecutionRefusedError) as info:
         m.launch(approved)
@@ -809,9 +786,9 @@ def test_an_abort_is_logged_at_warning_a_completion_at_info(make, plan, caplog) 
 
     caplog.set_level(logging.INFO, logger="hw_adapter.execution")
     m, _, _, _ = make()
-    done, st = run(m, plan)
+    done, st = execute(m, plan)
     assert st.state is ExecutionState.COMPLETED, st.detail
-    eid, st = run(m, plan, once_at(50, lambda: m.estop("log test")), approach=True)
+    eid, st = execute(m, plan, once_at(50, lambda: m.estop("log test")), approach=True)
     assert st.state is ExecutionState.ABORTED
     ends = {
         r.getMessage().split(":")[0]: r.levelno

@@ -33,8 +33,7 @@ from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
-from tests.support.hw import RackTime, sim_manager, virtual_execution
-from tests.support.realtime import TIMEOUT
+from tests.support.hw import RackTime, execute, once_at, sim_manager, virtual_execution
 
 WAYPOINTS = [
     ([0.0, 0.0, 0.13], [0, 0, 0]),
@@ -93,39 +92,18 @@ def assembly_offset(rack: SimRack) -> float:
     )
 
 
-def once_at(n: int, action):
-    """A cycle hook running ``action()`` once, in the first cycle ``k >= n``."""
-    fired: list[int] = []
-
-    def hook(k: int) -> None:
-        if k >= n and not fired:
-            fired.append(k)
-            action()
-
-    hook.fired = fired  # type: ignore[attr-defined]
-    return hook
-
-
-def run(m, plan, hook=None):
-    m.cycle_hook = hook
-    eid = m.start(plan, approach=True)
-    st = m.wait(eid, TIMEOUT)
-    assert st.finished, st
-    return eid, st
-
-
 def test_after_a_stall_of_the_simulators_clock_mid_motion_the_next_execution_tracks_as_a_fresh_one(
     rig, plan
 ) -> None:
     m, rack, clock, rec = rig
-    eid, fresh = run(m, plan)
+    eid, fresh = execute(m, plan, approach=True)
     assert fresh.state is ExecutionState.COMPLETED, fresh.detail
     _, fresh_err = rec.executions[eid].tracking_error()
 
     # The whole adapter process is held STALL s at cycle 300 (the hypervisor took its
     # vCPU): the clock moves on, no drive cycle runs, the host sends nothing.
     hook = once_at(300, lambda: setattr(clock.clock, "t", clock.clock.t + STALL))
-    eid, stalled = run(m, plan, hook)
+    eid, stalled = execute(m, plan, hook, approach=True)
     assert hook.fired == [300]
     # The plan's end was queued (and END sent) before the stall: the drives' own clocks
     # ride through it, as real drives would. The old code covered the backlog by one
@@ -134,7 +112,7 @@ def test_after_a_stall_of_the_simulators_clock_mid_motion_the_next_execution_tra
     assert not any(c.snapshot().faults for c in rack.controllers)
     assert assembly_offset(rack) < 1e-6  # the platform is where its motors put it
 
-    eid, after = run(m, plan)
+    eid, after = execute(m, plan, approach=True)
     assert after.state is ExecutionState.COMPLETED, after.detail
     _, err = rec.executions[eid].tracking_error()
     # As good as the fresh one (0.2 mm): the old code aborted every later execution at
@@ -152,13 +130,13 @@ def test_a_long_stall_mid_motion_is_a_host_stall_and_leaves_the_robot_recoverabl
     plan and completes."""
     m, rack, clock, rec = rig
     hook = once_at(20, lambda: setattr(clock.clock, "t", clock.clock.t + 2 * STALL))
-    _, stalled = run(m, plan, hook)
+    _, stalled = execute(m, plan, hook, approach=True)
     assert stalled.state is ExecutionState.ABORTED, stalled.detail
     assert stalled.reason.value == "host_stall", stalled.detail
     assert all(c.snapshot().faults & Fault.WATCHDOG for c in rack.controllers)
     assert assembly_offset(rack) < 1e-6
     m.reset()
-    eid, after = run(m, plan)
+    eid, after = execute(m, plan, approach=True)
     assert after.state is ExecutionState.COMPLETED, after.detail
     assert rec.executions[eid].info["approach_duration"] > 0
     _, err = rec.executions[eid].tracking_error()

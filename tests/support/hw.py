@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time as _time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import numpy as np
@@ -26,16 +26,19 @@ from hw_adapter.controller import Controller, ProtocolController
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
 from hw_adapter.driver import RobotDriver
 from hw_adapter.execution import ExecutionConfig, ExecutionManager
+from hw_adapter.execution.status import ExecutionStatus
 from hw_adapter.protocol import Op
 from hw_adapter.realtime import started_at_priority
 from hw_adapter.recorder import ExecutionRecorder, InMemoryRecorder
 from hw_adapter.sim.rack import SimRack
 from hw_adapter.transport import RecordingTransport, Transport
 from planner.model.limits import Limits
+from planner.plan.plan import Plan
 from planner.robot import Robot
+from tests.support.realtime import TIMEOUT
 from tests.support.virtual import EXECUTION_MODULES, VirtualClock, on_virtual_time
 
-__all__ = ["RackTime", "sim_manager", "virtual_execution"]
+__all__ = ["RackTime", "execute", "once_at", "sim_manager", "virtual_execution"]
 
 LINE_MODULES = (*EXECUTION_MODULES, hw_adapter.link, hw_adapter.controller)
 """What keeps time in a line-protocol execution: the loops, the driver's wait for
@@ -163,3 +166,34 @@ def sim_manager(
         RobotDriver(controllers), robot, limits, recorder or InMemoryRecorder(), config
     )
     return manager, rack, transports
+
+
+def execute(
+    m: ExecutionManager,
+    plan: Plan,
+    hook: Callable[[int], None] | None = None,
+    approach: bool = False,
+) -> tuple[str, ExecutionStatus]:
+    """Run ``plan`` on ``m`` to its end (``hook`` called each cycle); its id and final status."""
+    m.cycle_hook = hook
+    eid = m.start(plan, approach=approach)
+    st = m.wait(eid, TIMEOUT)
+    assert st.finished, st
+    return eid, st
+
+
+def once_at(n: int, action: Callable[[], object]) -> Callable[[int], None]:
+    """A cycle hook running ``action()`` once, in the first cycle ``k >= n``.
+
+    On virtual time that is cycle ``n`` unless a stall before it skipped cycles
+    (the ticker never sends them late). ``hook.fired`` holds the cycle it ran in.
+    """
+    fired: list[int] = []
+
+    def hook(k: int) -> None:
+        if k >= n and not fired:
+            fired.append(k)
+            action()
+
+    hook.fired = fired  # type: ignore[attr-defined]
+    return hook
