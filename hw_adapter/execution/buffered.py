@@ -238,13 +238,7 @@ class _BufferedLoop:
             run.finish(self.stopping.reason, self.stopping.detail)
             return True
         if run.settled(self.positions[-1], sc.end_tolerance):
-            late = run.refusal(self.log)  # one answered since this cycle's supervision
-            run.disable()
-            if late is not None:
-                run.begin_stopping(late)
-                run.finish(late.reason, late.detail)
-            else:
-                run.finish(EndReason.COMPLETED, "at the plan's last set-point")
+            run.finish_at_last_setpoint(self.log)
             return True
         if tau_host > (self.n - 1) * self.dt + sc.settle_timeout + run.cfg.lookahead:
             run.disable()

@@ -161,13 +161,7 @@ def run_live(run: ExecutionRun) -> None:
                     run.finish(EndReason.END_TOLERANCE, "approach did not settle")
                     return
             elif run.settled(pos, sc.end_tolerance):
-                late = run.refusal(log)  # one refused on the way, answered since the cycle began
-                run.disable()
-                if late is not None:
-                    run.begin_stopping(late)
-                    run.finish(late.reason, late.detail)
-                else:
-                    run.finish(EndReason.COMPLETED, "at the plan's last set-point")
+                run.finish_at_last_setpoint(log)
                 return
             elif now - end_since > sc.settle_timeout:
                 run.disable()

@@ -385,6 +385,21 @@ class ExecutionRun:
         """Every motor below ``STILL`` by the latest feedback (False without any)."""
         return moving_motors(self.driver.feedback()) == ()
 
+    def finish_at_last_setpoint(self, sent: Iterable[SentSetpoint]) -> None:
+        """The motors settled at the plan's end: disable, and end ``completed``.
+
+        Unless a controller refused a set-point on the way and its refusal
+        arrived since the cycle's supervision: then the execution ends with
+        that refusal (``setpoint_refused``), not as completed.
+        """
+        late = self.refusal(sent)
+        self.disable()
+        if late is not None:
+            self.begin_stopping(late)
+            self.finish(late.reason, late.detail)
+        else:
+            self.finish(EndReason.COMPLETED, "at the plan's last set-point")
+
     def settled(self, target: np.ndarray, tolerance: float) -> bool:
         """Every motor within ``tolerance`` (m) of ``target`` and at rest."""
         return settled(self.driver.feedback(), target, tolerance)
