@@ -261,7 +261,8 @@ def judge(
     if watch.last_at is not None and newest <= watch.last_at:
         return Verdict(None, None, watch)  # judged already
     offsets = clock_offsets(fb, watch)
-    newest_measured = np.fmax(np.asarray(watch.measured_until), measured_at(fb, offsets))
+    at = measured_at(fb, offsets)
+    newest_measured = np.fmax(np.asarray(watch.measured_until), at)
     watch = replace(
         watch,
         offsets=tuple(offsets),
@@ -290,7 +291,7 @@ def judge(
         )
     assert reference is not None
     if callable(reference):
-        reference = reference(measured_at(fb, offsets))
+        reference = reference(at)
     dist = np.linalg.norm(fb.positions - reference, axis=1)
     motor = int(np.argmax(dist))
     tracking = Tracking(newest, fb.positions, float(dist[motor]), motor)
@@ -465,10 +466,8 @@ def settled(fb: RobotFeedback | None, target: np.ndarray, tolerance: float) -> b
     """Every motor within ``tolerance`` (m) of ``target`` (3, 2) and at rest."""
     if fb is None:
         return False
-    return bool(
-        np.linalg.norm(fb.positions - target, axis=1).max() <= tolerance
-        and np.abs(fb.velocities).max() < STILL
-    )
+    near = np.linalg.norm(fb.positions - target, axis=1).max() <= tolerance
+    return bool(near) and moving_motors(fb) == ()
 
 
 def moving_motors(fb: RobotFeedback | None) -> tuple[tuple[int, float], ...] | None:
