@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -23,7 +23,7 @@ from hw_adapter.errors import CommandRejectedError, HardwareError
 from hw_adapter.link import LinkStats, SetpointRefusal
 from hw_adapter.protocol import DriveState, Event, Fault, StatusReport
 
-__all__ = ["RobotDriver", "RobotFeedback", "RobotStatus"]
+__all__ = ["RobotDriver", "RobotFeedback", "RobotStatus", "StopWait"]
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +110,23 @@ class RobotStatus:
     def active_faults(self) -> dict[int, frozenset[str]]:
         """Fault names whose cause persists, per motor."""
         return {i: r.active_faults.names() for i, r in enumerate(self.reports) if r.active_faults}
+
+
+@dataclass(frozen=True)
+class StopWait:
+    """What :meth:`RobotDriver.wait_stopped` found when it returned.
+
+    Attributes
+    ----------
+    unreachable : tuple of int
+        Motors whose controller could not be asked (a broken link).
+    late : tuple of int
+        Motors whose controller answered but was still neither DISABLED nor
+        in FAULT at the timeout (its own stop not done).
+    """
+
+    unreachable: tuple[int, ...] = ()
+    late: tuple[int, ...] = ()
 
 
 class RobotDriver:
@@ -277,10 +294,10 @@ class RobotDriver:
 
     # Feedback ---------------------------------------------------------------
 
-    def poll(self) -> None:
-        """Ask the three for feedback without waiting."""
-        for c in self.controllers:
-            c.poll()
+    def poll(self, motors: Iterable[int] | None = None) -> None:
+        """Ask the three (or the given ``motors``) for feedback without waiting."""
+        for i in range(len(self.controllers)) if motors is None else motors:
+            self.controllers[i].poll()
 
     def feedback(self) -> RobotFeedback | None:
         """The newest feedback of the three, or None until each has answered once."""
@@ -323,10 +340,11 @@ class RobotDriver:
         """Link counters of the three."""
         return [c.stats for c in self.controllers]
 
-    def wait_stopped(self, timeout: float, poll: float = 0.005) -> list[int]:
-        """Wait until every reachable controller is DISABLED or in FAULT (its own stop done).
+    def wait_stopped(self, timeout: float, poll: float = 0.005) -> StopWait:
+        """Wait (at most ``timeout`` s) until every reachable controller is DISABLED or in FAULT.
 
-        Returns the motors that could not be asked (broken link) or did not stop in time.
+        That is, until each has ended its own stop. Returns the motors that could
+        not be asked (broken link) and those that did not stop in time.
         """
         deadline = time.monotonic() + timeout
         pending = set(range(3))
@@ -344,4 +362,4 @@ class RobotDriver:
             if not pending or time.monotonic() >= deadline:
                 break
             time.sleep(poll)
-        return sorted(failed | pending)
+        return StopWait(tuple(sorted(failed)), tuple(sorted(pending)))

@@ -16,6 +16,8 @@ not finished in time. A queue that runs dry (an underrun) is a stop the same
 way, since what comes next would be a jump. A refused set-point is a host stop
 (``setpoint_refused``), begun the cycle after the refusal arrived: the cut drops
 it and everything after it; a stop record refused hands the stop to the controllers.
+A plan whose motors did not settle at its end in time ends the same way
+(``end_tolerance``): its last set-point holds until they are at rest.
 """
 
 from __future__ import annotations
@@ -32,12 +34,14 @@ from hw_adapter.driver import RobotFeedback
 from hw_adapter.errors import HardwareError
 from hw_adapter.execution.refusals import SentSetpoint
 from hw_adapter.execution.supervision import (
+    RestHold,
     StopRequest,
     buffered_reference,
     cut_index,
     host_stall,
     judge,
     underrun,
+    unsettled,
 )
 from hw_adapter.protocol import DriveState
 from hw_adapter.safety import SetpointTrack, feed_forward_of, stop_track
@@ -81,7 +85,7 @@ class _BufferedLoop:
         self.ended = False
         self.stopping: StopRequest | None = None
         self.stop_deadline = math.inf
-        self.rest_since: float | None = None  # host trajectory time the queued stop was done
+        self.rest_since: float | None = None  # host trajectory time the wait for rest began
         self.last_j = np.zeros(3, dtype=int)
         self.underruns_before = 0
         self.t_run = 0.0
@@ -226,29 +230,23 @@ class _BufferedLoop:
         if not all(s is DriveState.ENABLED for s in fb.states):
             return False
         sc = run.cfg.safety
-        if self.stopping is not None:
-            # The queued stop is done: its last set-point holds until every motor
-            # is at rest, then they are disabled; past the bound, anyway and named.
-            if self.rest_since is None:
-                self.rest_since = tau_host
-            held = tau_host - self.rest_since
-            if not (run.at_rest() or held >= sc.rest_timeout):
+        if self.stopping is None:
+            if run.settled(self.positions[-1], sc.end_tolerance):
+                run.finish_at_last_setpoint(self.log)
+                return True
+            if tau_host <= (self.n - 1) * self.dt + sc.settle_timeout + run.cfg.lookahead:
                 return False
-            run.disable_after_stop(held)
-            run.finish(self.stopping.reason, self.stopping.detail)
-            return True
-        if run.settled(self.positions[-1], sc.end_tolerance):
-            run.finish_at_last_setpoint(self.log)
-            return True
-        if tau_host > (self.n - 1) * self.dt + sc.settle_timeout + run.cfg.lookahead:
-            run.disable()
-            run.finish(
-                EndReason.END_TOLERANCE,
-                f"not within {sc.end_tolerance * 1e3:.2f} mm of the last set-point "
-                f"after {sc.settle_timeout:.2f} s",
-            )
-            return True
-        return False
+            # Not settled in time: the motion ends, at rest, as after a stop.
+            self.stopping = unsettled(sc)
+            run.begin_stopping(self.stopping)
+        # The queue is done (the plan's, or the stop's): its last set-point holds
+        # until every motor is at rest, then they are disabled; past the bound,
+        # anyway and named.
+        if self.rest_since is None:
+            self.rest_since = tau_host
+        holding = f"holding the {self.setpoint(self.n - 1).part}'s last set-point"
+        hold = RestHold(self.rest_since, sc.rest_timeout, holding)
+        return run.end_at_rest(self.stopping, hold, tau_host)
 
     # The loop ---------------------------------------------------------------
 

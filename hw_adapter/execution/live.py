@@ -6,7 +6,9 @@ themselves; the host then sends nothing more). Stops the host commands are a
 ruckig stopping profile from the last commanded state, streamed like the plan;
 its last set-point is streamed on until every motor is at rest (or
 ``SafetyConfig.rest_timeout`` passed: then the motors still moving are named)
-before they are disabled.
+before they are disabled. A plan or approach whose motors did not settle at its
+end within ``settle_timeout`` ends the same way (``end_tolerance``): its last
+set-point streamed on until they are at rest.
 A refused set-point is such a stop (``setpoint_refused``), begun the cycle after
 the refusal arrived; a stop set-point refused hands the stop to the controllers.
 """
@@ -25,13 +27,15 @@ from hw_adapter.controller import StreamMode
 from hw_adapter.errors import HardwareError
 from hw_adapter.execution.refusals import SentSetpoint
 from hw_adapter.execution.supervision import (
+    RestHold,
     StopRequest,
     host_stall,
     judge,
     live_reference,
+    unsettled,
 )
 from hw_adapter.safety import SetpointTrack, stop_track
-from hw_adapter.states import EndReason, ExecutionState
+from hw_adapter.states import ExecutionState
 
 if TYPE_CHECKING:
     from hw_adapter.execution.run import ExecutionRun
@@ -112,7 +116,7 @@ def run_live(run: ExecutionRun) -> None:
         pos = seg.positions[j]
         vel = zero if at_end else seg.velocities[j]
         force = zero if at_end or seg.forces is None else seg.forces[j]
-        part = "stop" if stopping is not None else "approach" if seg is run.approach else "plan"
+        part = "approach" if seg is run.approach else "plan" if seg is run.track else "stop"
         sending = SentSetpoint((), t.deadline(k) - t.t0, float(seg.plan_t[j]), part)
         try:
             seqs = driver.send_live(pos, vel, force)
@@ -144,32 +148,24 @@ def run_live(run: ExecutionRun) -> None:
         run.flush()
         if at_end:
             end_since = end_since if end_since is not None else now
-            if stopping is not None:
-                # Held (and streamed: no watchdog fires) until every motor is at
-                # rest, then disabled; past the bound, disabled anyway and named.
-                held = now - end_since
-                if run.at_rest() or held >= sc.rest_timeout:
-                    run.disable_after_stop(held)
-                    run.finish(stopping.reason, stopping.detail)
-                    return
-            elif seg is run.approach:
-                if run.settled(pos, sc.start_tolerance):
+            if stopping is None:
+                if seg is run.approach and run.settled(pos, sc.start_tolerance):
                     run.set_state(ExecutionState.RUNNING)
                     seg, seg_k0, end_since = run.track, k + 1, None
-                elif now - end_since > sc.settle_timeout:
-                    run.disable()
-                    run.finish(EndReason.END_TOLERANCE, "approach did not settle")
+                elif seg is run.track and run.settled(pos, sc.end_tolerance):
+                    run.finish_at_last_setpoint(log)
                     return
-            elif run.settled(pos, sc.end_tolerance):
-                run.finish_at_last_setpoint(log)
-                return
-            elif now - end_since > sc.settle_timeout:
-                run.disable()
-                run.finish(
-                    EndReason.END_TOLERANCE,
-                    f"not within {sc.end_tolerance * 1e3:.2f} mm of the last set-point "
-                    f"after {sc.settle_timeout:.2f} s",
-                )
-                return
+                elif now - end_since > sc.settle_timeout:
+                    # Not settled in time: the motion ends, its last set-point held
+                    # (streamed on) until the motors are at rest, as after a stop.
+                    stopping = unsettled(sc, approach=seg is run.approach)
+                    run.begin_stopping(stopping)
+                    end_since = now
+            # Held (and streamed: no watchdog fires) until every motor is at
+            # rest, then disabled; past the bound, disabled anyway and named.
+            if stopping is not None and end_since is not None:
+                hold = RestHold(end_since, sc.rest_timeout, f"holding the {part}'s last set-point")
+                if run.end_at_rest(stopping, hold, now):
+                    return
         if run.cycle_hook is not None:
             run.cycle_hook(k)

@@ -14,6 +14,7 @@ ends with reason ``estop`` whatever stop was under way.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import logging
 import threading
@@ -32,6 +33,7 @@ from hw_adapter.execution.refusals import SentSetpoint, find_sent, first_refusal
 from hw_adapter.execution.status import ExecutionStatus
 from hw_adapter.execution.supervision import (
     FeedbackWatch,
+    RestHold,
     StopRequest,
     Tracking,
     moving_motors,
@@ -50,6 +52,9 @@ from planner.robot import Robot
 __all__ = ["ExecutionRun"]
 
 log = logging.getLogger(__name__)
+
+REST_POLL = 0.005
+"""How often a hand-over waiting for rest asks the late controllers for feedback, s."""
 
 
 class ExecutionRun:
@@ -164,8 +169,8 @@ class ExecutionRun:
                 return
             old = self._estop.detail
             self._estop = StopRequest(EndReason.ESTOP, f"e-stop: {reason}{self._estop_during}")
-            if self.reason is EndReason.ESTOP and self.detail == old:
-                self.detail = self._estop.detail
+            if self.reason is EndReason.ESTOP and self.detail.startswith(old):
+                self.detail = self._estop.detail + self.detail[len(old) :]  # and any note
         self.event("estop", f"reason: {reason}")
 
     def take_request(self) -> StopRequest | None:
@@ -264,6 +269,10 @@ class ExecutionRun:
 
         For when the host cannot (or must not) stream a stop: a controller not
         answering, refusing, or stopping on its own; a host stall; an e-stop.
+        A controller whose own stop is not done within
+        ``SafetyConfig.stop_timeout`` is disabled only at rest, like after a
+        host stop (:meth:`end_at_rest`): the host waits, polling, until its
+        motor is below ``STILL``, at most ``SafetyConfig.rest_timeout`` more.
 
         Parameters
         ----------
@@ -281,9 +290,23 @@ class ExecutionRun:
             self.event("stop", f"{why}; the controllers' own stop")
         if tell:
             self.driver.stop()
-        self.wait_controllers_stopped()
-        self.disable()
-        self.finish(request.reason, request.detail)
+        late = self.wait_controllers_stopped()
+        if not late:
+            self.disable()
+            self.finish(request.reason, request.detail)
+            return
+        sc = self.cfg.safety
+        hold = RestHold(
+            time.monotonic(),
+            sc.rest_timeout,
+            f"waiting {sc.stop_timeout:.2f} s for their own stops, then",
+            late,
+        )
+        while not self.end_at_rest(request, hold, time.monotonic()):
+            time.sleep(REST_POLL)
+            for motor in late:  # a link broken meanwhile leaves its motor to the bound
+                with contextlib.suppress(HardwareError):
+                    self.driver.poll([motor])
 
     def refusal(self, sent: Iterable[SentSetpoint]) -> StopRequest | None:
         """The first set-point a controller refused since the last look, as a stop (recorded).
@@ -340,36 +363,60 @@ class ExecutionRun:
         self.event("link", f"{type(exc).__name__}: {exc}")
         self.hand_over(StopRequest(stop_reason_for(exc), f"{type(exc).__name__}: {exc}"))
 
-    def wait_controllers_stopped(self) -> None:
-        """Wait while a controller is still executing its own stop (bounded)."""
-        unreachable = self.driver.wait_stopped(self.cfg.safety.stop_timeout)
-        if unreachable:
-            self.event("link", f"cannot confirm that motors {unreachable} stopped")
+    def wait_controllers_stopped(self) -> tuple[int, ...]:
+        """Wait while a controller is still executing its own stop (bounded); the late ones.
+
+        Returns the motors whose controller answered but had not ended its own
+        stop within ``SafetyConfig.stop_timeout`` (recorded, with those that
+        could not be asked).
+        """
+        sc = self.cfg.safety
+        found = self.driver.wait_stopped(sc.stop_timeout)
+        if found.unreachable:
+            self.event("link", f"cannot confirm that motors {list(found.unreachable)} stopped")
+        if found.late:
+            self.event(
+                "link",
+                f"motors {list(found.late)} still stopping after {sc.stop_timeout:.2f} s",
+            )
+        return found.late
 
     def disable(self) -> None:
         """Disable the three (best effort: never raises)."""
         self.driver.disable(best_effort=True)
 
-    def disable_after_stop(self, held: float) -> None:
-        """A host stop streamed to its end: disable, naming any motor not at rest.
+    def end_at_rest(self, request: StopRequest, hold: RestHold, now: float) -> bool:
+        """End the motion stopped by ``request`` once ``hold`` is over; True when it ended.
 
-        The loops call it once every motor is at rest, or once they held the
-        stop's last set-point ``held`` s (``SafetyConfig.rest_timeout``) and
-        some motor still moves (or no feedback tells): then an event
-        ``not_at_rest`` names the motors and their speeds, and the
-        execution's detail says it.
+        The one rule for a motion that ends other than completed: its drives
+        are disabled only once every motor ``hold`` waits for is at rest by the
+        latest feedback, or once it waited ``hold.bound`` s
+        (``SafetyConfig.rest_timeout``); then an event ``not_at_rest`` names
+        the motors still moving and their speeds, and the execution's detail
+        says it. The caller keeps the motors held meanwhile (the last
+        set-point streamed, or queued last; or the controllers' own stops).
+
+        Parameters
+        ----------
+        request : StopRequest
+            The stop that ends the motion (its reason and detail finish it).
+        hold : RestHold
+            Since when it waits, how long at most, for which motors.
+        now : float
+            Now, on the clock of ``hold.since``, s.
         """
-        moving = moving_motors(self.driver.feedback())
+        fb = self.driver.feedback()
+        held = hold.over(fb, now)
+        if held is None:
+            return False
+        moving = moving_motors(fb, hold.motors)
         if moving != ():
             what = (
                 "no feedback"
                 if moving is None
                 else ", ".join(f"motor {i} at {v * 1e3:.1f} mm/s" for i, v in moving)
             )
-            note = (
-                f"disabled not at rest after holding the stop's last set-point "
-                f"{held * 1e3:.0f} ms: {what}"
-            )
+            note = f"disabled not at rest after {hold.holding} {held * 1e3:.0f} ms: {what}"
             self.event(
                 "not_at_rest",
                 note,
@@ -377,13 +424,11 @@ class ExecutionRun:
                 motors=None if moving is None else [i for i, _ in moving],
                 speeds=None if moving is None else [v for _, v in moving],
             )
-            with self._lock:
-                self.detail = f"{self.detail}; {note}" if self.detail else note
+        else:
+            note = ""
         self.disable()
-
-    def at_rest(self) -> bool:
-        """Every motor below ``STILL`` by the latest feedback (False without any)."""
-        return moving_motors(self.driver.feedback()) == ()
+        self.finish(request.reason, request.detail, note)
+        return True
 
     def finish_at_last_setpoint(self, sent: Iterable[SentSetpoint]) -> None:
         """The motors settled at the plan's end: disable, and end ``completed``.
@@ -404,11 +449,12 @@ class ExecutionRun:
         """Every motor within ``tolerance`` (m) of ``target`` and at rest."""
         return settled(self.driver.feedback(), target, tolerance)
 
-    def finish(self, reason: EndReason, detail: str) -> None:
+    def finish(self, reason: EndReason, detail: str, note: str = "") -> None:
         """End the execution (once) and record its end.
 
         The reason is the first stop's, or the e-stop's when one was pressed;
-        a different reason found while stopping is appended to the detail.
+        a different reason found while stopping is appended to the detail, and
+        so is ``note`` (how the motion ended, e.g. drives disabled not at rest).
         The execution is aborted if either reason aborts it.
         """
         if self.state in TERMINAL:
@@ -429,6 +475,8 @@ class ExecutionRun:
         ):
             final = ExecutionState.ABORTED
         self.reason = first_reason
+        if note:
+            self.detail = f"{self.detail}; {note}" if self.detail else note
         if final is ExecutionState.COMPLETED:
             self.plan_index = len(self.track) - 1  # every set-point was executed
         self.flush(force=True)

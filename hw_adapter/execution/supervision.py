@@ -31,8 +31,10 @@ from hw_adapter.states import EndReason
 
 __all__ = [
     "CLOCK_DRIFT",
+    "MOTORS",
     "STILL",
     "FeedbackWatch",
+    "RestHold",
     "StopRequest",
     "Tracking",
     "Verdict",
@@ -49,10 +51,14 @@ __all__ = [
     "staleness",
     "stop_reason_for",
     "underrun",
+    "unsettled",
 ]
 
 STILL = 0.01
 """Speed below which a motor counts as at rest, m/s."""
+
+MOTORS = (0, 1, 2)
+"""The robot's motors, by index."""
 
 CUT_MARGIN = 0.01
 """Buffered stops cut the queues this far beyond where the controllers are, s."""
@@ -470,13 +476,69 @@ def settled(fb: RobotFeedback | None, target: np.ndarray, tolerance: float) -> b
     return bool(near) and moving_motors(fb) == ()
 
 
-def moving_motors(fb: RobotFeedback | None) -> tuple[tuple[int, float], ...] | None:
-    """The motors not at rest and their speeds: ``(motor, m/s)`` each (None without feedback).
+def moving_motors(
+    fb: RobotFeedback | None, motors: Sequence[int] = MOTORS
+) -> tuple[tuple[int, float], ...] | None:
+    """Those of ``motors`` not at rest, with their speeds (None without feedback).
 
-    A motor's speed here is the larger of its two axes' (what :data:`STILL`
-    bounds). Empty when every motor is at rest.
+    Each is ``(motor, m/s)``. A motor's speed here is the larger of its two
+    axes' (what :data:`STILL` bounds). Empty when every one of ``motors`` is at
+    rest.
     """
     if fb is None:
         return None
     speeds = np.abs(fb.velocities).max(axis=1)
-    return tuple((i, float(v)) for i, v in enumerate(speeds) if not v < STILL)
+    return tuple((i, float(speeds[i])) for i in motors if not speeds[i] < STILL)
+
+
+@dataclass(frozen=True)
+class RestHold:
+    """The wait for rest before the drives are disabled at the end of a motion.
+
+    A motion that ends other than completed (a host stop, a plan or approach
+    that did not settle, a stop handed to the controllers) disables the drives
+    only once every motor it waits for is below :data:`STILL`, or once it has
+    waited ``bound`` s (then the motors still moving are named).
+
+    Attributes
+    ----------
+    since : float
+        When the wait began, s (on the clock the caller judges it with).
+    bound : float
+        Longest wait, s (:attr:`SafetyConfig.rest_timeout`).
+    holding : str
+        What held the motors meanwhile, as the detail names it ("holding the
+        stop's last set-point").
+    motors : tuple of int
+        The motors waited for (the others' drives are off already).
+    """
+
+    since: float
+    bound: float
+    holding: str = "holding the stop's last set-point"
+    motors: tuple[int, ...] = MOTORS
+
+    def over(self, fb: RobotFeedback | None, now: float) -> float | None:
+        """How long it held, s, if the wait is over at ``now`` (at rest, or bound passed).
+
+        None while it goes on.
+        """
+        held = now - self.since
+        if held >= self.bound or moving_motors(fb, self.motors) == ():
+            return held
+        return None
+
+
+def unsettled(sc: SafetyConfig, approach: bool = False) -> StopRequest:
+    """The stop of a plan (or an approach) whose motors did not settle at its end in time."""
+    if approach:
+        return StopRequest(
+            EndReason.END_TOLERANCE,
+            f"approach not within {sc.start_tolerance * 1e3:.2f} mm of the plan's first "
+            f"set-point after {sc.settle_timeout:.2f} s",
+        )
+    return StopRequest(
+        EndReason.END_TOLERANCE,
+        f"not within {sc.end_tolerance * 1e3:.2f} mm of the last set-point "
+        f"after {sc.settle_timeout:.2f} s",
+    )

@@ -494,6 +494,115 @@ def test_motors_not_at_rest_within_the_bound_are_disabled_and_named(
     assert f"motor {i} at {named * 1e3:.1f} mm/s" in st.detail, st.detail
 
 
+def jammed_at_the_end_freed_before_the_verdict(sim, axis: int, plan, still_cycles: int):
+    """A hook: jam ``axis`` of ``sim`` as its reference comes within 2 mm of the plan's
+    last set-point, free it once the reference has stood still ``still_cycles`` cycles.
+
+    The motor stays short of the end (beyond ``end_tolerance``, within the following
+    error limit) while the drive pushes at its force limit; freed a few cycles before
+    the settle verdict, it lurches to its reference and comes to rest some 30 ms later.
+    ``hook.freed`` holds the cycle it was freed in.
+    """
+    i = int(sim.name[-1])
+    end = plan.motors[-1][i, axis]
+    last: list[float] = []
+    still: list[int] = []
+    freed: list[int] = []
+
+    def hook(k: int) -> None:
+        if freed:
+            return
+        ref = float(sim.snapshot().reference[axis])
+        if not still and abs(ref - end) < 2e-3:
+            sim.block(axis)
+            still.append(0)
+        elif still:
+            still[0] = still[0] + 1 if last and ref == last[0] else 0
+            if still[0] >= still_cycles:
+                sim.block(axis, False)
+                freed.append(k)
+        last[:] = [ref]
+
+    hook.freed = freed  # type: ignore[attr-defined]
+    return hook
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_plan_that_did_not_settle_is_disabled_at_rest(make, plan, disables, mode) -> None:
+    """A motor jammed short of the plan's end and freed just before the settle timeout
+    is moving when the execution ends ``end_tolerance``: the host holds the last
+    set-point until every motor is at rest, then disables them, as after a stop.
+    Before, it disabled them at the verdict, the freed motor at 80-95 mm/s."""
+    settle = 0.1
+    cfg = replace(MODES[mode], safety=replace(SAFETY, settle_timeout=settle))
+    m, rack, _, rec = make(config=cfg)
+    i, j = moving_axis(plan)
+    # The verdict comes settle_timeout after the plan's end (live), or after the
+    # look-ahead too (buffered: host time, not the controllers').
+    wait = settle + (cfg.lookahead if mode == "buffered" else 0.0)
+    hook = jammed_at_the_end_freed_before_the_verdict(
+        rack.controllers[i], j, plan, round(wait * cfg.rate_hz) - 5
+    )
+    eid, st = execute(m, plan, from_first_cycle(hook, disables))
+    assert hook.freed, "the axis was never freed"
+    assert st.state is ExecutionState.ABORTED and st.reason is EndReason.END_TOLERANCE
+    assert st.detail == f"not within 1.00 mm of the last set-point after {settle:.2f} s"
+    assert sorted(name for name, _, _ in disables) == ["motor0", "motor1", "motor2"]
+    for name, at, speed in disables:
+        assert speed < STILL, (name, at, speed)
+    for sim in rack.controllers:  # disabled by the host, not by a fault of their own
+        snap = sim.snapshot()
+        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
+    assert not [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("cause", ["estop", "fault"])
+def test_a_handed_over_stop_past_stop_timeout_is_disabled_at_rest(
+    make, plan, disables, mode, cause
+) -> None:
+    """The controllers' own stops (after an e-stop, or a drive fault and the host's
+    ``STOP`` to the others) outlast ``stop_timeout``: the host waits for rest before it
+    disables them, at most ``rest_timeout`` more. Before, it disabled them when
+    ``stop_timeout`` passed, mid-ramp at up to ~240 mm/s."""
+    cfg = replace(MODES[mode], safety=replace(SAFETY, stop_timeout=0.005))
+    m, _, _, rec = make(config=cfg)
+    actions = {
+        "estop": lambda: m.estop("test"),
+        "fault": lambda: m.driver.controllers[1].sim("FAULT", "DRIVE"),
+    }
+    eid, st = execute(m, plan, from_first_cycle(once_at(250, actions[cause]), disables))
+    assert st.state is ExecutionState.ABORTED, st.detail
+    if cause == "estop":
+        assert st.reason is EndReason.ESTOP
+    else:  # live, the faulted drive's refusal of the next set-point may come first
+        assert st.reason in (EndReason.CONTROLLER_FAULT, EndReason.SETPOINT_REFUSED)
+    assert len(disables) == 3
+    for name, at, speed in disables:
+        assert speed < STILL, (name, at, speed)
+    events = rec.executions[eid].events
+    assert any("still stopping after 0.01 s" in e.detail for e in events if e.kind == "link")
+    assert "not at rest" not in st.detail
+    assert not [e for e in events if e.kind == "not_at_rest"]
+
+
+def test_a_handed_over_stop_not_at_rest_within_the_bound_is_named(make, plan, disables) -> None:
+    """The same e-stop with a ``rest_timeout`` shorter than the controllers' ramps need:
+    disabled when the bound passes, the motors still moving named with their speeds."""
+    bound = 0.003
+    safety = replace(SAFETY, stop_timeout=0.005, rest_timeout=bound)
+    m, _, _, rec = make(config=replace(LIVE, safety=safety))
+    eid, st = execute(m, plan, from_first_cycle(once_at(250, lambda: m.estop("test")), disables))
+    assert st.reason is EndReason.ESTOP
+    (ev,) = [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    fast = sorted(int(name[-1]) for name, _, speed in disables if speed >= STILL)
+    assert fast and ev.data["motors"] == fast, (ev.data, disables)
+    assert bound - EPS <= ev.data["held"] <= bound + 0.005 + EPS  # one poll of the rest wait
+    assert "disabled not at rest after waiting 0.01 s for their own stops, then" in st.detail
+    for i, speed in zip(ev.data["motors"], ev.data["speeds"], strict=True):
+        assert f"motor {i} at {speed * 1e3:.1f} mm/s" in st.detail, st.detail
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
     m, rack, _transports, _ = make(config=MODES[mode])

@@ -35,6 +35,7 @@ from hw_adapter.execution.supervision import (
     CLOCK_DRIFT,
     STILL,
     FeedbackWatch,
+    RestHold,
     buffered_reference,
     clock_offsets,
     cut_index,
@@ -48,6 +49,7 @@ from hw_adapter.execution.supervision import (
     staleness,
     stop_reason_for,
     underrun,
+    unsettled,
 )
 from hw_adapter.link import SetpointRefusal
 from hw_adapter.protocol import DriveState, Fault
@@ -442,6 +444,40 @@ def test_moving_motors_names_each_motor_at_or_above_still_by_its_faster_axis() -
     v[2, 0] = STILL  # at the threshold: not at rest (settled needs below it)
     assert moving_motors(feedback(velocities=v)) == ((1, 0.3), (2, STILL))
     assert not settled(feedback(velocities=v), AT, np.inf)
+
+
+def test_moving_motors_looks_only_at_the_motors_asked() -> None:
+    v = np.zeros((3, 2))
+    v[0, 0], v[2, 1] = 0.5, 0.2
+    assert moving_motors(feedback(velocities=v), (1, 2)) == ((2, 0.2),)
+    assert moving_motors(feedback(velocities=v), (1,)) == ()
+    assert moving_motors(None, (1,)) is None
+
+
+def test_a_rest_hold_is_over_at_rest_or_at_its_bound_whichever_first() -> None:
+    hold = RestHold(since=10.0, bound=0.5)
+    v = np.zeros((3, 2))
+    v[1, 0] = 2 * STILL
+    moving = feedback(velocities=v)
+    assert hold.over(moving, 10.2) is None  # motor 1 moves, 0.2 s of 0.5
+    assert hold.over(None, 10.2) is None  # no feedback: not known at rest
+    assert hold.over(feedback(), 10.2) == pytest.approx(0.2)  # at rest: over now
+    assert hold.over(moving, 10.5) == pytest.approx(0.5)  # the bound: over anyway
+    assert hold.over(None, 10.6) == pytest.approx(0.6)
+    # Waiting only for motors 0 and 2 (motor 1's drive is off): motor 1 does not count.
+    assert RestHold(10.0, 0.5, motors=(0, 2)).over(moving, 10.0) == 0.0
+
+
+def test_a_plan_or_approach_not_settled_ends_end_tolerance_naming_the_bound() -> None:
+    sc = SafetyConfig(end_tolerance=0.001, start_tolerance=0.002, settle_timeout=0.25)
+    plan = unsettled(sc)
+    assert plan.reason is EndReason.END_TOLERANCE
+    assert plan.detail == "not within 1.00 mm of the last set-point after 0.25 s"
+    approach = unsettled(sc, approach=True)
+    assert approach.reason is EndReason.END_TOLERANCE
+    assert approach.detail == (
+        "approach not within 2.00 mm of the plan's first set-point after 0.25 s"
+    )
 
 
 # Refused set-points --------------------------------------------------------------------
