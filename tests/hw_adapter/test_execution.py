@@ -385,36 +385,55 @@ def from_first_cycle(hook, seen: list) -> object:
     return wrapped
 
 
-def freed_before_the_stop_ends(m, sim, axis: int):
-    """A hook: on a stop at cycle 250, jam ``axis`` of ``sim`` as its reference slows below
-    200 mm/s, free it as it slows below 20 mm/s, just before the stop's last set-point.
+def jammed_then_freed(sim, axis: int, jam_if, free_if):
+    """A hook: jam ``axis`` of ``sim`` in the first cycle where ``jam_if(k, ref, last)``
+    holds, free it in the first later one where ``free_if(k, ref, last)`` does.
 
-    The drive pushed at its force limit meanwhile: freed, the motor lurches after its
-    reference and comes to rest some 30 ms after the stop's end (measured: 35 ms).
-    ``hook.freed`` holds the cycle it was freed in.
+    ``ref`` is the drive's reference (2,) in that cycle, m; ``last`` the one of the
+    cycle before (None in the first). The drive pushes at its force limit while the
+    axis is jammed: freed, the motor lurches after its reference and comes to rest
+    some 30 ms later. ``hook.freed`` holds the cycle it was freed in.
     """
-    dt = 1.0 / m.config.rate_hz
     last: list[np.ndarray] = []
     jammed: list[int] = []
     freed: list[int] = []
 
     def hook(k: int) -> None:
-        if k == 250:
-            m.stop()
-        if k <= 250 or freed:
+        if freed:
             return
         ref = sim.snapshot().reference.copy()
-        if last:
-            speed = float(np.abs(ref - last[0]).max()) / dt
-            if not jammed and speed < 0.2:
-                sim.block(axis)
-                jammed.append(k)
-            elif jammed and speed < 0.02:
-                sim.block(axis, False)
-                freed.append(k)
+        before = last[0] if last else None
+        if not jammed and jam_if(k, ref, before):
+            sim.block(axis)
+            jammed.append(k)
+        elif jammed and free_if(k, ref, before):
+            sim.block(axis, False)
+            freed.append(k)
         last[:] = [ref]
 
     hook.freed = freed  # type: ignore[attr-defined]
+    return hook
+
+
+def freed_before_the_stop_ends(m, sim, axis: int):
+    """A hook: on a stop at cycle 250, jam ``axis`` of ``sim`` as its reference slows below
+    200 mm/s, free it as it slows below 20 mm/s, just before the stop's last set-point
+    (the motor then comes to rest some 30 ms after the stop's end; measured: 35 ms)."""
+    dt = 1.0 / m.config.rate_hz
+
+    def slower(than: float):
+        return lambda k, ref, last: (
+            k > 250 and last is not None and float(np.abs(ref - last).max()) / dt < than
+        )
+
+    stop = once_at(250, m.stop)
+    jam = jammed_then_freed(sim, axis, slower(0.2), slower(0.02))
+
+    def hook(k: int) -> None:
+        stop(k)
+        jam(k)
+
+    hook.freed = jam.freed  # type: ignore[attr-defined]
     return hook
 
 
@@ -499,32 +518,19 @@ def jammed_at_the_end_freed_before_the_verdict(sim, axis: int, plan, still_cycle
     last set-point, free it once the reference has stood still ``still_cycles`` cycles.
 
     The motor stays short of the end (beyond ``end_tolerance``, within the following
-    error limit) while the drive pushes at its force limit; freed a few cycles before
-    the settle verdict, it lurches to its reference and comes to rest some 30 ms later.
-    ``hook.freed`` holds the cycle it was freed in.
+    error limit); freed a few cycles before the settle verdict, it is still lurching
+    to its reference at the verdict. ``hook.freed`` holds the cycle it was freed in.
     """
-    i = int(sim.name[-1])
-    end = plan.motors[-1][i, axis]
-    last: list[float] = []
-    still: list[int] = []
-    freed: list[int] = []
+    end = plan.motors[-1][int(sim.name[-1]), axis]
+    still = [0]
 
-    def hook(k: int) -> None:
-        if freed:
-            return
-        ref = float(sim.snapshot().reference[axis])
-        if not still and abs(ref - end) < 2e-3:
-            sim.block(axis)
-            still.append(0)
-        elif still:
-            still[0] = still[0] + 1 if last and ref == last[0] else 0
-            if still[0] >= still_cycles:
-                sim.block(axis, False)
-                freed.append(k)
-        last[:] = [ref]
+    def stood_still(k, ref, last) -> bool:
+        still[0] = still[0] + 1 if last is not None and ref[axis] == last[axis] else 0
+        return still[0] >= still_cycles
 
-    hook.freed = freed  # type: ignore[attr-defined]
-    return hook
+    return jammed_then_freed(
+        sim, axis, lambda k, ref, last: abs(ref[axis] - end) < 2e-3, stood_still
+    )
 
 
 @pytest.mark.parametrize("mode", MODES)
