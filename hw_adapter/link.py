@@ -50,10 +50,10 @@ __all__ = ["SETPOINT_OPS", "Link", "LinkStats", "SetpointRefusal"]
 
 log = logging.getLogger(__name__)
 
-_FEEDBACK_OPS = frozenset({Op.LSP, Op.SP})
-
-SETPOINT_OPS = frozenset(op.value for op in _FEEDBACK_OPS)
-"""The set-point commands (``"LSP"``, ``"SP"``), as :attr:`CommandRejectedError.op` names them."""
+SETPOINT_OPS: frozenset[Op] = frozenset({Op.LSP, Op.SP})
+"""The set-point commands, answered by ``FB``. :class:`~hw_adapter.protocol.Op` is a
+string enum, so the names :attr:`CommandRejectedError.op` holds (``"LSP"``, ``"SP"``)
+are members too."""
 
 
 @dataclass(frozen=True)
@@ -251,14 +251,14 @@ class Link:
         if pending is None:
             self.stats.late += 1
             return
-        if (frame.kind is Kind.FB) != (pending.op in _FEEDBACK_OPS) and frame.kind is not Kind.ERR:
+        if (frame.kind is Kind.FB) != (pending.op in SETPOINT_OPS) and frame.kind is not Kind.ERR:
             self.stats.mismatched += 1
             return
         self._waiting.pop(frame.ack, None)
         self._posted.pop(frame.ack, None)
         pending.reply = frame
         pending.event.set()
-        if frame.kind is Kind.ERR and pending.op in _FEEDBACK_OPS:
+        if frame.kind is Kind.ERR and pending.op in SETPOINT_OPS:
             self.stats.setpoint_errors += 1
             if self._refusal is None:
                 code, detail = cast(tuple[str, str], frame.payload)

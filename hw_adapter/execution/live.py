@@ -50,6 +50,24 @@ REFUSAL_WINDOW = 1024
 beyond any reply's delay)."""
 
 
+Commanded = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""The last commanded state: positions (3, 2) m, velocities m/s, accelerations m/s^2."""
+
+
+def _begin_stop(
+    run: ExecutionRun, request: StopRequest, cmd: Commanded, k0: int
+) -> tuple[StopRequest, SetpointTrack, int, None]:
+    """Begin the host's stop for ``request``, from the last commanded state ``cmd``.
+
+    Returns the loop's new stop, segment (the stopping profile, at the period of
+    the run's cycles), the cycle of the segment's entry 0 (``k0``) and the time
+    its end was reached (none yet).
+    """
+    run.begin_stopping(request)
+    p, v, a = cmd
+    return request, stop_track(run.robot, run.limits, p, v, a, run.ticker.period), k0, None
+
+
 def run_live(run: ExecutionRun) -> None:
     """Stream the approach (if any) and the plan, one set-point per cycle, until a verdict."""
     sc = run.cfg.safety
@@ -66,7 +84,7 @@ def run_live(run: ExecutionRun) -> None:
     sent: deque[tuple[float, np.ndarray]] = deque(maxlen=SENT_KEPT)
     log: deque[SentSetpoint] = deque(maxlen=REFUSAL_WINDOW)
     zero = np.zeros((3, 2))
-    cmd = (seg.positions[0], zero, zero)  # last commanded state, for a continuous stop
+    cmd: Commanded = (seg.positions[0], zero, zero)  # for a continuous stop
     t = run.ticker
     t.start()
     run.watch_from(t.t0)  # feedback counts from the first cycle, not from the preparation
@@ -104,13 +122,8 @@ def run_live(run: ExecutionRun) -> None:
                 if verdict.tracking is not None:
                     run.tracked(verdict.tracking)
                 request = verdict.stop
-        if request is not None:
-            stopping = request
-            run.begin_stopping(request)
-            p, v, a = cmd
-            seg = stop_track(run.robot, run.limits, p, v, a, t.period)
-            seg_k0 = k - 1  # its entry 0 is the state just sent
-            end_since = None
+        if request is not None:  # its entry 0 is the state just sent
+            stopping, seg, seg_k0, end_since = _begin_stop(run, request, cmd, k - 1)
         j = min(k - seg_k0, len(seg) - 1)
         at_end = k - seg_k0 >= len(seg) - 1
         pos = seg.positions[j]
@@ -127,11 +140,7 @@ def run_live(run: ExecutionRun) -> None:
                 return
             # Refused as it was sent (some controllers may have it): stop from the
             # state last sent to all, its entry 1 next cycle.
-            stopping = rejected
-            run.begin_stopping(rejected)
-            p, v, a = cmd
-            seg = stop_track(run.robot, run.limits, p, v, a, t.period)
-            seg_k0, end_since = k, None
+            stopping, seg, seg_k0, end_since = _begin_stop(run, rejected, cmd, k)
             continue
         sent_at = time.monotonic()
         stall = host_stall(last_send, sent_at, sc.watchdog)

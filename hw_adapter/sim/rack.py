@@ -14,7 +14,8 @@ import threading
 import time
 import tty
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from types import TracebackType
 
 import numpy as np
@@ -218,12 +219,8 @@ class SimRack:
         skipped instead, counted in ``skipped``. Returns whether cycles are
         still due.
         """
-        with self._tick_lock:
-            self._ticking = threading.get_ident()
-            try:
-                behind = self._tick()
-            finally:
-                self._ticking = None
+        with self._tick_lock, self._cycles_on_this_thread():
+            behind = self._tick()
         if not behind:
             self._take_inbox(0.0, receiving=False)  # what arrived as the tick ended
         return behind
@@ -276,12 +273,22 @@ class SimRack:
         return done
 
     def _keep_up_locked(self) -> int:
-        self._ticking = threading.get_ident()
-        try:
+        with self._cycles_on_this_thread():
             before = self._cycle
             while self._tick():
                 pass
             return self._cycle - before
+
+    @contextmanager
+    def _cycles_on_this_thread(self) -> Iterator[None]:
+        """Mark the calling thread (holding the tick lock) as the one running cycles.
+
+        What :meth:`deliver` gets from that thread, sent from inside a cycle (a
+        reply's receiver), is handled after the cycle, not inside it.
+        """
+        self._ticking = threading.get_ident()
+        try:
+            yield
         finally:
             self._ticking = None
 
