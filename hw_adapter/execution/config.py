@@ -42,10 +42,13 @@ class ExecutionConfig:
         set it (root or CAP_SYS_NICE); None leaves the default scheduling. When
         it cannot be had, the manager logs so once.
     pause_gc : bool
-        Collect and freeze the heap before a motion and pause Python's cyclic
-        garbage collector during it (process-wide): a full collection of a heap
-        holding numba and the planner takes 20-100 ms. The heap stays frozen
-        afterwards: unfreezing would put it back into every full collection.
+        Keep Python's cyclic garbage collector out of motions (process-wide): the
+        heap (numba, the planner) is collected and frozen once, when the
+        manager opens and before it connects the controllers (a full collection
+        takes 100-300 ms); before each motion what was allocated since is
+        collected, and the collector is paused until the execution has ended
+        (:mod:`hw_adapter.execution.heap`). Nothing allocated after the
+        manager opened is ever frozen, so none of it leaks.
     """
 
     rate_hz: float = 1000.0

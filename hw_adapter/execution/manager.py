@@ -51,6 +51,7 @@ from hw_adapter.errors import (
 )
 from hw_adapter.execution.buffered import run_buffered
 from hw_adapter.execution.config import ExecutionConfig
+from hw_adapter.execution.heap import freeze_baseline
 from hw_adapter.execution.live import run_live
 from hw_adapter.execution.run import ExecutionRun
 from hw_adapter.execution.status import (
@@ -149,7 +150,9 @@ class ExecutionManager:
         """Connect the controllers and mark executions a crash left unfinished as aborted.
 
         An execution found unfinished is never resumed: it is recorded as
-        aborted (reason ``adapter_crash``) and homing becomes required.
+        aborted (reason ``adapter_crash``) and homing becomes required. With
+        ``pause_gc`` the process's heap is collected and frozen first, once
+        per process (:func:`~hw_adapter.execution.heap.freeze_baseline`).
         """
         for eid in self.recorder.unfinished():
             self.recorder.record_event(
@@ -165,6 +168,8 @@ class ExecutionManager:
             self.recovered.append(eid)
             self.homing_required = True
             log.warning("execution %s was interrupted by an adapter crash: aborted", eid)
+        if self.config.pause_gc:
+            freeze_baseline()  # the one full collection, before any bus or heartbeat runs
         self.driver.connect()
 
     def close(self) -> None:

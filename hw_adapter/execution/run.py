@@ -15,7 +15,6 @@ ends with reason ``estop`` whatever stop was under way.
 from __future__ import annotations
 
 import contextlib
-import gc
 import logging
 import threading
 import time
@@ -28,6 +27,7 @@ from hw_adapter.controller import StreamMode
 from hw_adapter.driver import RobotDriver
 from hw_adapter.errors import CommandRejectedError, HardwareError
 from hw_adapter.execution.config import ExecutionConfig
+from hw_adapter.execution.heap import CollectorPause
 from hw_adapter.execution.recording import Finish, Recording, RecordWriter
 from hw_adapter.execution.refusals import SentSetpoint, find_sent, first_refusal, refusal_stop
 from hw_adapter.execution.status import ExecutionStatus
@@ -130,7 +130,7 @@ class ExecutionRun:
         self._taken: StopRequest | None = None
         self._estop: StopRequest | None = None
         self._estop_during = ""
-        self._gc_was_enabled = True
+        self._collector = CollectorPause(config.pause_gc)
         self._final: ExecutionStatus | None = None
         self._on_done = on_done
         self._on_priority_refused = on_priority_refused
@@ -500,12 +500,8 @@ class ExecutionRun:
     # The thread -------------------------------------------------------------
 
     def start(self) -> None:
-        """Pause the collector (if configured) and start the recorder and the loop."""
-        self._gc_was_enabled = gc.isenabled()
-        if self.cfg.pause_gc:
-            gc.collect()
-            gc.freeze()
-            gc.disable()
+        """Collect and pause the collector (if configured); start the recorder and the loop."""
+        self._collector.begin()
         self.started_at = time.monotonic()
         self.watch = FeedbackWatch(self.started_at, self.started_at)
         self.writer.start()
@@ -542,9 +538,8 @@ class ExecutionRun:
             if self.state not in TERMINAL:
                 self.finish(EndReason.INTERNAL_ERROR, "loop ended without a verdict")
             self.flush(force=True)
-            if self.cfg.pause_gc and self._gc_was_enabled:
-                gc.enable()
             self.writer.close(timeout=5.0)
+            self._collector.end()  # before the manager may start the next motion
             if self._on_done is not None:
                 self._on_done(self)  # the manager lets go of it first ...
             self.done.set()  # ... so that an execution shown recorded is never the running one
