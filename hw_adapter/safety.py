@@ -70,8 +70,11 @@ class SafetyConfig:
         (still streamed live, queued as the last one buffered) waiting for
         every motor to come to rest (below
         :data:`~hw_adapter.execution.supervision.STILL`) before disabling the
-        drives anyway, s. A drive disabled while its motor moves is named in
-        the execution's detail and an event (``not_at_rest``).
+        drives anyway, s. The same bound holds the last set-point of a plan
+        that did not settle (``end_tolerance``), and the wait, beyond
+        ``stop_timeout``, for controllers whose own stops are not done. A
+        drive disabled while its motor moves is named in the execution's
+        detail and an event (``not_at_rest``).
     limit_tolerance : float
         Relative tolerance on the velocity and acceleration of set-points.
     """

@@ -533,26 +533,34 @@ def jammed_at_the_end_freed_before_the_verdict(sim, axis: int, plan, still_cycle
     )
 
 
+def unsettled_at_the_verdict(make, plan, disables, mode: str, rest_timeout: float):
+    """An execution of ``plan`` whose moving axis is jammed short of the end and freed 5
+    cycles before the settle verdict (``settle_timeout`` 0.1 s); the rack, the recorder,
+    the moving motor, the execution's id and final status."""
+    safety = replace(SAFETY, settle_timeout=0.1, rest_timeout=rest_timeout)
+    cfg = replace(MODES[mode], safety=safety)
+    m, rack, _, rec = make(config=cfg)
+    i, j = moving_axis(plan)
+    # The verdict comes settle_timeout after the plan's end (live), or after the
+    # look-ahead too (buffered: host time, not the controllers').
+    wait = safety.settle_timeout + (cfg.lookahead if mode == "buffered" else 0.0)
+    hook = jammed_at_the_end_freed_before_the_verdict(
+        rack.controllers[i], j, plan, round(wait * cfg.rate_hz) - 5
+    )
+    eid, st = execute(m, plan, from_first_cycle(hook, disables))
+    assert hook.freed, "the axis was never freed"
+    return rack, rec, i, eid, st
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_a_plan_that_did_not_settle_is_disabled_at_rest(make, plan, disables, mode) -> None:
     """A motor jammed short of the plan's end and freed just before the settle timeout
     is moving when the execution ends ``end_tolerance``: the host holds the last
     set-point until every motor is at rest, then disables them, as after a stop.
     Before, it disabled them at the verdict, the freed motor at 80-95 mm/s."""
-    settle = 0.1
-    cfg = replace(MODES[mode], safety=replace(SAFETY, settle_timeout=settle))
-    m, rack, _, rec = make(config=cfg)
-    i, j = moving_axis(plan)
-    # The verdict comes settle_timeout after the plan's end (live), or after the
-    # look-ahead too (buffered: host time, not the controllers').
-    wait = settle + (cfg.lookahead if mode == "buffered" else 0.0)
-    hook = jammed_at_the_end_freed_before_the_verdict(
-        rack.controllers[i], j, plan, round(wait * cfg.rate_hz) - 5
-    )
-    eid, st = execute(m, plan, from_first_cycle(hook, disables))
-    assert hook.freed, "the axis was never freed"
+    rack, rec, _, eid, st = unsettled_at_the_verdict(make, plan, disables, mode, 0.5)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.END_TOLERANCE
-    assert st.detail == f"not within 1.00 mm of the last set-point after {settle:.2f} s"
+    assert st.detail == "not within 1.00 mm of the last set-point after 0.10 s"
     assert sorted(name for name, _, _ in disables) == ["motor0", "motor1", "motor2"]
     for name, at, speed in disables:
         assert speed < STILL, (name, at, speed)
@@ -560,6 +568,27 @@ def test_a_plan_that_did_not_settle_is_disabled_at_rest(make, plan, disables, mo
         snap = sim.snapshot()
         assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
     assert not [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_plan_not_settled_nor_at_rest_within_the_bound_is_named(
+    make, plan, disables, mode
+) -> None:
+    """The same, with a ``rest_timeout`` shorter than the freed motor needs: disabled
+    when the bound passes, the detail naming the plan's last set-point held, the
+    motor and its speed."""
+    bound = 0.003
+    _, rec, i, eid, st = unsettled_at_the_verdict(make, plan, disables, mode, bound)
+    assert st.reason is EndReason.END_TOLERANCE
+    (ev,) = [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    assert ev.data["motors"] == [i]
+    assert bound - EPS <= ev.data["held"] <= bound + 0.001 + EPS
+    (speed,) = ev.data["speeds"]
+    assert st.detail == (
+        "not within 1.00 mm of the last set-point after 0.10 s; disabled not at rest after "
+        f"holding the plan's last set-point {ev.data['held'] * 1e3:.0f} ms: "
+        f"motor {i} at {speed * 1e3:.1f} mm/s"
+    )
 
 
 @pytest.mark.parametrize("mode", MODES)
