@@ -463,6 +463,19 @@ def test_a_host_stop_disables_every_motor_at_rest(make, plan, disables, mode, ca
     assert "not at rest" not in st.detail
 
 
+def assert_disabled_at_rest_by_the_host(rack, disables, events) -> None:
+    """Each drive got one ``DISABLE`` (``disables``), its motor at rest (below STILL) then;
+    each is DISABLED without a fault of its own (the host disabled it); and no event
+    ``not_at_rest`` was recorded."""
+    assert sorted(name for name, _, _ in disables) == ["motor0", "motor1", "motor2"]
+    for name, at, speed in disables:
+        assert speed < STILL, (name, at, speed)
+    for sim in rack.controllers:
+        snap = sim.snapshot()
+        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
+    assert not [e for e in events if e.kind == "not_at_rest"]
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_a_motor_still_moving_at_the_stops_end_is_held_until_at_rest(
     make, plan, disables, mode
@@ -477,14 +490,8 @@ def test_a_motor_still_moving_at_the_stops_end_is_held_until_at_rest(
     eid, st = execute(m, plan, from_first_cycle(hook, disables))
     assert hook.freed, "the axis was never freed"
     assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
-    assert len(disables) == 3
-    for name, at, speed in disables:
-        assert speed < STILL, (name, at, speed)
     assert st.detail == "stop requested"
-    for sim in rack.controllers:  # disabled by the host, not by a fault of their own
-        snap = sim.snapshot()
-        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
-    assert not [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    assert_disabled_at_rest_by_the_host(rack, disables, rec.executions[eid].events)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -561,13 +568,7 @@ def test_a_plan_that_did_not_settle_is_disabled_at_rest(make, plan, disables, mo
     rack, rec, _, eid, st = unsettled_at_the_verdict(make, plan, disables, mode, 0.5)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.END_TOLERANCE
     assert st.detail == "not within 1.00 mm of the last set-point after 0.10 s"
-    assert sorted(name for name, _, _ in disables) == ["motor0", "motor1", "motor2"]
-    for name, at, speed in disables:
-        assert speed < STILL, (name, at, speed)
-    for sim in rack.controllers:  # disabled by the host, not by a fault of their own
-        snap = sim.snapshot()
-        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
-    assert not [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    assert_disabled_at_rest_by_the_host(rack, disables, rec.executions[eid].events)
 
 
 @pytest.mark.parametrize("mode", MODES)
