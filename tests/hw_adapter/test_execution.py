@@ -385,36 +385,55 @@ def from_first_cycle(hook, seen: list) -> object:
     return wrapped
 
 
-def freed_before_the_stop_ends(m, sim, axis: int):
-    """A hook: on a stop at cycle 250, jam ``axis`` of ``sim`` as its reference slows below
-    200 mm/s, free it as it slows below 20 mm/s, just before the stop's last set-point.
+def jammed_then_freed(sim, axis: int, jam_if, free_if):
+    """A hook: jam ``axis`` of ``sim`` in the first cycle where ``jam_if(k, ref, last)``
+    holds, free it in the first later one where ``free_if(k, ref, last)`` does.
 
-    The drive pushed at its force limit meanwhile: freed, the motor lurches after its
-    reference and comes to rest some 30 ms after the stop's end (measured: 35 ms).
-    ``hook.freed`` holds the cycle it was freed in.
+    ``ref`` is the drive's reference (2,) in that cycle, m; ``last`` the one of the
+    cycle before (None in the first). The drive pushes at its force limit while the
+    axis is jammed: freed, the motor lurches after its reference and comes to rest
+    some 30 ms later. ``hook.freed`` holds the cycle it was freed in.
     """
-    dt = 1.0 / m.config.rate_hz
     last: list[np.ndarray] = []
     jammed: list[int] = []
     freed: list[int] = []
 
     def hook(k: int) -> None:
-        if k == 250:
-            m.stop()
-        if k <= 250 or freed:
+        if freed:
             return
         ref = sim.snapshot().reference.copy()
-        if last:
-            speed = float(np.abs(ref - last[0]).max()) / dt
-            if not jammed and speed < 0.2:
-                sim.block(axis)
-                jammed.append(k)
-            elif jammed and speed < 0.02:
-                sim.block(axis, False)
-                freed.append(k)
+        before = last[0] if last else None
+        if not jammed and jam_if(k, ref, before):
+            sim.block(axis)
+            jammed.append(k)
+        elif jammed and free_if(k, ref, before):
+            sim.block(axis, False)
+            freed.append(k)
         last[:] = [ref]
 
     hook.freed = freed  # type: ignore[attr-defined]
+    return hook
+
+
+def freed_before_the_stop_ends(m, sim, axis: int):
+    """A hook: on a stop at cycle 250, jam ``axis`` of ``sim`` as its reference slows below
+    200 mm/s, free it as it slows below 20 mm/s, just before the stop's last set-point
+    (the motor then comes to rest some 30 ms after the stop's end; measured: 35 ms)."""
+    dt = 1.0 / m.config.rate_hz
+
+    def slower(than: float):
+        return lambda k, ref, last: (
+            k > 250 and last is not None and float(np.abs(ref - last).max()) / dt < than
+        )
+
+    stop = once_at(250, m.stop)
+    jam = jammed_then_freed(sim, axis, slower(0.2), slower(0.02))
+
+    def hook(k: int) -> None:
+        stop(k)
+        jam(k)
+
+    hook.freed = jam.freed  # type: ignore[attr-defined]
     return hook
 
 
@@ -444,6 +463,19 @@ def test_a_host_stop_disables_every_motor_at_rest(make, plan, disables, mode, ca
     assert "not at rest" not in st.detail
 
 
+def assert_disabled_at_rest_by_the_host(rack, disables, events) -> None:
+    """Each drive got one ``DISABLE`` (``disables``), its motor at rest (below STILL) then;
+    each is DISABLED without a fault of its own (the host disabled it); and no event
+    ``not_at_rest`` was recorded."""
+    assert sorted(name for name, _, _ in disables) == ["motor0", "motor1", "motor2"]
+    for name, at, speed in disables:
+        assert speed < STILL, (name, at, speed)
+    for sim in rack.controllers:
+        snap = sim.snapshot()
+        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
+    assert not [e for e in events if e.kind == "not_at_rest"]
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_a_motor_still_moving_at_the_stops_end_is_held_until_at_rest(
     make, plan, disables, mode
@@ -458,14 +490,8 @@ def test_a_motor_still_moving_at_the_stops_end_is_held_until_at_rest(
     eid, st = execute(m, plan, from_first_cycle(hook, disables))
     assert hook.freed, "the axis was never freed"
     assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED
-    assert len(disables) == 3
-    for name, at, speed in disables:
-        assert speed < STILL, (name, at, speed)
     assert st.detail == "stop requested"
-    for sim in rack.controllers:  # disabled by the host, not by a fault of their own
-        snap = sim.snapshot()
-        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-4:]
-    assert not [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    assert_disabled_at_rest_by_the_host(rack, disables, rec.executions[eid].events)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -492,6 +518,125 @@ def test_motors_not_at_rest_within_the_bound_are_disabled_and_named(
     assert bound - EPS <= ev.data["held"] <= bound + 1.0 / m.config.rate_hz + EPS
     assert st.detail.startswith("stop requested; disabled not at rest after holding")
     assert f"motor {i} at {named * 1e3:.1f} mm/s" in st.detail, st.detail
+
+
+def jammed_at_the_end_freed_before_the_verdict(sim, axis: int, plan, still_cycles: int):
+    """A hook: jam ``axis`` of ``sim`` as its reference comes within 2 mm of the plan's
+    last set-point, free it once the reference has stood still ``still_cycles`` cycles.
+
+    The motor stays short of the end (beyond ``end_tolerance``, within the following
+    error limit); freed a few cycles before the settle verdict, it is still lurching
+    to its reference at the verdict. ``hook.freed`` holds the cycle it was freed in.
+    """
+    end = plan.motors[-1][int(sim.name[-1]), axis]
+    still = [0]
+
+    def stood_still(k, ref, last) -> bool:
+        still[0] = still[0] + 1 if last is not None and ref[axis] == last[axis] else 0
+        return still[0] >= still_cycles
+
+    return jammed_then_freed(
+        sim, axis, lambda k, ref, last: abs(ref[axis] - end) < 2e-3, stood_still
+    )
+
+
+def unsettled_at_the_verdict(make, plan, disables, mode: str, rest_timeout: float):
+    """An execution of ``plan`` whose moving axis is jammed short of the end and freed 5
+    cycles before the settle verdict (``settle_timeout`` 0.1 s); the rack, the recorder,
+    the moving motor, the execution's id and final status."""
+    safety = replace(SAFETY, settle_timeout=0.1, rest_timeout=rest_timeout)
+    cfg = replace(MODES[mode], safety=safety)
+    m, rack, _, rec = make(config=cfg)
+    i, j = moving_axis(plan)
+    # The verdict comes settle_timeout after the plan's end (live), or after the
+    # look-ahead too (buffered: host time, not the controllers').
+    wait = safety.settle_timeout + (cfg.lookahead if mode == "buffered" else 0.0)
+    hook = jammed_at_the_end_freed_before_the_verdict(
+        rack.controllers[i], j, plan, round(wait * cfg.rate_hz) - 5
+    )
+    eid, st = execute(m, plan, from_first_cycle(hook, disables))
+    assert hook.freed, "the axis was never freed"
+    return rack, rec, i, eid, st
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_plan_that_did_not_settle_is_disabled_at_rest(make, plan, disables, mode) -> None:
+    """A motor jammed short of the plan's end and freed just before the settle timeout
+    is moving when the execution ends ``end_tolerance``: the host holds the last
+    set-point until every motor is at rest, then disables them, as after a stop.
+    Before, it disabled them at the verdict, the freed motor at 80-95 mm/s."""
+    rack, rec, _, eid, st = unsettled_at_the_verdict(make, plan, disables, mode, 0.5)
+    assert st.state is ExecutionState.ABORTED and st.reason is EndReason.END_TOLERANCE
+    assert st.detail == "not within 1.00 mm of the last set-point after 0.10 s"
+    assert_disabled_at_rest_by_the_host(rack, disables, rec.executions[eid].events)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_plan_not_settled_nor_at_rest_within_the_bound_is_named(
+    make, plan, disables, mode
+) -> None:
+    """The same, with a ``rest_timeout`` shorter than the freed motor needs: disabled
+    when the bound passes, the detail naming the plan's last set-point held, the
+    motor and its speed."""
+    bound = 0.003
+    _, rec, i, eid, st = unsettled_at_the_verdict(make, plan, disables, mode, bound)
+    assert st.reason is EndReason.END_TOLERANCE
+    (ev,) = [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    assert ev.data["motors"] == [i]
+    assert bound - EPS <= ev.data["held"] <= bound + 0.001 + EPS
+    (speed,) = ev.data["speeds"]
+    assert st.detail == (
+        "not within 1.00 mm of the last set-point after 0.10 s; disabled not at rest after "
+        f"holding the plan's last set-point {ev.data['held'] * 1e3:.0f} ms: "
+        f"motor {i} at {speed * 1e3:.1f} mm/s"
+    )
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("cause", ["estop", "fault"])
+def test_a_handed_over_stop_past_stop_timeout_is_disabled_at_rest(
+    make, plan, disables, mode, cause
+) -> None:
+    """The controllers' own stops (after an e-stop, or a drive fault and the host's
+    ``STOP`` to the others) outlast ``stop_timeout``: the host waits for rest before it
+    disables them, at most ``rest_timeout`` more. Before, it disabled them when
+    ``stop_timeout`` passed, mid-ramp at up to ~240 mm/s."""
+    cfg = replace(MODES[mode], safety=replace(SAFETY, stop_timeout=0.005))
+    m, _, _, rec = make(config=cfg)
+    actions = {
+        "estop": lambda: m.estop("test"),
+        "fault": lambda: m.driver.controllers[1].sim("FAULT", "DRIVE"),
+    }
+    eid, st = execute(m, plan, from_first_cycle(once_at(250, actions[cause]), disables))
+    assert st.state is ExecutionState.ABORTED, st.detail
+    if cause == "estop":
+        assert st.reason is EndReason.ESTOP
+    else:  # live, the faulted drive's refusal of the next set-point may come first
+        assert st.reason in (EndReason.CONTROLLER_FAULT, EndReason.SETPOINT_REFUSED)
+    assert len(disables) == 3
+    for name, at, speed in disables:
+        assert speed < STILL, (name, at, speed)
+    events = rec.executions[eid].events
+    assert any("still stopping after 0.01 s" in e.detail for e in events if e.kind == "link")
+    assert "not at rest" not in st.detail
+    assert not [e for e in events if e.kind == "not_at_rest"]
+
+
+def test_a_handed_over_stop_not_at_rest_within_the_bound_is_named(make, plan, disables) -> None:
+    """The same e-stop with a ``rest_timeout`` shorter than the controllers' ramps need:
+    disabled when the bound passes, the motors still moving named with their speeds."""
+    bound = 0.003
+    safety = replace(SAFETY, stop_timeout=0.005, rest_timeout=bound)
+    m, _, _, rec = make(config=replace(LIVE, safety=safety))
+    eid, st = execute(m, plan, from_first_cycle(once_at(250, lambda: m.estop("test")), disables))
+    assert st.reason is EndReason.ESTOP
+    (ev,) = [e for e in rec.executions[eid].events if e.kind == "not_at_rest"]
+    fast = sorted(int(name[-1]) for name, _, speed in disables if speed >= STILL)
+    assert fast and ev.data["motors"] == fast, (ev.data, disables)
+    assert bound - EPS <= ev.data["held"] <= bound + 0.005 + EPS  # one poll of the rest wait
+    assert "disabled not at rest after waiting 0.01 s for their own stops, then" in st.detail
+    for i, speed in zip(ev.data["motors"], ev.data["speeds"], strict=True):
+        assert f"motor {i} at {speed * 1e3:.1f} mm/s" in st.detail, st.detail
 
 
 @pytest.mark.parametrize("mode", MODES)
