@@ -47,7 +47,7 @@ from planner.planning.optimal.boundary import (
 )
 from planner.planning.optimal.jerk_planner import plan_jerk_limited
 from planner.planning.optimal.problem import Problem, cached_problem
-from planner.planning.optimal.room import force_room, interior, work_volume_room
+from planner.planning.optimal.room import force_room, interior, velocity_room, work_volume_room
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 
@@ -66,8 +66,8 @@ _MODEL_KEYS = ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f", "t_wall_nlp_
 CPU_TIME_PER_INTERVAL = 0.25
 """IPOPT's default time budget per solve and interval, s (the work grows with the size)."""
 ROOM_ROUNDS = 3
-"""Re-solves with tighter force or work-volume bounds where the motion went over between
-nodes (:mod:`planner.planning.optimal.room`)."""
+"""Re-solves with tighter force, velocity or work-volume bounds where the motion went over
+between nodes (:mod:`planner.planning.optimal.room`)."""
 # IPOPT options of the fine problem, started close to its solution. The start is
 # pushed 1e-3 (relative) off the bounds: at 1e-5 the iterates stayed against them for
 # tens of short steps (alpha_pr 1e-3..1e-1). On the three benchmark moves, the
@@ -89,7 +89,7 @@ class _Solution:
 
     x: np.ndarray
     u: np.ndarray
-    forces: np.ndarray
+    forces: np.ndarray | None
     duration: float
     duals: tuple[np.ndarray, np.ndarray]
     problem: Problem
@@ -101,7 +101,7 @@ class _Guess:
 
     x: np.ndarray
     u: np.ndarray
-    forces: np.ndarray
+    forces: np.ndarray | None
     duration: float
     duals: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -178,7 +178,10 @@ def _resampled_duals(
     ]
     t, x, u, f = coarse.split(lam_x)
     lam_x_fine = fine.join(
-        t, _resampled_rows(x, m, n), _resampled_rows(u, m, n), _resampled_rows(f, m, n)
+        t,
+        _resampled_rows(x, m, n),
+        _resampled_rows(u, m, n),
+        None if f is None else _resampled_rows(f, m, n),
     )
     return np.concatenate(g), lam_x_fine
 
@@ -193,7 +196,8 @@ def _resampled_guess(
     uf = np.diff(xf[6:12], axis=1) / (duration / n)
     fine = cached_problem(robot.params, robot.mode, limits, n)
     lam = _resampled_duals(coarse.problem, fine, *coarse.duals)
-    return _Guess(xf, uf, _node_forces(robot, xf, uf, r0), duration, lam)
+    forces = None if fine.condensed else _node_forces(robot, xf, uf, r0)
+    return _Guess(xf, uf, forces, duration, lam)
 
 
 def plan_time_optimal(
@@ -343,6 +347,7 @@ def plan_time_optimal(
         warm: tuple[tuple[str, object], ...] = (),
         force_scale: np.ndarray | None = None,
         smooth_room: np.ndarray | None = None,
+        velocity_scale: np.ndarray | None = None,
     ) -> tuple[_Solution | None, dict[str, Any], str | None]:
         """IPOPT on ``m`` intervals from ``guess``: the solution or None, stats, failure."""
         problem = cached_problem(robot.params, robot.mode, limits, m)
@@ -352,7 +357,15 @@ def plan_time_optimal(
             for j, pose in enumerate(via_poses)
         ]
         bounds = problem.bounds(
-            limits, start_state, goal_state, via_nodes, r0, t_ref, force_scale, smooth_room
+            limits,
+            start_state,
+            goal_state,
+            via_nodes,
+            r0,
+            t_ref,
+            force_scale,
+            smooth_room,
+            velocity_scale,
         )
         if moving:
             bounds = problem.with_end_velocities(bounds, *end_speeds)
@@ -425,14 +438,16 @@ def plan_time_optimal(
     ) -> tuple[Plan | None, _Solution, dict[str, Any], str | None]:
         """Accept a solution; where it went over between nodes, re-solve with room there.
 
-        Over a force bound or out of the work volume inside an interval: the
-        bounds of those rows at the interval's ends are tightened by the
-        excess and IPOPT re-solves warm, at most :data:`ROOM_ROUNDS` times.
+        Over a force or a motor-velocity bound, or out of the work volume,
+        inside an interval: the bounds of those rows at the interval's ends
+        (and a velocity's inside it) are tightened by the excess and IPOPT
+        re-solves warm, at most :data:`ROOM_ROUNDS` times.
         """
         m = solution.u.shape[1]
         problem = solution.problem
         scale = np.ones((12, m + 1))
         room = np.zeros((2, problem.n_smooth, m + 1))
+        velocity = np.ones((6, m))
         tightened: list[str] = []  # what each round tightened
         room_iterations = 0
         fine_iterations = int(stats.get("iter_count", 0))  # before any room re-solve
@@ -458,12 +473,16 @@ def plan_time_optimal(
             inside = interior(motion_of(solution))
             tighter_forces = force_room(robot, limits, inside, scale)
             tighter_room = work_volume_room(robot, limits, inside, room)
-            if tighter_forces is None and tighter_room is None:
+            tighter_velocity = velocity_room(robot, limits, inside, velocity)
+            if tighter_forces is None and tighter_room is None and tighter_velocity is None:
                 return None, solution, stats, failure
             kinds = []
             if tighter_forces is not None:
                 scale = tighter_forces
                 kinds.append("force")
+            if tighter_velocity is not None:
+                velocity = tighter_velocity
+                kinds.append("velocity")
             if tighter_room is not None:
                 room = tighter_room
                 kinds.append("work volume")
@@ -471,7 +490,7 @@ def plan_time_optimal(
             guess = _Guess(
                 solution.x, solution.u, solution.forces, solution.duration, solution.duals
             )
-            again, stats, failure = solve(m, guess, _WARM_START, scale, room)
+            again, stats, failure = solve(m, guess, _WARM_START, scale, room, velocity)
             room_iterations += int(stats.get("iter_count", 0))
             if again is None:
                 extra.update(

@@ -18,6 +18,13 @@ the outgoing interval's ``u`` (columns of ``F``, 12 rows). Constraints:
 * at the nodes the smooth work-volume constraints and the inverse-singularity
   margin (:mod:`planner.kinematics.casadi_form`).
 
+``condensed=True`` (:func:`cached_problem`) builds the same problem without
+``F``: the forces of the inverse dynamics ``J^-T (M a + c + g) + friction``
+are bounded directly as rows. It is measured, not used: IPOPT's linear system
+is as large (each force variable's bound becomes an inequality row with its
+slack) and it took as many limited-memory iterations
+(``benchmarks/bench_condensed.py``, ``docs/planning.md``).
+
 **Limits are bounds, not structure.** Every limit enters as a bound on a
 variable (forces, ``T``) or on a constraint (velocities, accelerations,
 speeds, the work volume), and the start, the goal and the via points as bounds
@@ -59,12 +66,20 @@ __all__ = [
 
 FORCE_TIGHTENING = 0.995
 """The force bound the solver sees, as a fraction of the limit (room for rounding)."""
-INTERIOR = (0.25, 0.5, 0.75)
-"""Fractions of each interval where the velocity limits hold too, besides the nodes."""
+INTERIOR = (0.5,)
+"""Fractions of each interval where the velocity limits hold too, besides the nodes.
+
+Velocities peak between the nodes (the Jacobian turns while the rates grow
+linearly); where one goes over between these points, the planner's velocity
+room tightens that interval's bounds (:func:`planner.planning.optimal.room.velocity_room`).
+With rows at 1/4, 1/2 and 3/4 instead, warm plans took 1.3-1.8 times the CPU,
+to durations equal to 1e-5 (``benchmarks/bench_condensed.py``, ``docs/planning.md``)."""
 CACHED_PROBLEMS = 16
 """Problems kept built in a process (by robot, mode, size and structure)."""
 RESIDUAL_SCALE = 0.1
 """Kane's residuals (N) are scaled by this for IPOPT."""
+FORCE_ROW_SCALE = 0.1
+"""The condensed problem's force rows (N) are scaled by this for IPOPT."""
 SMOOTHING = 1e-7
 """Weight of the squared control steps in the cost (picks one optimum among equals)."""
 _SMALL = 1e-8
@@ -128,7 +143,9 @@ def _pose_terms(
     return rot, omega, twist, mass, coriolis + gravity, jac
 
 
-def _node_function(params: RobotParams, mode: Mode, structure: Structure) -> ca.Function:
+def _node_function(
+    params: RobotParams, mode: Mode, structure: Structure, condensed: bool = False
+) -> ca.Function:
     """The per-node constraint function.
 
     ``node(x, u_in, u_out, f, r0) -> (residuals[12], motor velocity[6],
@@ -151,6 +168,7 @@ def _node_function(params: RobotParams, mode: Mode, structure: Structure) -> ca.
         # Smoothed sign for the solver; the validator applies the exact law.
         friction = friction + params.friction_coulomb * ca.tanh(motor_velocity / 1e-4)
     residuals, accelerations = [], []
+    rhs = []
     for u, force in ((u_in, f[0:6]), (u_out, f[6:12])):
         xdot = ca.vertcat(dp, dphi, u)
         # omega depends on phi and phi_dot, so its time derivative along the
@@ -158,14 +176,22 @@ def _node_function(params: RobotParams, mode: Mode, structure: Structure) -> ca.
         accel = ca.vertcat(u[0:3], ca.jtimes(omega, x, xdot))
         # Kane's equations with the motor forces as unknowns: J^T (f - friction) = M a + c + g.
         residuals.append(jac.T @ (force - friction) - (mass @ accel + bias))
+        rhs.append(mass @ accel + bias)
         accelerations.append(ca.jtimes(motor_velocity, x, xdot))
-    outputs = [ca.vertcat(*residuals) * RESIDUAL_SCALE, motor_velocity]
+    if condensed:
+        # The inverse dynamics: f = J^-T (M a + c + g) + friction, both sides in one solve.
+        solved = ca.solve(jac.T, ca.horzcat(*rhs))
+        forces_out = ca.vertcat(solved[:, 0] + friction, solved[:, 1] + friction)
+        outputs = [forces_out * FORCE_ROW_SCALE, motor_velocity]
+    else:
+        outputs = [ca.vertcat(*residuals) * RESIDUAL_SCALE, motor_velocity]
     if structure.acceleration:
         outputs.append(ca.vertcat(*accelerations))
     outputs.append(_speeds(structure, dp, omega))
     legs = casadi_inverse_kinematics(params, x[0:3], rot, mode)
     outputs.append(smooth_constraints(params, legs, rot, Limits())[0])
-    return ca.Function("node", [x, u_in, u_out, f, r0_flat], outputs)
+    inputs = [x, u_in, u_out, r0_flat] if condensed else [x, u_in, u_out, f, r0_flat]
+    return ca.Function("node", inputs, outputs)
 
 
 def _speeds(structure: Structure, dp: ca.SX, omega: ca.SX) -> ca.SX:
@@ -222,6 +248,7 @@ class Problem:
     block_shapes: list[tuple[int, int]]
     params: RobotParams
     mode: tuple[int, ...]
+    condensed: bool = False
     _solvers: dict[tuple[tuple[str, object], ...], ca.Function] = field(default_factory=dict)
 
     @property
@@ -238,23 +265,34 @@ class Problem:
     @property
     def n_variables(self) -> int:
         """Length of ``w``."""
-        return 1 + 12 * (self.n + 1) + 6 * self.n + 12 * (self.n + 1)
+        forces = 0 if self.condensed else 12 * (self.n + 1)
+        return 1 + 12 * (self.n + 1) + 6 * self.n + forces
 
-    def split(self, w: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-        """``T``, ``X`` (12, n+1), ``U`` (6, n), ``F`` (12, n+1) of a decision vector."""
+    def split(self, w: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
+        """``T``, ``X`` (12, n+1), ``U`` (6, n), ``F`` (12, n+1) of a decision vector.
+
+        ``F`` is None in a condensed problem (the forces are rows, not variables).
+        """
         n = self.n
         i = 1
         x = w[i : i + 12 * (n + 1)].reshape(n + 1, 12).T
         i += 12 * (n + 1)
         u = w[i : i + 6 * n].reshape(n, 6).T
         i += 6 * n
+        if self.condensed:
+            return float(w[0]), x, u, None
         f = w[i : i + 12 * (n + 1)].reshape(n + 1, 12).T
         return float(w[0]), x, u, f
 
-    @staticmethod
-    def join(duration: float, x: np.ndarray, u: np.ndarray, f: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`split`."""
-        return np.concatenate([[duration], x.T.ravel(), u.T.ravel(), f.T.ravel()])
+    def join(
+        self, duration: float, x: np.ndarray, u: np.ndarray, f: np.ndarray | None
+    ) -> np.ndarray:
+        """Inverse of :meth:`split` (``f`` is ignored by a condensed problem)."""
+        parts = [[duration], x.T.ravel(), u.T.ravel()]
+        if not self.condensed:
+            assert f is not None
+            parts.append(f.T.ravel())
+        return np.concatenate(parts)
 
     def bounds(
         self,
@@ -266,6 +304,7 @@ class Problem:
         t_ref: float,
         force_scale: np.ndarray | None = None,
         smooth_room: np.ndarray | None = None,
+        velocity_scale: np.ndarray | None = None,
     ) -> Bounds:
         """Bounds and parameters of one solve.
 
@@ -290,6 +329,11 @@ class Problem:
             every smooth work-volume row is tightened (>= 0, in the row's
             unit): room for a motion that leaves the work volume between the
             nodes.
+        velocity_scale : ndarray, shape (6, n), optional
+            Factors (<= 1) on the motor-velocity bound of each axis inside
+            each interval (its :data:`INTERIOR` rows) and at its two nodes (a
+            node takes the smaller of its two intervals'): room for a velocity
+            that peaks between the checked points.
         """
         if Structure.of(limits) != self.structure:
             raise ValueError("the limits do not have this problem's structure")
@@ -303,18 +347,31 @@ class Problem:
         f_max = np.full((12, n + 1), limits.force * FORCE_TIGHTENING)
         if force_scale is not None:
             f_max = f_max * force_scale
-        lbx = np.concatenate(
-            [[0.05 * t_ref], x_lo.T.ravel(), np.full(6 * n, -_INF), -f_max.T.ravel()]
-        )
-        ubx = np.concatenate([[2.0 * t_ref], x_hi.T.ravel(), np.full(6 * n, _INF), f_max.T.ravel()])
+        lbx_parts = [[0.05 * t_ref], x_lo.T.ravel(), np.full(6 * n, -_INF)]
+        ubx_parts = [[2.0 * t_ref], x_hi.T.ravel(), np.full(6 * n, _INF)]
+        if not self.condensed:
+            lbx_parts.append(-f_max.T.ravel())
+            ubx_parts.append(f_max.T.ravel())
+        lbx, ubx = np.concatenate(lbx_parts), np.concatenate(ubx_parts)
         rows = BlockBounds()
         block, lo, hi = rows.block, rows.lo, rows.hi
         s = self.structure
         speed_hi = speed_bounds(s, limits)
         v = limits.velocity
         block(12, n, 0.0, 0.0)  # integration
-        block(12, n + 1, 0.0, 0.0)  # Kane's residuals
-        block(6, n + 1, -v, v)  # motor velocities at nodes
+        if self.condensed:  # the forces of the inverse dynamics, scaled
+            lo.append(-f_max.T.ravel() * FORCE_ROW_SCALE)
+            hi.append(f_max.T.ravel() * FORCE_ROW_SCALE)
+        else:
+            block(12, n + 1, 0.0, 0.0)  # Kane's residuals
+        inner_v = np.full((6, n), v)
+        node_v = np.full((6, n + 1), v)
+        if velocity_scale is not None:
+            inner_v = inner_v * velocity_scale
+            node_v[:, :-1] = np.minimum(node_v[:, :-1], inner_v)
+            node_v[:, 1:] = np.minimum(node_v[:, 1:], inner_v)
+        lo.append(-node_v.T.ravel())  # motor velocities at nodes
+        hi.append(node_v.T.ravel())
         if s.acceleration:
             assert limits.acceleration is not None
             block(12, n + 1, -limits.acceleration, limits.acceleration)
@@ -327,7 +384,8 @@ class Problem:
             lo.append((g_lo[:, None] + smooth_room[0]).T.ravel())
             hi.append((g_hi[:, None] - smooth_room[1]).T.ravel())
         for _ in INTERIOR:
-            block(6, n, -v, v)
+            lo.append(-inner_v.T.ravel())
+            hi.append(inner_v.T.ravel())
             if speed_hi:
                 block(len(speed_hi), n, -_INF, np.array(speed_hi))
         p = np.concatenate([r0.ravel(), [t_ref]])
@@ -395,7 +453,9 @@ def smooth_bounds(
     return lo, hi
 
 
-def cached_problem(params: RobotParams, mode: Mode, limits: Limits, n: int) -> Problem:
+def cached_problem(
+    params: RobotParams, mode: Mode, limits: Limits, n: int, condensed: bool = False
+) -> Problem:
     """The optimal-control problem of a robot on ``n`` intervals, built once per process.
 
     Kept in a small cache keyed by the parameter set, the IK mode, ``n`` and
@@ -414,7 +474,7 @@ def cached_problem(params: RobotParams, mode: Mode, limits: Limits, n: int) -> P
     n : int
         Number of control intervals.
     """
-    return _build(params, tuple(int(v) for v in mode), Structure.of(limits), n)
+    return _build(params, tuple(int(v) for v in mode), Structure.of(limits), n, condensed)
 
 
 def _block_shapes(structure: Structure, n: int, n_smooth: int) -> list[tuple[int, int]]:
@@ -434,26 +494,29 @@ def _block_shapes(structure: Structure, n: int, n_smooth: int) -> list[tuple[int
 
 
 @functools.lru_cache(maxsize=CACHED_PROBLEMS)
-def _build(params: RobotParams, mode: tuple[int, ...], structure: Structure, n: int) -> Problem:
-    key = repr((params, mode, structure, n))
+def _build(
+    params: RobotParams, mode: tuple[int, ...], structure: Structure, n: int, condensed: bool
+) -> Problem:
+    # INTERIOR decides rows too (a benchmark compares other fractions).
+    key = repr((params, mode, structure, n, INTERIOR, "condensed" if condensed else "forces"))
     hessian = str(IPOPT_OPTIONS["hessian_approximation"])
     n_smooth = len(smooth_bounds(params, mode, Limits())[0])
     shapes = _block_shapes(structure, n, n_smooth)
     # A library compiled earlier needs none of the expressions (seconds to build).
     source: str | dict[str, Any] | None = cached_library(key, hessian)
     if source is None:
-        nlp, built = _nlp(params, mode, structure, n)
+        nlp, built = _nlp(params, mode, structure, n, condensed)
         if built != shapes:  # the layout the bounds and the warm start assume
             raise RuntimeError(f"constraint blocks {built} are not the expected {shapes}")
         source = compiled_solver(nlp, key, hessian)
-    return Problem(source, n, structure, n_smooth, shapes, params, mode)
+    return Problem(source, n, structure, n_smooth, shapes, params, mode, condensed)
 
 
 def _nlp(
-    params: RobotParams, mode: tuple[int, ...], structure: Structure, n: int
+    params: RobotParams, mode: tuple[int, ...], structure: Structure, n: int, condensed: bool
 ) -> tuple[dict[str, Any], list[tuple[int, int]]]:
     """The NLP over ``MX`` (see the module docstring) and the shapes of its blocks."""
-    node = _node_function(params, mode, structure)  # type: ignore[arg-type]
+    node = _node_function(params, mode, structure, condensed)  # type: ignore[arg-type]
     velocity = _velocity_function(params, mode, structure)  # type: ignore[arg-type]
     big_t = ca.MX.sym("T")
     x = ca.MX.sym("X", 12, n + 1)
@@ -461,7 +524,9 @@ def _nlp(
     forces = ca.MX.sym("F", 12, n + 1)
     r0 = ca.MX.sym("r0", 9)
     t_ref = ca.MX.sym("t_ref")
-    w = ca.vertcat(big_t, ca.vec(x), ca.vec(u), ca.vec(forces))
+    w = ca.vertcat(big_t, ca.vec(x), ca.vec(u))
+    if not condensed:
+        w = ca.vertcat(w, ca.vec(forces))
     h = big_t / n
     blocks: list[ca.MX] = []
     # Exact integration of constant u over each interval.
@@ -475,7 +540,8 @@ def _nlp(
     # repeat their neighbour's (a harmless duplicate).
     u_in = ca.horzcat(u[:, 0], u)
     u_out = ca.horzcat(u, u[:, n - 1])
-    outs = node.map(n + 1)(x, u_in, u_out, forces, ca.repmat(r0, 1, n + 1))
+    node_inputs = [x, u_in, u_out] + ([] if condensed else [forces])
+    outs = node.map(n + 1)(*node_inputs, ca.repmat(r0, 1, n + 1))
     blocks += [o for o in outs if o.size1() > 0]
     inner_map = velocity.map(n)
     for frac in INTERIOR:

@@ -1,8 +1,9 @@
 """Room for limits that peak between the nodes: tighter node bounds where a solution went over.
 
 The optimal-control problem bounds the forces and the smooth work-volume
-constraints at its nodes (:mod:`planner.planning.optimal.problem`); between
-them the motion can go over. When the validator rejects a solution, each
+constraints at its nodes, and the motor velocities at its nodes and the middle
+of each interval (:mod:`planner.planning.optimal.problem`); between them the
+motion can go over. When the validator rejects a solution, each
 interval of its motion is sampled once at :data:`ROOM_SAMPLES` interior points
 (:func:`interior`) and, where a bound is exceeded there, the bounds of that
 row at the interval's two ends are tightened by the excess, and the planner
@@ -24,6 +25,7 @@ from planner.model.limits import Limits
 from planner.model.params import RobotParams
 from planner.plan.control_law import ControlMotion
 from planner.plan.motion import MotionState
+from planner.plan.validate import TOLERANCES
 from planner.planning.optimal.problem import FORCE_TIGHTENING, smooth_bounds
 from planner.robot import Robot
 
@@ -34,6 +36,7 @@ __all__ = [
     "force_room",
     "interior",
     "smooth_values",
+    "velocity_room",
     "work_volume_room",
 ]
 
@@ -41,6 +44,9 @@ ROOM_SAMPLES = 16
 """Interior samples per interval when looking for limits that peak between nodes."""
 WORK_VOLUME_OVERSHOOT = 2.0
 """A work-volume bound is tightened by this many times the excess found between nodes."""
+VELOCITY_OVERSHOOT = 1.0
+"""A motor-velocity bound is tightened by this many times the relative excess found
+between the checked points."""
 
 
 class Interior(NamedTuple):
@@ -101,6 +107,37 @@ def force_room(
     out[6:12, :-1] *= shrink  # outgoing force at the interval's first node
     out[0:6, 1:] *= shrink  # incoming force at its second node
     return out
+
+
+def velocity_room(
+    robot: Robot, limits: Limits, inside: Interior, scale: np.ndarray
+) -> np.ndarray | None:
+    """Tighter motor-velocity factors (6, n) where a velocity peaks between checked points.
+
+    Only when some motor velocity inside an interval goes over the limit
+    (the problem bounds them at the nodes and at
+    :data:`~planner.planning.optimal.problem.INTERIOR` fractions of each
+    interval). Then, for every interval and axis whose peak ``v`` is above
+    the limit ``V``, the factor on that interval's velocity bounds (its
+    interior rows and its two nodes, :meth:`Problem.bounds
+    <planner.planning.optimal.problem.Problem.bounds>`) shrinks by
+    :data:`VELOCITY_OVERSHOOT` times the relative excess ``v / V - 1`` (by
+    the excess alone the peak settles on the limit again).
+
+    Parameters
+    ----------
+    inside : Interior
+        The solved motion inside its ``n`` intervals (:func:`interior`).
+    scale : ndarray, shape (6, n)
+        The factors of the solve that gave the motion (1 where untouched).
+    """
+    st, n = inside
+    v = np.abs(robot.motor_velocities(st.pose, st.twist).reshape(n, ROOM_SAMPLES, 6))
+    ratio = v.max(axis=1).T / limits.velocity  # (6, n)
+    if not np.any(ratio > 1.0 + TOLERANCES["velocity"]):
+        return None  # within what the validator accepts: rejected for something else
+    shrink = np.where(ratio > 1.0, 1.0 - VELOCITY_OVERSHOOT * (ratio - 1.0), 1.0)
+    return scale * shrink
 
 
 @functools.lru_cache(maxsize=8)

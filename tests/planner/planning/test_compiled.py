@@ -54,7 +54,7 @@ def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
 
 @pytest.mark.slow
 def test_compiled_c_gives_the_sx_solution(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The same problem, bounds and start: the same IPOPT run on either evaluator."""
+    """The same problem, bounds and start: the same functions, and IPOPT's same optimum."""
     robot, limits = Robot.paper(), Limits()
     monkeypatch.setenv(compiled.CODEGEN_ENV, "0")
     sx, w_sx, stats_sx = _solve(robot, limits)
@@ -63,12 +63,26 @@ def test_compiled_c_gives_the_sx_solution(cache: Path, monkeypatch: pytest.Monke
     c, w_c, stats_c = _solve(robot, limits)
     assert not sx.compiled and c.compiled
     assert stats_sx["success"] and stats_c["success"]
-    assert stats_c["iter_count"] == stats_sx["iter_count"]
-    # The two round differently (the expanded SX graph and the C of the unexpanded
-    # one order their operations differently): the same optimum within IPOPT's
-    # tolerance, the duration far closer.
-    assert w_c[0] == pytest.approx(w_sx[0], rel=1e-9)
-    np.testing.assert_allclose(w_c, w_sx, rtol=1e-5, atol=1e-6)
+    # The cost, the constraints, the gradient and the constraint Jacobian IPOPT
+    # evaluates, at both solutions: equal to rounding (the expanded SX graph and
+    # the C of the unexpanded one order their operations differently).
+    p = np.concatenate([np.eye(3).ravel(), [0.13]])
+    for name in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g"):
+        of_sx, of_c = sx.solver().get_function(name), c.solver().get_function(name)
+        for w in (w_sx, w_c):
+            out_sx, out_c = of_sx(x=w, p=p), of_c(x=w, p=p)
+            for key, value in out_sx.items():
+                expected = np.asarray(value.full())
+                scale = max(1.0, float(np.abs(expected).max()))
+                np.testing.assert_allclose(out_c[key].full(), expected, rtol=0, atol=1e-12 * scale)
+    # Those last bits steer IPOPT's iterates apart (on this yaw move 17 against 18
+    # iterations): the same optimum within its tolerance (the cost is nearly flat
+    # along some controls: the roll and pitch accelerations of a yaw move), the
+    # duration far closer.
+    assert w_c[0] == pytest.approx(w_sx[0], rel=1e-6)
+    for part_c, part_sx in zip(c.split(w_c)[1:], sx.split(w_sx)[1:], strict=True):
+        scale = float(np.abs(part_sx).max())
+        np.testing.assert_allclose(part_c, part_sx, rtol=0, atol=1e-4 * scale)
     # And a fresh build finds the library on disk instead of compiling again.
     _build.cache_clear()
     monkeypatch.setenv("CC", "/nonexistent/cc")
