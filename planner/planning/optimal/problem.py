@@ -13,8 +13,9 @@ the outgoing interval's ``u`` (columns of ``F``, 12 rows). Constraints:
   unknowns (:mod:`planner.dynamics.casadi_form`), and the optional motor
   acceleration limit;
 * at the nodes and at the fractions :data:`INTERIOR` of every interval, the
-  motor velocities ``J xi`` and the optional platform speeds (a velocity peaks
-  between nodes: the Jacobian turns while ``xi`` grows linearly);
+  motor velocities ``J xi`` (a velocity peaks between nodes: the Jacobian
+  turns while ``xi`` grows linearly); with a platform speed limit, the motor
+  velocities and the platform speeds at the fractions :data:`SPEED_INTERIOR`;
 * at the nodes the smooth work-volume constraints and the inverse-singularity
   margin (:mod:`planner.kinematics.casadi_form`).
 
@@ -55,6 +56,7 @@ __all__ = [
     "CACHED_PROBLEMS",
     "FORCE_TIGHTENING",
     "INTERIOR",
+    "SPEED_INTERIOR",
     "BlockBounds",
     "Bounds",
     "Problem",
@@ -67,13 +69,21 @@ __all__ = [
 FORCE_TIGHTENING = 0.995
 """The force bound the solver sees, as a fraction of the limit (room for rounding)."""
 INTERIOR = (0.5,)
-"""Fractions of each interval where the velocity limits hold too, besides the nodes.
+"""Fractions of each interval where the motor velocities hold too, besides the nodes
+(without a platform speed limit; :data:`SPEED_INTERIOR` with one).
 
 Velocities peak between the nodes (the Jacobian turns while the rates grow
 linearly); where one goes over between these points, the planner's velocity
 room tightens that interval's bounds (:func:`planner.planning.optimal.room.velocity_room`).
 With rows at 1/4, 1/2 and 3/4 instead, warm plans took 1.3-1.8 times the CPU,
 to durations equal to 1e-5 (``benchmarks/bench_condensed.py``, ``docs/planning.md``)."""
+SPEED_INTERIOR = (0.25, 0.5, 0.75)
+"""Fractions of each interval where the motor velocities and the platform speeds hold
+when a platform speed limit is set (:data:`INTERIOR` is for problems without one).
+
+With the motor velocities at the middle only, the x benchmark move on 40
+intervals and the combined one on 20 under a 0.8 m/s and 6 rad/s platform
+speed limit ran out of IPOPT's 300 iterations (optimal with these rows)."""
 CACHED_PROBLEMS = 16
 """Problems kept built in a process (by robot, mode, size and structure)."""
 RESIDUAL_SCALE = 0.1
@@ -383,10 +393,11 @@ class Problem:
         else:
             lo.append((g_lo[:, None] + smooth_room[0]).T.ravel())
             hi.append((g_hi[:, None] - smooth_room[1]).T.ravel())
-        for _ in INTERIOR:
-            lo.append(-inner_v.T.ravel())
-            hi.append(inner_v.T.ravel())
-            if speed_hi:
+        for _, motors, speed in _interior_rows(bool(speed_hi)):
+            if motors:
+                lo.append(-inner_v.T.ravel())
+                hi.append(inner_v.T.ravel())
+            if speed:
                 block(len(speed_hi), n, -_INF, np.array(speed_hi))
         p = np.concatenate([r0.ravel(), [t_ref]])
         return Bounds(lbx, ubx, np.concatenate(lo), np.concatenate(hi), p)
@@ -477,6 +488,13 @@ def cached_problem(
     return _build(params, tuple(int(v) for v in mode), Structure.of(limits), n, condensed)
 
 
+def _interior_rows(speeds: bool) -> list[tuple[float, bool, bool]]:
+    """``(fraction, motor velocity rows, speed rows)`` inside every interval, in order."""
+    if speeds:
+        return [(f, True, True) for f in SPEED_INTERIOR]
+    return [(f, True, False) for f in INTERIOR]
+
+
 def _block_shapes(structure: Structure, n: int, n_smooth: int) -> list[tuple[int, int]]:
     """Shapes of the constraint blocks of ``g``, in order (see :func:`_nlp`)."""
     speeds = int(structure.platform_speed) + int(structure.platform_angular_speed)
@@ -486,9 +504,10 @@ def _block_shapes(structure: Structure, n: int, n_smooth: int) -> list[tuple[int
     if speeds:
         shapes.append((speeds, n + 1))
     shapes.append((n_smooth, n + 1))
-    for _ in INTERIOR:
-        shapes.append((6, n))
-        if speeds:
+    for _, motors, speed in _interior_rows(bool(speeds)):
+        if motors:
+            shapes.append((6, n))
+        if speed:
             shapes.append((speeds, n))
     return shapes
 
@@ -497,8 +516,9 @@ def _block_shapes(structure: Structure, n: int, n_smooth: int) -> list[tuple[int
 def _build(
     params: RobotParams, mode: tuple[int, ...], structure: Structure, n: int, condensed: bool
 ) -> Problem:
-    # INTERIOR decides rows too (a benchmark compares other fractions).
-    key = repr((params, mode, structure, n, INTERIOR, "condensed" if condensed else "forces"))
+    # The interior fractions decide rows too (a benchmark compares others).
+    rows = (INTERIOR, SPEED_INTERIOR, "condensed" if condensed else "forces")
+    key = repr((params, mode, structure, n, *rows))
     hessian = str(IPOPT_OPTIONS["hessian_approximation"])
     n_smooth = len(smooth_bounds(params, mode, Limits())[0])
     shapes = _block_shapes(structure, n, n_smooth)
@@ -544,14 +564,16 @@ def _nlp(
     outs = node.map(n + 1)(*node_inputs, ca.repmat(r0, 1, n + 1))
     blocks += [o for o in outs if o.size1() > 0]
     inner_map = velocity.map(n)
-    for frac in INTERIOR:
+    speeds = structure.platform_speed or structure.platform_angular_speed
+    for frac, motors, speed in _interior_rows(speeds):
         tau = frac * h
         inner = ca.vertcat(
             x[0:6, :-1] + tau * x[6:12, :-1] + 0.5 * tau**2 * u, x[6:12, :-1] + tau * u
         )
         mv, sp = inner_map(inner, ca.repmat(r0, 1, n))
-        blocks.append(mv)
-        if sp.size1() > 0:
+        if motors:
+            blocks.append(mv)
+        if speed:
             blocks.append(sp)
     g = ca.vertcat(*[ca.vec(b) for b in blocks])
     cost = big_t / t_ref + SMOOTHING / n * ca.sumsqr(u[:, 1:] - u[:, :-1])
