@@ -298,7 +298,7 @@ class Problem:
         self, duration: float, x: np.ndarray, u: np.ndarray, f: np.ndarray | None
     ) -> np.ndarray:
         """Inverse of :meth:`split` (``f`` is ignored by a condensed problem)."""
-        parts = [[duration], x.T.ravel(), u.T.ravel()]
+        parts: list[np.ndarray] = [np.array([duration]), x.T.ravel(), u.T.ravel()]
         if not self.condensed:
             assert f is not None
             parts.append(f.T.ravel())
@@ -357,8 +357,16 @@ class Problem:
         f_max = np.full((12, n + 1), limits.force * FORCE_TIGHTENING)
         if force_scale is not None:
             f_max = f_max * force_scale
-        lbx_parts = [[0.05 * t_ref], x_lo.T.ravel(), np.full(6 * n, -_INF)]
-        ubx_parts = [[2.0 * t_ref], x_hi.T.ravel(), np.full(6 * n, _INF)]
+        lbx_parts: list[np.ndarray] = [
+            np.array([0.05 * t_ref]),
+            x_lo.T.ravel(),
+            np.full(6 * n, -_INF),
+        ]
+        ubx_parts: list[np.ndarray] = [
+            np.array([2.0 * t_ref]),
+            x_hi.T.ravel(),
+            np.full(6 * n, _INF),
+        ]
         if not self.condensed:
             lbx_parts.append(-f_max.T.ravel())
             ubx_parts.append(f_max.T.ravel())
