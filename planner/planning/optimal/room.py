@@ -114,15 +114,18 @@ def velocity_room(
 ) -> np.ndarray | None:
     """Tighter motor-velocity factors (6, n) where a velocity peaks between checked points.
 
-    Only when some motor velocity inside an interval goes over the limit
-    (the problem bounds them at the nodes and at
+    Only when some motor velocity inside an interval goes over the limit by
+    more than the validator's tolerance (``TOLERANCES["velocity"]``; the
+    problem bounds the velocities at the nodes and at
     :data:`~planner.planning.optimal.problem.INTERIOR` fractions of each
     interval). Then, for every interval and axis whose peak ``v`` is above
     the limit ``V``, the factor on that interval's velocity bounds (its
     interior rows and its two nodes, :meth:`Problem.bounds
     <planner.planning.optimal.problem.Problem.bounds>`) shrinks by
-    :data:`VELOCITY_OVERSHOOT` times the relative excess ``v / V - 1`` (by
-    the excess alone the peak settles on the limit again).
+    :data:`VELOCITY_OVERSHOOT` times the relative excess ``v / V - 1``: the
+    re-solved peak settles about on the limit, within the tolerance (twice
+    the excess, acting on any excess above the limit, cost the combined move
+    on 20 intervals 1.5e-4 of its duration against 0.8e-4).
 
     Parameters
     ----------
