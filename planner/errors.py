@@ -352,8 +352,10 @@ class Rejection:
     ----------
     check : str
         ``"finite"``, ``"time"``, ``"continuity"``, ``"consistency"``,
-        ``"force"``, ``"velocity"``, ``"acceleration"``, ``"work_volume"``,
-        ``"singularity"``, ``"robot"``, ``"platform_speed"``.
+        ``"force"``, ``"velocity"``, ``"acceleration"``, ``"jerk"``,
+        ``"work_volume"``, ``"singularity"``, ``"robot"``, ``"platform_speed"``,
+        ``"platform_angular_speed"``, and ``"start"`` / ``"goal"`` (an end of
+        the motion away from the requested pose or twist).
     time : float or None
         When, s.
     sample : int or None

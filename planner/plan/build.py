@@ -16,12 +16,12 @@ import numpy as np
 from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.plan.instants import instants, motor_state_once
-from planner.plan.motion import Motion
+from planner.plan.motion import Motion, MotionState
 from planner.plan.plan import Plan
 from planner.plan.sampling import knot_sides, stored_times
 from planner.robot import Robot
 
-__all__ = ["package_versions", "plan_from_motion", "plan_from_states"]
+__all__ = ["package_versions", "plan_from_motion", "plan_from_states", "stored_states"]
 
 _PACKAGES = ("planar-robot", "numpy", "scipy", "numba", "toppra", "ruckig", "casadi")
 
@@ -86,6 +86,27 @@ def plan_from_states(
     )
 
 
+def stored_states(motion: Motion, rate_hz: float = 1000.0) -> tuple[np.ndarray, MotionState]:
+    """The times a plan of ``motion`` stores, and the motion's states there.
+
+    The uniform grid at ``rate_hz`` and both sides of every interior knot
+    (:func:`planner.plan.sampling.stored_times`), each side from its segment.
+
+    Returns
+    -------
+    times : ndarray, shape (T,)
+        s.
+    state : MotionState
+        Poses, twists and accelerations at ``times``.
+    """
+    times = stored_times(motion.duration, rate_hz, motion.knots)
+    sides = knot_sides(times)
+    segment = np.where(
+        sides > 0, motion.segment_of(times, "right"), motion.segment_of(times, "left")
+    )
+    return times, motion.state(times, segment=segment)
+
+
 def plan_from_motion(
     robot: Robot,
     limits: Limits,
@@ -112,12 +133,7 @@ def plan_from_motion(
     stats : dict, optional
         Solver statistics to keep.
     """
-    times = stored_times(motion.duration, rate_hz, motion.knots)
-    sides = knot_sides(times)
-    segment = np.where(
-        sides > 0, motion.segment_of(times, "right"), motion.segment_of(times, "left")
-    )
-    state = motion.state(times, segment=segment)
+    times, state = stored_states(motion, rate_hz)
     plan = plan_from_states(
         robot, limits, method, times, state.pose, state.twist, state.accel, stats
     )

@@ -36,7 +36,15 @@ from planner.plan.motion import Motion, Side
 from planner.plan.sampling import knot_sides, uniform_times
 from planner.robot import Robot
 
-__all__ = ["PLAN_ARRAYS", "Certificate", "LimitRatio", "Plan", "PlanFormatError", "PlanSample"]
+__all__ = [
+    "PLAN_ARRAYS",
+    "Certificate",
+    "EndGap",
+    "LimitRatio",
+    "Plan",
+    "PlanFormatError",
+    "PlanSample",
+]
 
 
 @dataclass(frozen=True)
@@ -79,6 +87,34 @@ class LimitRatio:
 
 
 @dataclass(frozen=True)
+class EndGap:
+    """How far one end of a plan's motion is from the requested state there.
+
+    Attributes
+    ----------
+    end : str
+        ``"start"`` (t = 0) or ``"goal"`` (t = duration).
+    position : float or None
+        Distance of the motion's K* from the requested position, m (None:
+        no pose was requested at this end).
+    rotation : float or None
+        Angle of the rotation between the motion's and the requested
+        orientation, rad (None: no pose requested).
+    velocity : float
+        Norm of the difference of the linear velocities (motion minus
+        requested, rest when none was given), m/s.
+    angular_velocity : float
+        Norm of the difference of the angular velocities, rad/s.
+    """
+
+    end: str
+    position: float | None
+    rotation: float | None
+    velocity: float
+    angular_velocity: float
+
+
+@dataclass(frozen=True)
 class Certificate:
     """What an independent check of a plan found.
 
@@ -107,6 +143,9 @@ class Certificate:
         Whether that motion is the planner's own law (None in older certificates).
     points : int
         How many instants were evaluated (0 in older certificates).
+    ends : tuple of EndGap
+        The motion's ends against the requested ones, where the validation
+        was given them (empty otherwise, and in older certificates).
     """
 
     rate_hz: float
@@ -119,6 +158,7 @@ class Certificate:
     motion: str = ""
     exact: bool | None = None
     points: int = 0
+    ends: tuple[EndGap, ...] = ()
 
     def ratio(self, name: str) -> LimitRatio:
         """The :class:`LimitRatio` of one limit."""
@@ -140,6 +180,7 @@ class Certificate:
             "motion": self.motion,
             "exact": self.exact,
             "points": self.points,
+            "ends": [vars(e) | {} for e in self.ends],
         }
 
     @classmethod
@@ -157,6 +198,7 @@ class Certificate:
             motion=str(d.get("motion", "")),
             exact=None if exact is None else bool(exact),
             points=int(d.get("points", 0)),
+            ends=tuple(EndGap(**e) for e in d.get("ends", ())),
         )
 
 

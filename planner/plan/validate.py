@@ -20,7 +20,11 @@ carries none). It
    points can exceed the reported bound by more than 1e-5 of the limit);
 4. checks the work volume and the singularity margin at every checked point
    (at least ``rate_hz``, both sides of every knot, three per segment, more
-   around the peaks).
+   around the peaks);
+5. given the request's ends (``start``, ``goal``, ``start_twist``,
+   ``end_twist``), checks that the motion starts and ends there: position,
+   orientation and twist within :data:`END_TOLERANCES` (rest where no twist
+   is given for a requested pose).
 
 Tolerances (:data:`TOLERANCES`): every limit may be exceeded by 0.1 % (the
 planners' discretization); everything else is exact up to rounding.
@@ -35,14 +39,15 @@ from planner.kinematics.inverse import violations_of
 from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_margins
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
+from planner.model.pose import Pose
 from planner.plan.instants import instants, motor_state_once
 from planner.plan.motion import Motion
 from planner.plan.peaks import Evaluate, PeakSearch, search_peaks
-from planner.plan.plan import PLAN_ARRAYS, Certificate, LimitRatio, Plan
+from planner.plan.plan import PLAN_ARRAYS, Certificate, EndGap, LimitRatio, Plan
 from planner.plan.sampling import knot_sides, uniform_times
 from planner.robot import Robot
 
-__all__ = ["PEAK_RESOLUTION", "TOLERANCES", "validate"]
+__all__ = ["END_TOLERANCES", "PEAK_RESOLUTION", "TOLERANCES", "validate"]
 
 TOLERANCES: dict[str, float] = {
     "force": 0.001,
@@ -53,6 +58,17 @@ TOLERANCES: dict[str, float] = {
     "platform_angular_speed": 0.001,
 }
 """How far above its limit each ratio may go before a plan is rejected (0.001 = 0.1 %)."""
+END_TOLERANCES: dict[str, float] = {
+    "position": 1e-5,
+    "rotation": 1e-5,
+    "velocity": 1e-5,
+    "angular_velocity": 1e-5,
+}
+"""How far a plan's ends may be from the requested ones: position (m), rotation (rad),
+velocity (m/s), angular velocity (rad/s), each as the norm of the difference. Ten times
+the optimal planners' per-component end tolerance
+(:data:`planner.planning.optimal.boundary.END_TOLERANCE`, 1e-6), and ten times below
+0.1 mm and 1 mrad."""
 PEAK_RESOLUTION = 1e-5
 """The bound of a limit's ratio is at most this far above the largest value checked."""
 _CONSISTENCY = 1e-6  # relative tolerance of stored motor values against the model
@@ -359,7 +375,73 @@ def _jerk(
     return ratio, out
 
 
-def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) -> Certificate:
+def _requested_twist(twist: np.ndarray | None, name: str) -> np.ndarray:
+    if twist is None:
+        return np.zeros(6)
+    out = np.asarray(twist, dtype=float)
+    if out.shape != (6,) or not np.isfinite(out).all():
+        raise ValueError(f"{name} must be 6 finite numbers (v in m/s, omega in rad/s)")
+    return out
+
+
+def _ends(
+    motion: Motion,
+    start: Pose | None,
+    goal: Pose | None,
+    start_twist: np.ndarray | None,
+    end_twist: np.ndarray | None,
+    last: int,
+) -> tuple[tuple[EndGap, ...], list[Rejection]]:
+    """The motion's first and last state against the requested ones (where given)."""
+    gaps, out = [], []
+    ends = (("start", 0.0, 0, start, start_twist), ("goal", motion.duration, last, goal, end_twist))
+    for name, t, sample, pose, twist in ends:
+        if pose is None and twist is None:
+            continue
+        if pose is not None and (not isinstance(pose, Pose) or pose.is_batch):
+            raise ValueError(f"{name} must be a single Pose")
+        wanted = _requested_twist(twist, "start_twist" if name == "start" else "end_twist")
+        state = motion.state(np.array([t]))
+        position = rotation = None
+        found: list[tuple[str, float, str]] = []
+        if pose is not None:
+            position = float(np.linalg.norm(state.pose.position[0] - pose.position))
+            # The angle of R_a^T R_b from |R_a - R_b|_F = 2 sqrt(2) sin(angle / 2):
+            # accurate at small angles (unlike the trace's arccos).
+            chord = np.linalg.norm(state.pose.rotation[0] - pose.rotation) / (2.0 * np.sqrt(2.0))
+            rotation = float(2.0 * np.arcsin(min(1.0, chord)))
+            found += [("position", position, "m"), ("rotation", rotation, "rad")]
+        velocity = float(np.linalg.norm(state.twist[0, :3] - wanted[:3]))
+        angular = float(np.linalg.norm(state.twist[0, 3:] - wanted[3:]))
+        found += [("velocity", velocity, "m/s"), ("angular_velocity", angular, "rad/s")]
+        gaps.append(EndGap(name, position, rotation, velocity, angular))
+        over = [(k, v, unit) for k, v, unit in found if not v <= END_TOLERANCES[k]]
+        if over:
+            parts = [
+                f"{k.replace('_', ' ')} by {v:.3g} {unit} (tolerance {END_TOLERANCES[k]:g} {unit})"
+                for k, v, unit in over
+            ]
+            detail = f"the motion's {name} differs from the requested {name} in {', '.join(parts)}"
+            if any(k in ("velocity", "angular_velocity") for k, _, _ in over):
+                asked = "rest" if not np.any(wanted) else f"twist {np.round(wanted, 6).tolist()}"
+                moving = np.round(state.twist[0], 6).tolist()
+                detail += f" ({asked} requested, twist {moving})"
+            ratio = max(v / END_TOLERANCES[k] for k, v, _ in over)
+            out.append(Rejection(name, float(t), sample, detail, ratio))
+    return tuple(gaps), out
+
+
+def validate(
+    plan: Plan,
+    robot: Robot,
+    limits: Limits,
+    rate_hz: float = 1000.0,
+    *,
+    start: Pose | None = None,
+    goal: Pose | None = None,
+    start_twist: np.ndarray | None = None,
+    end_twist: np.ndarray | None = None,
+) -> Certificate:
     """Re-check a plan against the robot and the limits, in continuous time.
 
     Parameters
@@ -373,18 +455,30 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
     rate_hz : float
         Rate of the uniform first pass of the search, Hz (both sides of every
         knot, and at least three points per segment, are checked whatever it is).
+    start, goal : Pose, optional
+        The requested first and last pose: the motion must start (t = 0) and
+        end (t = duration) there, within :data:`END_TOLERANCES`.
+    start_twist, end_twist : ndarray, shape (6,), optional
+        The requested twist ``(v, omega)`` in N (m/s, rad/s) at that end. Where
+        a pose is given without its twist, the end must be at rest; a twist
+        alone is checked without the pose.
 
     Returns
     -------
     Certificate
         The largest ratio of each limit in continuous time, when and where,
-        with its bound and tolerance; the smallest margins; what the motion is.
+        with its bound and tolerance; the smallest margins; what the motion
+        is; the gaps at the ends, where they were requested (``ends``).
 
     Raises
     ------
     PlanRejectedError
         With every reason found, each naming the check, the time or sample,
-        and the values.
+        and the values: an end away from the request is check ``"start"``
+        or ``"goal"``, with each gap over its tolerance and its unit.
+    ValueError
+        ``rate_hz`` not positive, or a requested end that is not a single
+        pose or six finite numbers.
     """
     if not (np.isfinite(rate_hz) and rate_hz > 0):
         raise ValueError(f"rate_hz must be positive, got {rate_hz}")
@@ -395,6 +489,8 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
     rejections += _span(plan, motion)
     if rejections:
         raise PlanRejectedError(tuple(rejections))
+    ends, missed = _ends(motion, start, goal, start_twist, end_twist, len(plan.times) - 1)
+    rejections += missed
     evaluate = _evaluator(robot, limits, motion)
     grid = np.union1d(uniform_times(motion.duration, rate_hz), plan.times)
     axes = [motor_axis(j) for j in range(6)]
@@ -470,4 +566,5 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
         motion=motion.description,
         exact=motion.exact,
         points=len(search.t),
+        ends=ends,
     )

@@ -295,7 +295,9 @@ def plan_jerk_limited(
         }
         try:
             plan = plan_from_motion(robot, limits, "optimal", motion, rate_hz, solver)
-            plan = plan.with_certificate(validate(plan, robot, limits, rate_hz=max(rate_hz, 1e3)))
+            rate = max(rate_hz, 1e3)  # the ends requested: the poses, at rest
+            certificate = validate(plan, robot, limits, rate_hz=rate, start=start, goal=goal)
+            plan = plan.with_certificate(certificate)
         except PlanRejectedError as exc:
             return None, f"solution rejected by validation: {exc}"
         return plan, None

@@ -4,16 +4,20 @@ The problem (its variables and constraints) is built in
 :mod:`planner.planning.optimal.problem`. The start and the goal are at rest,
 or move with given twists (:mod:`planner.planning.optimal.boundary`): the first
 and the last node's velocities are fixed to them.
-The problem is initialized from :func:`planner.planning.toppra.planner.plan_path`
-along the straight (or via-point) path:
-first on ``N // 5`` intervals (from the path plan slowed down by 1 %, inside the
+The problem is initialized from toppra's time law along the straight (or
+via-point) path (:func:`planner.planning.toppra.planner.time_waypoints`, the
+first half of ``plan_path``: no samples, no validation):
+first on ``N // 5`` intervals (from the law slowed down by 1 %, inside the
 force limits), then on ``N`` from that solution and its multipliers, resampled
 (IPOPT warm start). If that fails in IPOPT or in the validation, the ``N``
-interval problem is solved from the path plan directly. The solution is sampled,
+interval problem is solved from the law directly. The solution is sampled,
 built into a :class:`~planner.plan.plan.Plan` and validated independently; if IPOPT
-fails, the validation rejects the solution, or it is not faster, the path plan
-is returned with ``method = "path (optimal failed)"`` and the reason in
-``stats``: never a silently infeasible result. Between moving boundary states
+fails, the validation rejects the solution, or it is not faster, the validated
+path plan (:func:`~planner.planning.toppra.planner.validated_path_plan`, built
+only then) is returned with ``method = "path (optimal failed)"`` and the reason in
+``stats``: never a silently infeasible result. "Not faster" is against the
+law's duration and, when the solution is slower than the law, against the
+validated path plan's (the law itself, or a slower refinement of it). Between moving boundary states
 there is no path plan to return (it starts and ends at rest):
 :class:`~planner.errors.BoundaryStateUnmetError` instead.
 """
@@ -33,8 +37,9 @@ from planner.errors import BoundaryStateUnmetError, PlanningError, PlanRejectedE
 from planner.model import so3
 from planner.model.limits import Limits
 from planner.model.pose import Pose
-from planner.plan.build import plan_from_motion
+from planner.plan.build import plan_from_motion, stored_states
 from planner.plan.control_law import ControlMotion
+from planner.plan.motion import Motion
 from planner.plan.plan import Plan
 from planner.plan.validate import validate
 from planner.planning.jerk import JerkLimitedPlanningError
@@ -48,7 +53,7 @@ from planner.planning.optimal.boundary import (
 from planner.planning.optimal.jerk_planner import plan_jerk_limited
 from planner.planning.optimal.problem import Problem, cached_problem
 from planner.planning.optimal.room import force_room, interior, velocity_room, work_volume_room
-from planner.planning.toppra.planner import plan_path
+from planner.planning.toppra.planner import time_waypoints, validated_path_plan
 from planner.robot import Robot
 
 __all__ = ["DEFAULT_INTERVALS", "plan_time_optimal"]
@@ -119,23 +124,23 @@ def _node_forces(robot: Robot, x: np.ndarray, u: np.ndarray, r0: np.ndarray) -> 
     return np.concatenate(forces, axis=0)
 
 
-def _initial_guess(robot: Robot, path_plan: Plan, n: int, stretch: float | None = None) -> _Guess:
-    """The path plan at ``n + 1`` uniform times.
+def _initial_guess(robot: Robot, path: Motion, n: int, stretch: float | None = None) -> _Guess:
+    """The path's time law (a motion at rest at both ends) at ``n + 1`` uniform times.
 
-    Without ``stretch``, the plan's own forces at the nodes. With it, the plan
-    slowed down by that factor and the forces under the interval accelerations.
+    Without ``stretch``, its own forces at the nodes. With it, the law slowed
+    down by that factor and the forces under the interval accelerations.
     """
-    t = np.linspace(0.0, path_plan.duration, n + 1)
-    smp = path_plan.sample(t)
-    r0 = path_plan.rotations[0]
+    t = np.linspace(0.0, path.duration, n + 1)
+    smp = path.state(t)
+    r0 = smp.pose.rotation[0]
     phi = so3.log(np.einsum("nij,kj->nik", smp.pose.rotation, r0))
     dphi = np.einsum("nij,nj->ni", np.linalg.inv(so3.left_jacobian(phi)), smp.twist[:, 3:])
     s = 1.0 if stretch is None else stretch
-    duration = path_plan.duration * s
+    duration = path.duration * s
     x = np.concatenate([smp.pose.position, phi, smp.twist[:, :3] / s, dphi / s], axis=1).T
     u = np.diff(x[6:12], axis=1) / (duration / n)
     if stretch is None:
-        f = smp.motor_force.reshape(n + 1, 6).T
+        f = robot.inverse_dynamics(smp.pose, smp.twist, smp.accel).reshape(n + 1, 6).T
         return _Guess(x, u, np.concatenate([f, f], axis=0), duration)
     return _Guess(x, u, _node_forces(robot, x, u, r0), duration)
 
@@ -315,13 +320,25 @@ def plan_time_optimal(
     if max_cpu_time is None:
         max_cpu_time = max(10.0, CPU_TIME_PER_INTERVAL * max(intervals, refine_intervals or 0))
     started = _time.perf_counter()
-    path_plan = plan_path(robot, [start, *via, goal], limits, rate_hz=rate_hz)
+    # The path law starts the solve; the validated path plan is built only
+    # when it is needed (the fallback, or a solution slower than the law).
+    timing = time_waypoints(robot, [start, *via, goal], limits)
+    path_law, path_duration = timing.motion, timing.motion.duration
     t_path = _time.perf_counter() - started
+    path_plans: list[Plan] = []
+
+    def path_plan() -> Plan:
+        """The validated path plan of ``timing`` (built once)."""
+        if not path_plans:
+            path_plans.append(validated_path_plan(robot, limits, timing, rate_hz))
+        return path_plans[0]
+
     r0 = start.rotation
     n = intervals
+    path_times, path_states = stored_states(path_law, rate_hz)
     via_times = [
-        path_plan.times[np.argmin(np.linalg.norm(path_plan.positions - v.position, axis=1))]
-        / path_plan.duration
+        path_times[np.argmin(np.linalg.norm(path_states.pose.position - v.position, axis=1))]
+        / path_duration
         for v in via
     ]
 
@@ -329,7 +346,7 @@ def plan_time_optimal(
     goal_state = boundary_state(goal, twist1, r0)
     # The path plan (at rest) times the cost and bounds T to [0.05, 2] t_ref;
     # a moving start may need to turn round first, or be much faster.
-    t_ref = path_plan.duration * (2.0 if moving else 1.0)
+    t_ref = path_duration * (2.0 if moving else 1.0)
     end_speeds = (
         largest_motor_speed(robot, start, twist0),
         largest_motor_speed(robot, goal, twist1),
@@ -400,7 +417,7 @@ def plan_time_optimal(
             **totals,
             "model": " + ".join(sorted(evaluators)),
             "intervals": n,
-            "path_duration": path_plan.duration,
+            "path_duration": path_duration,
             "path_planning_s": t_path,
             **boundary_stats,
             **extra,
@@ -421,16 +438,30 @@ def plan_time_optimal(
             if gap is not None:
                 return None, gap
             plan = plan_from_motion(robot, limits, "optimal", motion, rate_hz, solver)
-            plan = plan.with_certificate(validate(plan, robot, limits, rate_hz=max(rate_hz, 1e3)))
+            certificate = validate(
+                plan,
+                robot,
+                limits,
+                rate_hz=max(rate_hz, 1e3),
+                start=start,
+                goal=goal,
+                start_twist=twist0,
+                end_twist=twist1,
+            )
+            plan = plan.with_certificate(certificate)
         except PlanRejectedError as exc:
             return None, f"solution rejected by validation: {exc}"
         except Exception as exc:  # any failure of the solution falls back, loudly
             return None, f"solution unusable: {type(exc).__name__}: {exc}"
-        if not moving and plan.duration > path_plan.duration * (1 + 1e-9):
-            return None, (
-                f"optimal duration {plan.duration:.6g} s is not below the path plan's "
-                f"{path_plan.duration:.6g} s"
-            )
+        if not moving and plan.duration > path_duration * (1 + 1e-9):
+            # Slower than the path law: against the validated path plan (the
+            # law itself, or slower where validation refined it).
+            reference = path_plan().duration
+            if plan.duration > reference * (1 + 1e-9):
+                return None, (
+                    f"optimal duration {plan.duration:.6g} s is not below the path plan's "
+                    f"{reference:.6g} s"
+                )
         return plan, None
 
     def settle(
@@ -522,7 +553,7 @@ def plan_time_optimal(
     if 2 * m <= n:
         # Coarse to fine. If that fails (IPOPT or validation), the fine problem
         # from the path plan as before.
-        solution, stats, failure = solve(m, _initial_guess(robot, path_plan, m, COARSE_STRETCH))
+        solution, stats, failure = solve(m, _initial_guess(robot, path_law, m, COARSE_STRETCH))
         extra["coarse_iterations"] = int(stats.get("iter_count", 0))
         if solution is not None:
             guess = _resampled_guess(robot, limits, solution, r0, n)
@@ -532,7 +563,7 @@ def plan_time_optimal(
         if plan is None:
             extra["coarse_to_fine_failure"] = failure
     if plan is None:
-        solution, stats, failure = solve(n, _initial_guess(robot, path_plan, n))
+        solution, stats, failure = solve(n, _initial_guess(robot, path_law, n))
         if solution is not None:
             plan, solution, stats, failure = settle(solution, stats)
     if plan is not None and solution is not None and refine_intervals:
@@ -542,7 +573,7 @@ def plan_time_optimal(
         raise BoundaryStateUnmetError(str(failure), tuple(twist0), tuple(twist1))
     if plan is None:
         logger.warning("optimal planning failed (%s); returning the path plan", failure)
-        fallback = dataclasses.replace(path_plan, method="path (optimal failed)")
+        fallback = dataclasses.replace(path_plan(), method="path (optimal failed)")
         solver = solver_stats(stats, **extra)
         return fallback.with_stats(**solver, optimal_failure=failure, planning_s=total)
     return plan.with_stats(planning_s=total)

@@ -24,6 +24,7 @@ import dataclasses
 import logging
 import time as _time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import toppra.algorithm as ta
@@ -44,7 +45,7 @@ from planner.plan.plan import Plan
 from planner.plan.time_law import TimeLaw
 from planner.plan.validate import validate
 from planner.planning.jerk import refuse_jerk
-from planner.planning.path_check import check_path
+from planner.planning.path_check import PathCheck, check_path
 from planner.planning.toppra.boundary import boundary_infeasibility
 from planner.planning.toppra.constraints import (
     GridTerms,
@@ -56,7 +57,7 @@ from planner.planning.toppra.constraints import (
 )
 from planner.robot import Robot
 
-__all__ = ["plan_path", "time_path"]
+__all__ = ["PathTiming", "plan_path", "time_path", "time_waypoints", "validated_path_plan"]
 
 logger = logging.getLogger(__name__)
 
@@ -222,21 +223,115 @@ def plan_path(
     limits = Limits() if limits is None else limits
     if not (np.isfinite(rate_hz) and rate_hz > 0):
         raise PlanningError(f"rate_hz must be positive, got {rate_hz}")
+    timing = time_waypoints(
+        robot,
+        waypoints,
+        limits,
+        start_speed=start_speed,
+        end_speed=end_speed,
+        grid_points=grid_points,
+        blend_radius=blend_radius,
+    )
+    return validated_path_plan(robot, limits, timing, rate_hz)
+
+
+@dataclass(frozen=True, eq=False)
+class PathTiming:
+    """A path and toppra's first time law along it: a path plan before its samples and check.
+
+    Attributes
+    ----------
+    path : SE3Path
+    check : PathCheck
+        The path against the work volume (it passed).
+    motion : PathMotion
+        The path under toppra's time law on the first grid, not validated.
+    stats : dict
+        :func:`time_path`'s statistics of that law.
+    start_speed, end_speed : float
+        The path speeds at the ends it was timed with, m/s of ``s``.
+    start, goal : Pose
+        The first and the last waypoint: the requested ends.
+    started : float
+        ``time.perf_counter()`` when the timing began (for ``planning_s``).
+    """
+
+    path: SE3Path
+    check: PathCheck
+    motion: PathMotion
+    stats: dict[str, float]
+    start_speed: float
+    end_speed: float
+    start: Pose
+    goal: Pose
+    started: float
+
+    def end_twists(self) -> tuple[np.ndarray, np.ndarray]:
+        """The twists the path speeds ask for at the ends: the path's tangent times each (6,)."""
+        tangent = self.path.evaluate(np.array([0.0, self.path.length])).first
+        return tangent[0] * self.start_speed, tangent[1] * self.end_speed
+
+
+def time_waypoints(
+    robot: Robot,
+    waypoints: Pose | Sequence[Pose],
+    limits: Limits,
+    *,
+    start_speed: float = 0.0,
+    end_speed: float = 0.0,
+    grid_points: int | None = None,
+    blend_radius: float | None = None,
+) -> PathTiming:
+    """The path through ``waypoints``, checked, and its first toppra time law (no samples).
+
+    The first half of :func:`plan_path` (same parameters and errors, except
+    ``rate_hz``): what a caller needs that only wants the law (the optimal
+    planner's initial guess), with :func:`validated_path_plan` for the plan.
+    """
     refuse_jerk("plan_path", limits)
     started = _time.perf_counter()
+    poses = _as_waypoints(waypoints)
     path = make_path(
-        _as_waypoints(waypoints),
+        poses,
         rotation_scale=robot.params.platform_radius,
         blend_radius=blend_radius,
     )
     check = check_path(robot, path, limits)
-    n = grid_points
+    law, _, stats = time_path(
+        robot, path, limits, start_speed=start_speed, end_speed=end_speed, grid_points=grid_points
+    )
+    motion = PathMotion(path, law)
+    ends = poses[0], poses[len(poses) - 1]
+    return PathTiming(path, check, motion, stats, start_speed, end_speed, *ends, started)
+
+
+def validated_path_plan(
+    robot: Robot, limits: Limits, timing: PathTiming, rate_hz: float = 1000.0
+) -> Plan:
+    """The validated path plan of a timing: the second half of :func:`plan_path`.
+
+    The first law is sampled at ``rate_hz`` and validated (with the
+    waypoints' first and last pose as the requested ends, and the twists of
+    the path speeds there); where a limit is
+    exceeded beyond its tolerance between grid points, the grid is refined
+    and the limit tightened by the excess, at most :data:`MAX_REFINEMENTS`
+    times. Raises as :func:`plan_path`.
+    """
+    path, law, stats = timing.path, timing.motion.law, timing.stats
+    start_twist, end_twist = timing.end_twists()
     effective = limits  # tightened where the dense re-check finds a limit exceeded
+    n = int(stats["grid_points"])
     last_error: PlanRejectedError | None = None
     for attempt in range(MAX_REFINEMENTS + 1):
-        law, _, stats = time_path(
-            robot, path, effective, start_speed=start_speed, end_speed=end_speed, grid_points=n
-        )
+        if attempt:
+            law, _, stats = time_path(
+                robot,
+                path,
+                effective,
+                start_speed=timing.start_speed,
+                end_speed=timing.end_speed,
+                grid_points=n,
+            )
         plan = plan_from_motion(
             robot,
             limits,
@@ -247,11 +342,20 @@ def plan_path(
                 **stats,
                 "path_length": path.length,
                 "refinements": attempt,
-                "min_path_margin_m": check.min_length_margin,
+                "min_path_margin_m": timing.check.min_length_margin,
             },
         )
         try:
-            certificate = validate(plan, robot, limits, rate_hz=max(rate_hz, 1000.0))
+            certificate = validate(
+                plan,
+                robot,
+                limits,
+                rate_hz=max(rate_hz, 1000.0),
+                start=timing.start,
+                goal=timing.goal,
+                start_twist=start_twist,
+                end_twist=end_twist,
+            )
         except PlanRejectedError as exc:
             if not all(r.check in ("force", "velocity", "acceleration") for r in exc.rejections):
                 raise
@@ -267,7 +371,7 @@ def plan_path(
             logger.info("plan over a limit between grid points: %d points, %s", n, changes)
             continue
         return plan.with_certificate(certificate).with_stats(
-            planning_s=_time.perf_counter() - started
+            planning_s=_time.perf_counter() - timing.started
         )
     assert last_error is not None
     raise last_error

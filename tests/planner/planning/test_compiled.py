@@ -28,7 +28,7 @@ def _solve(robot: Robot, limits: Limits) -> tuple[Problem, np.ndarray, dict]:
     a, b = OPTIMAL_BENCHMARK_MOVES["yaw -40 to +40 deg"]
     path = plan_path(robot, [a, b], limits)
     problem = cached_problem(robot.params, robot.mode, limits, _INTERVALS)
-    guess = _initial_guess(robot, path, _INTERVALS, 1.01)
+    guess = _initial_guess(robot, path.motion, _INTERVALS, 1.01)
     start = np.concatenate([a.position, np.zeros(9)])
     goal = np.concatenate([b.position, so3.log(b.rotation @ a.rotation.T), np.zeros(6)])
     bounds = problem.bounds(limits, start, goal, [], a.rotation, path.duration)

@@ -55,3 +55,23 @@ def test_controls_that_miss_the_goal_fall_back_with_the_reason(monkeypatch) -> N
     plan = optimal_planner.plan_time_optimal(robot, a, b)
     assert plan.method == "path (optimal failed)"
     assert "ends 0.0001 m from the goal state in y " in plan.stats["optimal_failure"]
+
+
+@pytest.mark.slow
+def test_a_motion_that_misses_the_requested_start_is_refused_by_the_validator(monkeypatch) -> None:
+    """The whole motion 0.1 mm off, continuous and self-consistent: only the ends show it.
+
+    The end-state check compares the motion with the solver's own goal node,
+    so it is switched off here; the validator, given the request's start and
+    goal, must still refuse the plan, naming the start.
+    """
+    robot = Robot.paper()
+    a, b = OPTIMAL_BENCHMARK_MOVES["yaw -40 to +40 deg"]
+    monkeypatch.setattr(optimal_planner, "ControlMotion", _ShiftedStart)
+    monkeypatch.setattr(optimal_planner, "end_state_gap", lambda *_: None)
+    plan = optimal_planner.plan_time_optimal(robot, a, b)
+    assert plan.method == "path (optimal failed)"
+    failure = plan.stats["optimal_failure"]
+    assert "solution rejected by validation" in failure
+    expected = "start at sample 0, t = 0 s: the motion's start differs from the requested start"
+    assert f"{expected} in position by 0.0001 m" in failure, failure
