@@ -46,6 +46,14 @@ components:
           description: The constraint closest to its limit, and where.
           title: Binding
           type: string
+        ends:
+          default: []
+          description: The motion's ends against the requested ones, where the check was given them (a
+            planner gives its request's; empty otherwise and for older plans).
+          items:
+            $ref: '#/components/schemas/EndGapModel'
+          title: Ends
+          type: array
         exact:
           anyOf:
           - type: boolean
@@ -246,6 +254,42 @@ components:
       - body
       - controller
       title: EStopResult
+      type: object
+    EndGapModel:
+      description: How far one end of a plan's motion is from the requested state there.
+      properties:
+        angular_velocity:
+          description: '|omega - omega requested|, rad/s.'
+          title: Angular Velocity
+          type: number
+        end:
+          description: '"start" (t = 0) or "goal" (t = duration).'
+          title: End
+          type: string
+        position:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'Distance of K* from the requested position, m; null: no pose requested.'
+          title: Position
+        rotation:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'Angle between the motion''s and the requested orientation, rad; null: no pose
+            requested.'
+          title: Rotation
+        velocity:
+          description: '|v - v requested| (rest unless asked), m/s.'
+          title: Velocity
+          type: number
+      required:
+      - end
+      - position
+      - rotation
+      - velocity
+      - angular_velocity
+      title: EndGapModel
       type: object
     ExecutionCreate:
       additionalProperties: false
@@ -1488,6 +1532,23 @@ components:
       additionalProperties: false
       description: A plan (the versioned JSON form of ``Plan.to_dict``) to check independently.
       properties:
+        end_twist:
+          anyOf:
+          - items:
+              maximum: 100.0
+              minimum: -100.0
+              type: number
+            maxItems: 6
+            minItems: 6
+            type: array
+          - type: 'null'
+          description: The requested twist at the goal.
+          title: End Twist
+        goal:
+          anyOf:
+          - $ref: '#/components/schemas/PoseModel'
+          - type: 'null'
+          description: The requested goal, as start (at end_twist, at rest when omitted).
         limits:
           anyOf:
           - $ref: '#/components/schemas/LimitsModel'
@@ -1505,6 +1566,25 @@ components:
           maximum: 20000.0
           title: Rate Hz
           type: number
+        start:
+          anyOf:
+          - $ref: '#/components/schemas/PoseModel'
+          - type: 'null'
+          description: 'The requested start: the motion must begin at this pose (within 1e-5 m and 1e-5
+            rad) and at start_twist, at rest when that is omitted. Not compared when omitted.'
+        start_twist:
+          anyOf:
+          - items:
+              maximum: 100.0
+              minimum: -100.0
+              type: number
+            maxItems: 6
+            minItems: 6
+            type: array
+          - type: 'null'
+          description: The requested twist at the start, [vx, vy, vz, wx, wy, wz] in N (m/s, rad/s), within
+            1e-5; with start omitted, the twist alone is compared.
+          title: Start Twist
       required:
       - plan
       title: ValidateRequest
@@ -1534,6 +1614,23 @@ components:
       additionalProperties: false
       description: Options of the re-check of a stored plan (all optional).
       properties:
+        end_twist:
+          anyOf:
+          - items:
+              maximum: 100.0
+              minimum: -100.0
+              type: number
+            maxItems: 6
+            minItems: 6
+            type: array
+          - type: 'null'
+          description: The requested twist at the goal.
+          title: End Twist
+        goal:
+          anyOf:
+          - $ref: '#/components/schemas/PoseModel'
+          - type: 'null'
+          description: The requested goal, as start (at end_twist, at rest when omitted).
         limits:
           anyOf:
           - $ref: '#/components/schemas/LimitsModel'
@@ -1546,6 +1643,25 @@ components:
           maximum: 20000.0
           title: Rate Hz
           type: number
+        start:
+          anyOf:
+          - $ref: '#/components/schemas/PoseModel'
+          - type: 'null'
+          description: 'The requested start: the motion must begin at this pose (within 1e-5 m and 1e-5
+            rad) and at start_twist, at rest when that is omitted. Not compared when omitted.'
+        start_twist:
+          anyOf:
+          - items:
+              maximum: 100.0
+              minimum: -100.0
+              type: number
+            maxItems: 6
+            minItems: 6
+            type: array
+          - type: 'null'
+          description: The requested twist at the start, [vx, vy, vz, wx, wy, wz] in N (m/s, rad/s), within
+            1e-5; with start omitted, the twist alone is compared.
+          title: Start Twist
       title: ValidateStoredRequest
       type: object
     ViolationModel:
@@ -2821,7 +2937,13 @@ paths:
 
         omitted). Every stored column is compared with the motion and the robot
 
-        model. ``valid`` is false with ``rejections`` (check, time, sample,
+        model. With ``start`` and ``goal`` (and ``start_twist``, ``end_twist``:
+
+        rest by default), the motion''s ends are compared with them too: a gap
+
+        over 1e-5 (m, rad, m/s, rad/s) is a rejection with check ``start`` or
+
+        ``goal``. ``valid`` is false with ``rejections`` (check, time, sample,
 
         detail) when it fails; a document that is not a plan is a 422. The body
 
@@ -3272,9 +3394,13 @@ paths:
 
         The body is optional: ``{"limits": {...}, "rate_hz": ...}`` (the plan''s
 
-        own limits and 1 kHz by default). The plan is judged in continuous time
+        own limits and 1 kHz by default), and the requested ends to compare the
 
-        against this service''s robot; the answer is the same as for an upload.'
+        motion''s with (``start``, ``goal``, ``start_twist``, ``end_twist``). The
+
+        plan is judged in continuous time against this service''s robot; the
+
+        answer is the same as for an upload.'
       operationId: validate_stored_plan
       parameters:
       - description: Plan id.

@@ -37,6 +37,7 @@ __all__ = [
     "ControllerResource",
     "EStopRequest",
     "EStopResult",
+    "EndGapModel",
     "ExecutionCreate",
     "ExecutionLinks",
     "ExecutionList",
@@ -337,6 +338,21 @@ class LimitRatioModel(BaseModel):
     )
 
 
+class EndGapModel(BaseModel):
+    """How far one end of a plan's motion is from the requested state there."""
+
+    end: str = Field(description='"start" (t = 0) or "goal" (t = duration).')
+    position: float | None = Field(
+        description="Distance of K* from the requested position, m; null: no pose requested."
+    )
+    rotation: float | None = Field(
+        description="Angle between the motion's and the requested orientation, rad; null: no "
+        "pose requested."
+    )
+    velocity: float = Field(description="|v - v requested| (rest unless asked), m/s.")
+    angular_velocity: float = Field(description="|omega - omega requested|, rad/s.")
+
+
 class CertificateModel(BaseModel):
     """What the independent check of a plan found."""
 
@@ -357,6 +373,11 @@ class CertificateModel(BaseModel):
         None, description="Whether that is the planner's own law (false: interpolated samples)."
     )
     points: int = Field(0, description="Instants evaluated.")
+    ends: list[EndGapModel] = Field(
+        [],
+        description="The motion's ends against the requested ones, where the check was given "
+        "them (a planner gives its request's; empty otherwise and for older plans).",
+    )
 
 
 class Problem(BaseModel):
@@ -505,16 +526,6 @@ class ForwardResponse(BaseModel):
     poses: list[PoseOut]
 
 
-class ValidateRequest(ApiModel):
-    """A plan (the versioned JSON form of ``Plan.to_dict``) to check independently."""
-
-    plan: dict[str, Any] = Field(description='The plan, {"format": "planar-robot/plan", ...}.')
-    limits: LimitsModel | None = Field(None, description="Limits; the plan's own when omitted.")
-    rate_hz: float = Field(
-        1000.0, gt=0.0, le=20_000.0, description="Rate of the check's uniform first pass, Hz."
-    )
-
-
 class ValidateStoredRequest(ApiModel):
     """Options of the re-check of a stored plan (all optional)."""
 
@@ -522,6 +533,27 @@ class ValidateStoredRequest(ApiModel):
     rate_hz: float = Field(
         1000.0, gt=0.0, le=20_000.0, description="Rate of the check's uniform first pass, Hz."
     )
+    start: PoseModel | None = Field(
+        None,
+        description="The requested start: the motion must begin at this pose (within 1e-5 m "
+        "and 1e-5 rad) and at start_twist, at rest when that is omitted. Not compared when "
+        "omitted.",
+    )
+    goal: PoseModel | None = Field(
+        None, description="The requested goal, as start (at end_twist, at rest when omitted)."
+    )
+    start_twist: Twist | None = Field(
+        None,
+        description="The requested twist at the start, [vx, vy, vz, wx, wy, wz] in N (m/s, "
+        "rad/s), within 1e-5; with start omitted, the twist alone is compared.",
+    )
+    end_twist: Twist | None = Field(None, description="The requested twist at the goal.")
+
+
+class ValidateRequest(ValidateStoredRequest):
+    """A plan (the versioned JSON form of ``Plan.to_dict``) to check independently."""
+
+    plan: dict[str, Any] = Field(description='The plan, {"format": "planar-robot/plan", ...}.')
 
 
 class RejectionModel(BaseModel):

@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 import math
 from datetime import UTC, datetime
-from typing import Annotated
+from typing import Annotated, Any
 
+import numpy as np
 from fastapi import APIRouter, Body, Depends, Header, Path, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
@@ -217,10 +218,23 @@ def list_plans(
     return PlanList(items=[resource(r) for r in rows], total=total, limit=limit, offset=offset)
 
 
-def _validation(plan: Plan, robot: Robot, limits: Limits, rate_hz: float) -> ValidateResponse:
+def _requested_ends(options: ValidateStoredRequest) -> dict[str, Any]:
+    """The validator's ``start``, ``goal``, ``start_twist``, ``end_twist`` from a request body."""
+    return {
+        "start": None if options.start is None else options.start.to_pose(),
+        "goal": None if options.goal is None else options.goal.to_pose(),
+        "start_twist": None if options.start_twist is None else np.array(options.start_twist),
+        "end_twist": None if options.end_twist is None else np.array(options.end_twist),
+    }
+
+
+def _validation(
+    plan: Plan, robot: Robot, limits: Limits, options: ValidateStoredRequest
+) -> ValidateResponse:
     """The validator's answer as the API gives it (valid, certificate, rejections)."""
     try:
-        certificate = validate(plan, robot, limits, rate_hz=rate_hz)
+        ends = _requested_ends(options)
+        certificate = validate(plan, robot, limits, rate_hz=options.rate_hz, **ends)
     except PlanRejectedError as exc:
         rejections = [
             RejectionModel(check=r.check, time=r.time, sample=r.sample, detail=r.detail)
@@ -267,7 +281,10 @@ def validate_plan(
     runs (a plan made for other parameters is invalid, its rejection naming
     each parameter and both values) and the limits (the plan's own when
     omitted). Every stored column is compared with the motion and the robot
-    model. ``valid`` is false with ``rejections`` (check, time, sample,
+    model. With ``start`` and ``goal`` (and ``start_twist``, ``end_twist``:
+    rest by default), the motion's ends are compared with them too: a gap
+    over 1e-5 (m, rad, m/s, rad/s) is a rejection with check ``start`` or
+    ``goal``. ``valid`` is false with ``rejections`` (check, time, sample,
     detail) when it fails; a document that is not a plan is a 422. The body
     may be up to ``max_plan_upload_bytes`` (128 MiB by default); a stored plan
     is validated by id (``POST /v1/plans/{plan_id}/validate``).
@@ -288,7 +305,7 @@ def validate_plan(
     except (PlanarRobotError, TypeError, ValueError, KeyError, AttributeError) as exc:
         raise invalid(f"not a valid plan: {' '.join(str(exc).split())}") from None
     _check_size(plan, body.rate_hz, settings.max_trajectory_samples, "/rate_hz")
-    return _validation(plan, robot, limits, body.rate_hz)
+    return _validation(plan, robot, limits, body)
 
 
 @router.get(
@@ -486,14 +503,16 @@ def validate_stored_plan(
     """Re-check a done plan, as ``POST /v1/plans/validate`` does an uploaded one.
 
     The body is optional: ``{"limits": {...}, "rate_hz": ...}`` (the plan's
-    own limits and 1 kHz by default). The plan is judged in continuous time
-    against this service's robot; the answer is the same as for an upload.
+    own limits and 1 kHz by default), and the requested ends to compare the
+    motion's with (``start``, ``goal``, ``start_twist``, ``end_twist``). The
+    plan is judged in continuous time against this service's robot; the
+    answer is the same as for an upload.
     """
     options = body or ValidateStoredRequest()
     plan = _done_plan(store, plan_id)
     limits = options.limits.to_limits() if options.limits else plan.limits
     _check_size(plan, options.rate_hz, settings.max_trajectory_samples, "/rate_hz")
-    return _validation(plan, robot, limits, options.rate_hz)
+    return _validation(plan, robot, limits, options)
 
 
 @router.delete(

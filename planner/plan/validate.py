@@ -32,6 +32,8 @@ planners' discretization); everything else is exact up to rounding.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from planner.errors import PlanRejectedError, Rejection
@@ -40,14 +42,15 @@ from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_marg
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
 from planner.model.pose import Pose
+from planner.plan.build import package_versions
 from planner.plan.instants import instants, motor_state_once
 from planner.plan.motion import Motion
 from planner.plan.peaks import Evaluate, PeakSearch, search_peaks
 from planner.plan.plan import PLAN_ARRAYS, Certificate, EndGap, LimitRatio, Plan
-from planner.plan.sampling import knot_sides, uniform_times
+from planner.plan.sampling import knot_sides, stored_times, uniform_times
 from planner.robot import Robot
 
-__all__ = ["END_TOLERANCES", "PEAK_RESOLUTION", "TOLERANCES", "validate"]
+__all__ = ["END_TOLERANCES", "PEAK_RESOLUTION", "TOLERANCES", "certified_plan", "validate"]
 
 TOLERANCES: dict[str, float] = {
     "force": 0.001,
@@ -480,8 +483,7 @@ def validate(
         ``rate_hz`` not positive, or a requested end that is not a single
         pose or six finite numbers.
     """
-    if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+    _check_rate(rate_hz)
     rejections = _finite(plan) + _times(plan) + _robot(plan, robot)
     if rejections:
         raise PlanRejectedError(tuple(rejections))
@@ -490,26 +492,131 @@ def validate(
     if rejections:
         raise PlanRejectedError(tuple(rejections))
     ends, missed = _ends(motion, start, goal, start_twist, end_twist, len(plan.times) - 1)
-    rejections += missed
-    evaluate = _evaluator(robot, limits, motion)
-    grid = np.union1d(uniform_times(motion.duration, rate_hz), plan.times)
+    search = _search(
+        robot, limits, motion, np.union1d(uniform_times(motion.duration, rate_hz), plan.times)
+    )
+    return _judged(plan, robot, limits, motion, search, rate_hz, ends, missed)
+
+
+def certified_plan(
+    robot: Robot,
+    limits: Limits,
+    method: str,
+    motion: Motion,
+    rate_hz: float = 1000.0,
+    stats: dict[str, Any] | None = None,
+    *,
+    check_rate_hz: float = 1000.0,
+    start: Pose | None = None,
+    goal: Pose | None = None,
+    start_twist: np.ndarray | None = None,
+    end_twist: np.ndarray | None = None,
+) -> Plan:
+    """A planner's motion as a validated plan: ``plan_from_motion``, then :func:`validate`.
+
+    The same plan and certificate as
+    :func:`planner.plan.build.plan_from_motion` ``(robot, limits, method,
+    motion, rate_hz, stats)`` validated with ``rate_hz=check_rate_hz`` and the
+    ends, with each instant evaluated once: the stored samples (the uniform
+    grid at ``rate_hz`` and both sides of every interior knot, every motor
+    quantity from the robot model) are taken from the validator's own
+    evaluation of the motion, which checks every one of those times (its
+    first pass includes them), and the validation then runs on that plan
+    unchanged (its comparison of every stored column with the motion and the
+    model included).
+
+    Raises
+    ------
+    PlanRejectedError
+        As :func:`validate`.
+    """
+    _check_rate(check_rate_hz)
+    times = stored_times(motion.duration, rate_hz, motion.knots)
+    segment = np.where(
+        knot_sides(times) > 0, motion.segment_of(times, "right"), motion.segment_of(times, "left")
+    )
+    search = _search(
+        robot, limits, motion, np.union1d(uniform_times(motion.duration, check_rate_hz), times)
+    )
+    idx = _lookup(search, times, segment)
+    extra = np.empty((len(idx), search.extra.shape[1]))
+    found = idx >= 0
+    extra[found] = search.extra[idx[found]]
+    if not np.all(found):  # a grid time within rounding of a knot: the search kept the knot
+        _, more = _evaluator(robot, limits, motion)(times[~found], segment[~found])
+        extra[~found] = more
+    n = len(times)
+    plan = Plan(
+        times=times,
+        positions=extra[:, _POS],
+        rotations=extra[:, _ROT].reshape(n, 3, 3),
+        twists=extra[:, _TWIST],
+        accels=extra[:, _ACCEL],
+        motors=extra[:, _MOTORS].reshape(n, 3, 2),
+        motor_velocity=extra[:, _MVEL].reshape(n, 3, 2),
+        motor_acceleration=extra[:, _MACC].reshape(n, 3, 2),
+        motor_force=extra[:, _FORCE].reshape(n, 3, 2),
+        method=method,
+        params=robot.params,
+        mode=robot.mode,
+        limits=limits,
+        stats=dict(stats or {}),
+        versions=package_versions(),
+        law=motion,
+    )
+    rejections = _finite(plan) + _times(plan) + _span(plan, motion)
+    if rejections:
+        raise PlanRejectedError(tuple(rejections))
+    ends, missed = _ends(motion, start, goal, start_twist, end_twist, n - 1)
+    certificate = _judged(plan, robot, limits, motion, search, check_rate_hz, ends, missed)
+    return plan.with_certificate(certificate)
+
+
+def _check_rate(rate_hz: float) -> None:
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+
+
+def _names(limits: Limits) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """The limits checked: per-axis ones (12 columns each: 6 axes, both signs), then scalars."""
     axes = [motor_axis(j) for j in range(6)]
     names = [("force", axes), ("velocity", axes)]
     if limits.acceleration is not None or limits.jerk is not None:
         names.append(("acceleration", axes))
     scalars = [n for n in ("platform_speed", "platform_angular_speed") if getattr(limits, n)]
+    return names, scalars
+
+
+def _search(robot: Robot, limits: Limits, motion: Motion, grid: np.ndarray) -> PeakSearch:
+    """Every limit's peak search over the motion from the first-pass ``grid`` (s)."""
+    names, scalars = _names(limits)
     width = 12 * len(names) + len(scalars)
     eta = np.full(width, PEAK_RESOLUTION)
     slope_columns = slope_eta = None
     if limits.jerk is not None:
-        start = 24  # the acceleration columns
+        first = 24  # the acceleration columns
         scale = limits.acceleration or 1.0
-        slope_columns = np.arange(start, start + 6)
+        slope_columns = np.arange(first, first + 6)
         slope_eta = np.full(6, PEAK_RESOLUTION * limits.jerk / scale)
+    evaluate = _evaluator(robot, limits, motion)
     try:
-        search = search_peaks(motion.knots, evaluate, grid, eta, slope_columns, slope_eta)
+        return search_peaks(motion.knots, evaluate, grid, eta, slope_columns, slope_eta)
     except _OutsideWorkVolumeError as exc:
         raise PlanRejectedError((exc.rejection,)) from None
+
+
+def _judged(
+    plan: Plan,
+    robot: Robot,
+    limits: Limits,
+    motion: Motion,
+    search: PeakSearch,
+    rate_hz: float,
+    ends: tuple[EndGap, ...],
+    rejections: list[Rejection],
+) -> Certificate:
+    """The certificate of a plan from its motion's search, or every reason it fails."""
+    names, scalars = _names(limits)
     rejections += _stored(plan, motion, search, robot)
     left, right = _knot_sides(search, motion)
     rejections += _continuity(search, motion, left, right)

@@ -75,6 +75,44 @@ def test_an_uploaded_plan_is_valid_and_its_certificate_says_how(client) -> None:
     assert force["tolerance"] == 0.001 and force["bound"] >= force["ratio"]
 
 
+def test_an_upload_is_compared_with_the_requested_ends(client) -> None:
+    doc = _document()  # from (-0.05, 0, 0.13) to (0.04, 0.02, 0.13), level, at rest
+    start = {"position": [-0.05, 0.0, 0.13]}
+    goal = {"position": [0.04, 0.02, 0.13]}
+    body = _validate(client, doc, start=start, goal=goal)
+    assert body["valid"] is True, body["rejections"]
+    ends = body["certificate"]["ends"]
+    assert [e["end"] for e in ends] == ["start", "goal"]
+    assert max(e["position"] for e in ends) < 1e-12
+    off = _validate(client, doc, start={"position": [-0.0501, 0.0, 0.13]}, goal=goal)
+    assert off["valid"] is False
+    (rejection,) = off["rejections"]
+    assert rejection["check"] == "start" and rejection["sample"] == 0
+    assert "in position by 0.0001 m" in rejection["detail"]
+    turned = _validate(client, doc, goal={"position": goal["position"], "rpy_deg": [0, 0, 0.1]})
+    assert [r["check"] for r in turned["rejections"]] == ["goal"]
+    assert "rotation by 0.00175 rad" in turned["rejections"][0]["detail"]
+    moving = _validate(client, doc, goal=goal, end_twist=[0.01, 0, 0, 0, 0, 0])
+    assert "velocity by 0.01 m/s" in moving["rejections"][0]["detail"]
+    r = client.post(
+        "/v1/plans/validate", json={"plan": doc, "start_twist": [0.0] * 5}, headers=auth()
+    )
+    assert r.status_code == 422
+
+
+def test_a_stored_plan_carries_its_requests_ends_and_validates_against_them(
+    client, path_plan_id
+) -> None:
+    done = client.get(f"/v1/plans/{path_plan_id}", headers=auth()).json()
+    assert [e["end"] for e in done["certificate"]["ends"]] == ["start", "goal"]
+    body = {"start": MOVE[0], "goal": MOVE[1]}
+    r = client.post(f"/v1/plans/{path_plan_id}/validate", json=body, headers=auth())
+    assert r.status_code == 200 and r.json()["valid"] is True, r.text
+    body = {"start": MOVE[1], "goal": MOVE[0]}  # the move backwards
+    r = client.post(f"/v1/plans/{path_plan_id}/validate", json=body, headers=auth())
+    assert [x["check"] for x in r.json()["rejections"]] == ["start", "goal"]
+
+
 def test_a_tampered_force_column_is_rejected(client) -> None:
     doc = _document()
     doc["motor_force"] = (np.asarray(doc["motor_force"]) * 0.5).tolist()

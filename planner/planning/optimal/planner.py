@@ -37,11 +37,11 @@ from planner.errors import BoundaryStateUnmetError, PlanningError, PlanRejectedE
 from planner.model import so3
 from planner.model.limits import Limits
 from planner.model.pose import Pose
-from planner.plan.build import plan_from_motion, stored_states
+from planner.plan.build import stored_states
 from planner.plan.control_law import ControlMotion
 from planner.plan.motion import Motion
 from planner.plan.plan import Plan
-from planner.plan.validate import validate
+from planner.plan.validate import certified_plan
 from planner.planning.jerk import JerkLimitedPlanningError
 from planner.planning.optimal.boundary import (
     boundary_state,
@@ -437,18 +437,19 @@ def plan_time_optimal(
             gap = end_state_gap(motion.nodes[-1], solution.x[:, -1])
             if gap is not None:
                 return None, gap
-            plan = plan_from_motion(robot, limits, "optimal", motion, rate_hz, solver)
-            certificate = validate(
-                plan,
+            plan = certified_plan(
                 robot,
                 limits,
-                rate_hz=max(rate_hz, 1e3),
+                "optimal",
+                motion,
+                rate_hz,
+                solver,
+                check_rate_hz=max(rate_hz, 1e3),
                 start=start,
                 goal=goal,
                 start_twist=twist0,
                 end_twist=twist1,
             )
-            plan = plan.with_certificate(certificate)
         except PlanRejectedError as exc:
             return None, f"solution rejected by validation: {exc}"
         except Exception as exc:  # any failure of the solution falls back, loudly

@@ -38,12 +38,11 @@ from planner.errors import (
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
 from planner.model.pose import Pose
-from planner.plan.build import plan_from_motion
 from planner.plan.path_law import PathMotion
 from planner.plan.paths import SE3Path, make_path
 from planner.plan.plan import Plan
 from planner.plan.time_law import TimeLaw
-from planner.plan.validate import validate
+from planner.plan.validate import certified_plan
 from planner.planning.jerk import refuse_jerk
 from planner.planning.path_check import PathCheck, check_path
 from planner.planning.toppra.boundary import boundary_infeasibility
@@ -332,25 +331,20 @@ def validated_path_plan(
                 end_speed=timing.end_speed,
                 grid_points=n,
             )
-        plan = plan_from_motion(
-            robot,
-            limits,
-            "path",
-            PathMotion(path, law),
-            rate_hz,
-            stats={
-                **stats,
-                "path_length": path.length,
-                "refinements": attempt,
-                "min_path_margin_m": timing.check.min_length_margin,
-            },
-        )
         try:
-            certificate = validate(
-                plan,
+            plan = certified_plan(
                 robot,
                 limits,
-                rate_hz=max(rate_hz, 1000.0),
+                "path",
+                PathMotion(path, law),
+                rate_hz,
+                stats={
+                    **stats,
+                    "path_length": path.length,
+                    "refinements": attempt,
+                    "min_path_margin_m": timing.check.min_length_margin,
+                },
+                check_rate_hz=max(rate_hz, 1000.0),
                 start=timing.start,
                 goal=timing.goal,
                 start_twist=start_twist,
@@ -370,8 +364,6 @@ def validated_path_plan(
             effective = dataclasses.replace(effective, **changes)
             logger.info("plan over a limit between grid points: %d points, %s", n, changes)
             continue
-        return plan.with_certificate(certificate).with_stats(
-            planning_s=_time.perf_counter() - timing.started
-        )
+        return plan.with_stats(planning_s=_time.perf_counter() - timing.started)
     assert last_error is not None
     raise last_error
