@@ -12,7 +12,9 @@ the function the optimal planner calls (accumulated over one plan):
   ``validate`` of the path plan;
 * ``guesses``: the initial and the resampled guesses;
 * ``IPOPT``: the solver calls (``stats["ipopt_s"]``);
-* ``build``, ``validate``: the optimal plan's samples and its certificate;
+* ``build``, ``validate``: the optimal plan's samples and its certificate
+  (``build + validate``: both in one pass, ``certified_plan``, where the
+  planner uses it; likewise inside the path plan);
 * ``other``: the rest (bounds, the law's integration, bookkeeping).
 
 Printed as median ms over the repeats and as a share of the time outside
@@ -49,14 +51,17 @@ PHASES = (
     ("  toppra", "planner.planning.toppra.planner", "time_path"),
     ("  build", "planner.planning.toppra.planner", "plan_from_motion"),
     ("  validate", "planner.planning.toppra.planner", "validate"),
+    ("  build + validate", "planner.planning.toppra.planner", "certified_plan"),
     ("guesses", "planner.planning.optimal.planner", "_initial_guess"),
     ("guesses", "planner.planning.optimal.planner", "_resampled_guess"),
     ("build", "planner.planning.optimal.planner", "plan_from_motion"),
     ("validate", "planner.planning.optimal.planner", "validate"),
+    ("build + validate", "planner.planning.optimal.planner", "certified_plan"),
 )
-TOP = ("path plan", "guesses", "IPOPT", "build", "validate")
+TOP = ("path plan", "guesses", "IPOPT", "build", "validate", "build + validate")
 ORDER = ("total", "outside IPOPT", "path plan", "  check", "  toppra", "  build", "  validate",
-         "guesses", "IPOPT", "build", "validate", "other")  # fmt: skip
+         "  build + validate", "guesses", "IPOPT", "build", "validate", "build + validate",
+         "other")  # fmt: skip
 
 
 def _wrap(fn: Callable[..., Any], phase: str, spent: dict[str, float]) -> Callable[..., Any]:
@@ -166,7 +171,7 @@ def main() -> int:
                 v, out = medians[label][k], medians[label]["outside IPOPT"]
                 share = f"({v / out * 100:3.0f} %)" if k not in ("total", "IPOPT") else " " * 7
                 cells.append(f"{v * 1e3:8.1f} {share}")
-            print(f"  {k:14s} " + "  ".join(cells))
+            print(f"  {k:18s} " + "  ".join(cells))
         if "before" in medians:
             ratio = medians["this"]["outside IPOPT"] / medians["before"]["outside IPOPT"]
             print(f"  outside IPOPT, this / before: {ratio:.2f}")

@@ -335,12 +335,13 @@ def plan_time_optimal(
 
     r0 = start.rotation
     n = intervals
-    path_times, path_states = stored_states(path_law, rate_hz)
-    via_times = [
-        path_times[np.argmin(np.linalg.norm(path_states.pose.position - v.position, axis=1))]
-        / path_duration
-        for v in via
-    ]
+    # Each via pose's time along the path law: that of its nearest stored sample.
+    via_times: list[float] = []
+    if via:
+        times, states = stored_states(path_law, rate_hz)
+        for v in via:
+            k = int(np.argmin(np.linalg.norm(states.pose.position - v.position, axis=1)))
+            via_times.append(float(times[k]) / path_duration)
 
     start_state = boundary_state(start, twist0, r0)
     goal_state = boundary_state(goal, twist1, r0)
