@@ -32,11 +32,10 @@ from planner.errors import PlanRejectedError
 from planner.model import so3
 from planner.model.limits import Limits
 from planner.model.pose import Pose
-from planner.plan.build import plan_from_motion
 from planner.plan.jerk_law import JerkMotion
 from planner.plan.path_law import PathMotion
 from planner.plan.plan import Plan
-from planner.plan.validate import validate
+from planner.plan.validate import certified_plan
 from planner.planning.jerk import JerkLimitedPlanningError
 from planner.planning.optimal.boundary import end_state_gap
 from planner.planning.optimal.jerk_problem import (
@@ -294,10 +293,17 @@ def plan_jerk_limited(
             "path_planning_s": t_path,
         }
         try:
-            plan = plan_from_motion(robot, limits, "optimal", motion, rate_hz, solver)
-            rate = max(rate_hz, 1e3)  # the ends requested: the poses, at rest
-            certificate = validate(plan, robot, limits, rate_hz=rate, start=start, goal=goal)
-            plan = plan.with_certificate(certificate)
+            plan = certified_plan(
+                robot,
+                limits,
+                "optimal",
+                motion,
+                rate_hz,
+                solver,
+                check_rate_hz=max(rate_hz, 1e3),
+                start=start,  # the ends requested: the poses, at rest
+                goal=goal,
+            )
         except PlanRejectedError as exc:
             return None, f"solution rejected by validation: {exc}"
         return plan, None

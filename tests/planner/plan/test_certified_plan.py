@@ -16,6 +16,7 @@ from planner.model.limits import Limits
 from planner.model.pose import rotation_about
 from planner.plan.build import plan_from_motion
 from planner.plan.control_law import ControlMotion
+from planner.plan.jerk_law import JerkMotion
 from planner.plan.motion import Motion
 from planner.plan.plan import PLAN_ARRAYS
 from planner.plan.validate import certified_plan, validate
@@ -39,10 +40,27 @@ def _control_motion() -> Motion:
     return ControlMotion.integrate(first, u, 0.24, A.rotation)
 
 
-@pytest.mark.parametrize("make", [_path_motion, _control_motion])
+def _jerk_motion() -> Motion:
+    """Constant jerks in x and in yaw, +J, -J, -J, +J over 16 intervals, rest to rest."""
+    u = np.zeros((16, 6))
+    for k, sign in enumerate((1.0, -1.0, -1.0, 1.0)):
+        u[4 * k : 4 * k + 4, 0] = sign * 50.0
+        u[4 * k : 4 * k + 4, 5] = sign * 100.0
+    first = np.concatenate([A.position, np.zeros(15)])
+    return JerkMotion.integrate(first, u, 0.32, A.rotation)
+
+
+@pytest.mark.parametrize(
+    ("make", "limits"),
+    [
+        (_path_motion, Limits()),
+        (_control_motion, Limits()),
+        (_jerk_motion, Limits(jerk=1e4, acceleration=20.0)),
+    ],
+)
 @pytest.mark.parametrize("rate_hz", [250.0, 1000.0])
-def test_the_same_plan_and_certificate_as_building_then_validating(make, rate_hz) -> None:
-    motion, limits = make(), Limits()
+def test_the_same_plan_and_certificate_as_building_then_validating(make, limits, rate_hz) -> None:
+    motion = make()
     end = motion.state(np.array([motion.duration]))
     goal = Pose(end.pose.position[0], end.pose.rotation[0])
     built = plan_from_motion(ROBOT, limits, "m", motion, rate_hz, {"k": 1})
