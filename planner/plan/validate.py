@@ -32,6 +32,7 @@ planners' discretization); everything else is exact up to rounding.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -387,35 +388,54 @@ def _requested_twist(twist: np.ndarray | None, name: str) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class _Requested:
+    """The ends a validation was given: poses (or None) and twists (6,) (or None)."""
+
+    start: Pose | None = None
+    goal: Pose | None = None
+    start_twist: np.ndarray | None = None
+    end_twist: np.ndarray | None = None
+
+    def checked(self) -> _Requested:
+        """Itself, after refusing a pose that is not single or a twist that is not 6 numbers."""
+        for name in ("start", "goal"):
+            pose = getattr(self, name)
+            if pose is not None and (not isinstance(pose, Pose) or pose.is_batch):
+                raise ValueError(f"{name} must be a single Pose")
+        for name in ("start_twist", "end_twist"):
+            _requested_twist(getattr(self, name), name)
+        return self
+
+
 def _ends(
-    motion: Motion,
-    start: Pose | None,
-    goal: Pose | None,
-    start_twist: np.ndarray | None,
-    end_twist: np.ndarray | None,
-    last: int,
+    search: PeakSearch, motion: Motion, requested: _Requested, last: int
 ) -> tuple[tuple[EndGap, ...], list[Rejection]]:
-    """The motion's first and last state against the requested ones (where given)."""
+    """The motion's first and last state (the search's own) against the requested ones."""
     gaps, out = [], []
-    ends = (("start", 0.0, 0, start, start_twist), ("goal", motion.duration, last, goal, end_twist))
-    for name, t, sample, pose, twist in ends:
+    first, final = _lookup(search, motion.knots[[0, -1]], np.array([0, motion.segments - 1]))
+    if first < 0 or final < 0:  # every segment's two ends are checked points
+        raise RuntimeError("the peak search did not check the motion's first and last instant")
+    ends = (
+        ("start", 0.0, 0, first, requested.start, requested.start_twist),
+        ("goal", motion.duration, last, final, requested.goal, requested.end_twist),
+    )
+    for name, t, sample, row, pose, twist in ends:
         if pose is None and twist is None:
             continue
-        if pose is not None and (not isinstance(pose, Pose) or pose.is_batch):
-            raise ValueError(f"{name} must be a single Pose")
         wanted = _requested_twist(twist, "start_twist" if name == "start" else "end_twist")
-        state = motion.state(np.array([t]))
+        state = search.extra[row]  # the ends are always checked points (each segment's ends)
         position = rotation = None
         found: list[tuple[str, float, str]] = []
         if pose is not None:
-            position = float(np.linalg.norm(state.pose.position[0] - pose.position))
+            position = float(np.linalg.norm(state[_POS] - pose.position))
             # The angle of R_a^T R_b from |R_a - R_b|_F = 2 sqrt(2) sin(angle / 2):
             # accurate at small angles (unlike the trace's arccos).
-            chord = np.linalg.norm(state.pose.rotation[0] - pose.rotation) / (2.0 * np.sqrt(2.0))
+            chord = np.linalg.norm(state[_ROT] - pose.rotation.ravel()) / (2.0 * np.sqrt(2.0))
             rotation = float(2.0 * np.arcsin(min(1.0, chord)))
             found += [("position", position, "m"), ("rotation", rotation, "rad")]
-        velocity = float(np.linalg.norm(state.twist[0, :3] - wanted[:3]))
-        angular = float(np.linalg.norm(state.twist[0, 3:] - wanted[3:]))
+        velocity = float(np.linalg.norm(state[_TWIST][:3] - wanted[:3]))
+        angular = float(np.linalg.norm(state[_TWIST][3:] - wanted[3:]))
         found += [("velocity", velocity, "m/s"), ("angular_velocity", angular, "rad/s")]
         gaps.append(EndGap(name, position, rotation, velocity, angular))
         over = [(k, v, unit) for k, v, unit in found if not v <= END_TOLERANCES[k]]
@@ -427,7 +447,7 @@ def _ends(
             detail = f"the motion's {name} differs from the requested {name} in {', '.join(parts)}"
             if any(k in ("velocity", "angular_velocity") for k, _, _ in over):
                 asked = "rest" if not np.any(wanted) else f"twist {np.round(wanted, 6).tolist()}"
-                moving = np.round(state.twist[0], 6).tolist()
+                moving = np.round(state[_TWIST], 6).tolist()
                 detail += f" ({asked} requested, twist {moving})"
             ratio = max(v / END_TOLERANCES[k] for k, v, _ in over)
             out.append(Rejection(name, float(t), sample, detail, ratio))
@@ -491,11 +511,11 @@ def validate(
     rejections += _span(plan, motion)
     if rejections:
         raise PlanRejectedError(tuple(rejections))
-    ends, missed = _ends(motion, start, goal, start_twist, end_twist, len(plan.times) - 1)
+    requested = _Requested(start, goal, start_twist, end_twist).checked()
     search = _search(
         robot, limits, motion, np.union1d(uniform_times(motion.duration, rate_hz), plan.times)
     )
-    return _judged(plan, robot, limits, motion, search, rate_hz, ends, missed)
+    return _judged(plan, robot, limits, motion, search, rate_hz, requested)
 
 
 def certified_plan(
@@ -531,6 +551,7 @@ def certified_plan(
         As :func:`validate`.
     """
     _check_rate(check_rate_hz)
+    requested = _Requested(start, goal, start_twist, end_twist).checked()
     times = stored_times(motion.duration, rate_hz, motion.knots)
     segment = np.where(
         knot_sides(times) > 0, motion.segment_of(times, "right"), motion.segment_of(times, "left")
@@ -567,8 +588,7 @@ def certified_plan(
     rejections = _finite(plan) + _times(plan) + _span(plan, motion)
     if rejections:
         raise PlanRejectedError(tuple(rejections))
-    ends, missed = _ends(motion, start, goal, start_twist, end_twist, n - 1)
-    certificate = _judged(plan, robot, limits, motion, search, check_rate_hz, ends, missed)
+    certificate = _judged(plan, robot, limits, motion, search, check_rate_hz, requested)
     return plan.with_certificate(certificate)
 
 
@@ -612,11 +632,11 @@ def _judged(
     motion: Motion,
     search: PeakSearch,
     rate_hz: float,
-    ends: tuple[EndGap, ...],
-    rejections: list[Rejection],
+    requested: _Requested,
 ) -> Certificate:
     """The certificate of a plan from its motion's search, or every reason it fails."""
     names, scalars = _names(limits)
+    ends, rejections = _ends(search, motion, requested, len(plan.times) - 1)
     rejections += _stored(plan, motion, search, robot)
     left, right = _knot_sides(search, motion)
     rejections += _continuity(search, motion, left, right)
