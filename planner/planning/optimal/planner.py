@@ -17,8 +17,9 @@ path plan (:func:`~planner.planning.toppra.planner.validated_path_plan`, built
 only then) is returned with ``method = "path (optimal failed)"`` and the reason in
 ``stats``: never a silently infeasible result. "Not faster" is against the
 law's duration and, when the solution is slower than the law, against the
-validated path plan's (the law itself, or a slower refinement of it). Between moving boundary states
-there is no path plan to return (it starts and ends at rest):
+validated path plan's (the law itself, or a refinement of it, docs/planning.md).
+Between moving boundary states there is no path plan to return (it starts and
+ends at rest):
 :class:`~planner.errors.BoundaryStateUnmetError` instead.
 """
 
@@ -457,7 +458,7 @@ def plan_time_optimal(
             return None, f"solution unusable: {type(exc).__name__}: {exc}"
         if not moving and plan.duration > path_duration * (1 + 1e-9):
             # Slower than the path law: against the validated path plan (the
-            # law itself, or slower where validation refined it).
+            # law itself, or its refinement where the law went over a limit).
             reference = path_plan().duration
             if plan.duration > reference * (1 + 1e-9):
                 return None, (
@@ -577,5 +578,6 @@ def plan_time_optimal(
         logger.warning("optimal planning failed (%s); returning the path plan", failure)
         fallback = dataclasses.replace(path_plan(), method="path (optimal failed)")
         solver = solver_stats(stats, **extra)
+        total = _time.perf_counter() - started  # the path plan's build included
         return fallback.with_stats(**solver, optimal_failure=failure, planning_s=total)
     return plan.with_stats(planning_s=total)

@@ -13,9 +13,15 @@
    ``rate_hz`` and at both sides of every grid time; every sample's motor
    quantities come from the robot model. ``plan.resample(rate_hz)`` gives
    uniform set-points of the same motion.
-4. :func:`planner.plan.validate.validate` re-checks the motion in continuous
-   time. Where a limit is exceeded beyond its tolerance (the constraints hold
-   at grid points only), the grid is refined and the plan recomputed.
+4. :func:`planner.plan.validate.certified_plan` samples the motion and
+   re-checks it in continuous time in one pass (as ``validate``), with the
+   first and last waypoint and the twists of the path speeds as the
+   requested ends. Where a limit is exceeded beyond its tolerance (the
+   constraints hold at grid points only), the grid is refined and the plan
+   recomputed.
+
+Steps 1-2 are :func:`time_waypoints` (the law alone, which the optimal
+planner starts from), steps 3-4 :func:`validated_path_plan`.
 """
 
 from __future__ import annotations
