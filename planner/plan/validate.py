@@ -20,13 +20,20 @@ carries none). It
    points can exceed the reported bound by more than 1e-5 of the limit);
 4. checks the work volume and the singularity margin at every checked point
    (at least ``rate_hz``, both sides of every knot, three per segment, more
-   around the peaks).
+   around the peaks);
+5. given the request's ends (``start``, ``goal``, ``start_twist``,
+   ``end_twist``), checks that the motion starts and ends there: position,
+   orientation and twist within :data:`END_TOLERANCES` (rest where no twist
+   is given for a requested pose).
 
 Tolerances (:data:`TOLERANCES`): every limit may be exceeded by 0.1 % (the
 planners' discretization); everything else is exact up to rounding.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -35,14 +42,16 @@ from planner.kinematics.inverse import violations_of
 from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_margins
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
+from planner.model.pose import Pose
+from planner.plan.build import package_versions
 from planner.plan.instants import instants, motor_state_once
 from planner.plan.motion import Motion
 from planner.plan.peaks import Evaluate, PeakSearch, search_peaks
-from planner.plan.plan import PLAN_ARRAYS, Certificate, LimitRatio, Plan
-from planner.plan.sampling import knot_sides, uniform_times
+from planner.plan.plan import PLAN_ARRAYS, Certificate, EndGap, LimitRatio, Plan
+from planner.plan.sampling import knot_sides, stored_times, uniform_times
 from planner.robot import Robot
 
-__all__ = ["PEAK_RESOLUTION", "TOLERANCES", "validate"]
+__all__ = ["END_TOLERANCES", "PEAK_RESOLUTION", "TOLERANCES", "certified_plan", "validate"]
 
 TOLERANCES: dict[str, float] = {
     "force": 0.001,
@@ -53,6 +62,17 @@ TOLERANCES: dict[str, float] = {
     "platform_angular_speed": 0.001,
 }
 """How far above its limit each ratio may go before a plan is rejected (0.001 = 0.1 %)."""
+END_TOLERANCES: dict[str, float] = {
+    "position": 1e-5,
+    "rotation": 1e-5,
+    "velocity": 1e-5,
+    "angular_velocity": 1e-5,
+}
+"""How far a plan's ends may be from the requested ones: position (m), rotation (rad),
+velocity (m/s), angular velocity (rad/s), each as the norm of the difference. Ten times
+the optimal planners' per-component end tolerance
+(:data:`planner.planning.optimal.boundary.END_TOLERANCE`, 1e-6), and ten times below
+0.1 mm and 1 mrad."""
 PEAK_RESOLUTION = 1e-5
 """The bound of a limit's ratio is at most this far above the largest value checked."""
 _CONSISTENCY = 1e-6  # relative tolerance of stored motor values against the model
@@ -359,7 +379,92 @@ def _jerk(
     return ratio, out
 
 
-def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) -> Certificate:
+def _requested_twist(twist: np.ndarray | None, name: str) -> np.ndarray:
+    if twist is None:
+        return np.zeros(6)
+    out = np.asarray(twist, dtype=float)
+    if out.shape != (6,) or not np.isfinite(out).all():
+        raise ValueError(f"{name} must be 6 finite numbers (v in m/s, omega in rad/s)")
+    return out
+
+
+@dataclass(frozen=True)
+class _Requested:
+    """The ends a validation was given: poses (or None) and twists (6,) (or None)."""
+
+    start: Pose | None = None
+    goal: Pose | None = None
+    start_twist: np.ndarray | None = None
+    end_twist: np.ndarray | None = None
+
+    def checked(self) -> _Requested:
+        """Itself, after refusing a pose that is not single or a twist that is not 6 numbers."""
+        for name in ("start", "goal"):
+            pose = getattr(self, name)
+            if pose is not None and (not isinstance(pose, Pose) or pose.is_batch):
+                raise ValueError(f"{name} must be a single Pose")
+        for name in ("start_twist", "end_twist"):
+            _requested_twist(getattr(self, name), name)
+        return self
+
+
+def _ends(
+    search: PeakSearch, motion: Motion, requested: _Requested, last: int
+) -> tuple[tuple[EndGap, ...], list[Rejection]]:
+    """The motion's first and last state (the search's own) against the requested ones."""
+    gaps, out = [], []
+    first, final = _lookup(search, motion.knots[[0, -1]], np.array([0, motion.segments - 1]))
+    if first < 0 or final < 0:  # every segment's two ends are checked points
+        raise RuntimeError("the peak search did not check the motion's first and last instant")
+    ends = (
+        ("start", 0.0, 0, first, requested.start, requested.start_twist),
+        ("goal", motion.duration, last, final, requested.goal, requested.end_twist),
+    )
+    for name, t, sample, row, pose, twist in ends:
+        if pose is None and twist is None:
+            continue
+        wanted = _requested_twist(twist, "start_twist" if name == "start" else "end_twist")
+        state = search.extra[row]  # the ends are always checked points (each segment's ends)
+        position = rotation = None
+        found: list[tuple[str, float, str]] = []
+        if pose is not None:
+            position = float(np.linalg.norm(state[_POS] - pose.position))
+            # The angle of R_a^T R_b from |R_a - R_b|_F = 2 sqrt(2) sin(angle / 2):
+            # accurate at small angles (unlike the trace's arccos).
+            chord = np.linalg.norm(state[_ROT] - pose.rotation.ravel()) / (2.0 * np.sqrt(2.0))
+            rotation = float(2.0 * np.arcsin(min(1.0, chord)))
+            found += [("position", position, "m"), ("rotation", rotation, "rad")]
+        velocity = float(np.linalg.norm(state[_TWIST][:3] - wanted[:3]))
+        angular = float(np.linalg.norm(state[_TWIST][3:] - wanted[3:]))
+        found += [("velocity", velocity, "m/s"), ("angular_velocity", angular, "rad/s")]
+        gaps.append(EndGap(name, position, rotation, velocity, angular))
+        over = [(k, v, unit) for k, v, unit in found if not v <= END_TOLERANCES[k]]
+        if over:
+            parts = [
+                f"{k.replace('_', ' ')} by {v:.3g} {unit} (tolerance {END_TOLERANCES[k]:g} {unit})"
+                for k, v, unit in over
+            ]
+            detail = f"the motion's {name} differs from the requested {name} in {', '.join(parts)}"
+            if any(k in ("velocity", "angular_velocity") for k, _, _ in over):
+                asked = "rest" if not np.any(wanted) else f"twist {np.round(wanted, 6).tolist()}"
+                moving = np.round(state[_TWIST], 6).tolist()
+                detail += f" ({asked} requested, twist {moving})"
+            ratio = max(v / END_TOLERANCES[k] for k, v, _ in over)
+            out.append(Rejection(name, float(t), sample, detail, ratio))
+    return tuple(gaps), out
+
+
+def validate(
+    plan: Plan,
+    robot: Robot,
+    limits: Limits,
+    rate_hz: float = 1000.0,
+    *,
+    start: Pose | None = None,
+    goal: Pose | None = None,
+    start_twist: np.ndarray | None = None,
+    end_twist: np.ndarray | None = None,
+) -> Certificate:
     """Re-check a plan against the robot and the limits, in continuous time.
 
     Parameters
@@ -373,21 +478,32 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
     rate_hz : float
         Rate of the uniform first pass of the search, Hz (both sides of every
         knot, and at least three points per segment, are checked whatever it is).
+    start, goal : Pose, optional
+        The requested first and last pose: the motion must start (t = 0) and
+        end (t = duration) there, within :data:`END_TOLERANCES`.
+    start_twist, end_twist : ndarray, shape (6,), optional
+        The requested twist ``(v, omega)`` in N (m/s, rad/s) at that end. Where
+        a pose is given without its twist, the end must be at rest; a twist
+        alone is checked without the pose.
 
     Returns
     -------
     Certificate
         The largest ratio of each limit in continuous time, when and where,
-        with its bound and tolerance; the smallest margins; what the motion is.
+        with its bound and tolerance; the smallest margins; what the motion
+        is; the gaps at the ends, where they were requested (``ends``).
 
     Raises
     ------
     PlanRejectedError
         With every reason found, each naming the check, the time or sample,
-        and the values.
+        and the values: an end away from the request is check ``"start"``
+        or ``"goal"``, with each gap over its tolerance and its unit.
+    ValueError
+        ``rate_hz`` not positive, or a requested end that is not a single
+        pose or six finite numbers.
     """
-    if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+    _check_rate(rate_hz)
     rejections = _finite(plan) + _times(plan) + _robot(plan, robot)
     if rejections:
         raise PlanRejectedError(tuple(rejections))
@@ -395,25 +511,132 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
     rejections += _span(plan, motion)
     if rejections:
         raise PlanRejectedError(tuple(rejections))
-    evaluate = _evaluator(robot, limits, motion)
-    grid = np.union1d(uniform_times(motion.duration, rate_hz), plan.times)
+    requested = _Requested(start, goal, start_twist, end_twist).checked()
+    search = _search(
+        robot, limits, motion, np.union1d(uniform_times(motion.duration, rate_hz), plan.times)
+    )
+    return _judged(plan, robot, limits, motion, search, rate_hz, requested)
+
+
+def certified_plan(
+    robot: Robot,
+    limits: Limits,
+    method: str,
+    motion: Motion,
+    rate_hz: float = 1000.0,
+    stats: dict[str, Any] | None = None,
+    *,
+    check_rate_hz: float = 1000.0,
+    start: Pose | None = None,
+    goal: Pose | None = None,
+    start_twist: np.ndarray | None = None,
+    end_twist: np.ndarray | None = None,
+) -> Plan:
+    """A planner's motion as a validated plan: ``plan_from_motion``, then :func:`validate`.
+
+    The same plan and certificate as
+    :func:`planner.plan.build.plan_from_motion` ``(robot, limits, method,
+    motion, rate_hz, stats)`` validated with ``rate_hz=check_rate_hz`` and the
+    ends, with each instant evaluated once: the stored samples (the uniform
+    grid at ``rate_hz`` and both sides of every interior knot, every motor
+    quantity from the robot model) are taken from the validator's own
+    evaluation of the motion, which checks every one of those times (its
+    first pass includes them), and the validation then runs on that plan
+    unchanged (its comparison of every stored column with the motion and the
+    model included).
+
+    Raises
+    ------
+    PlanRejectedError
+        As :func:`validate`.
+    """
+    _check_rate(check_rate_hz)
+    requested = _Requested(start, goal, start_twist, end_twist).checked()
+    times = stored_times(motion.duration, rate_hz, motion.knots)
+    segment = np.where(
+        knot_sides(times) > 0, motion.segment_of(times, "right"), motion.segment_of(times, "left")
+    )
+    search = _search(
+        robot, limits, motion, np.union1d(uniform_times(motion.duration, check_rate_hz), times)
+    )
+    idx = _lookup(search, times, segment)
+    extra = np.empty((len(idx), search.extra.shape[1]))
+    found = idx >= 0
+    extra[found] = search.extra[idx[found]]
+    if not np.all(found):  # a grid time within rounding of a knot: the search kept the knot
+        _, more = _evaluator(robot, limits, motion)(times[~found], segment[~found])
+        extra[~found] = more
+    n = len(times)
+    plan = Plan(
+        times=times,
+        positions=extra[:, _POS],
+        rotations=extra[:, _ROT].reshape(n, 3, 3),
+        twists=extra[:, _TWIST],
+        accels=extra[:, _ACCEL],
+        motors=extra[:, _MOTORS].reshape(n, 3, 2),
+        motor_velocity=extra[:, _MVEL].reshape(n, 3, 2),
+        motor_acceleration=extra[:, _MACC].reshape(n, 3, 2),
+        motor_force=extra[:, _FORCE].reshape(n, 3, 2),
+        method=method,
+        params=robot.params,
+        mode=robot.mode,
+        limits=limits,
+        stats=dict(stats or {}),
+        versions=package_versions(),
+        law=motion,
+    )
+    rejections = _finite(plan) + _times(plan) + _span(plan, motion)
+    if rejections:
+        raise PlanRejectedError(tuple(rejections))
+    certificate = _judged(plan, robot, limits, motion, search, check_rate_hz, requested)
+    return plan.with_certificate(certificate)
+
+
+def _check_rate(rate_hz: float) -> None:
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+
+
+def _names(limits: Limits) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """The limits checked: per-axis ones (12 columns each: 6 axes, both signs), then scalars."""
     axes = [motor_axis(j) for j in range(6)]
     names = [("force", axes), ("velocity", axes)]
     if limits.acceleration is not None or limits.jerk is not None:
         names.append(("acceleration", axes))
     scalars = [n for n in ("platform_speed", "platform_angular_speed") if getattr(limits, n)]
+    return names, scalars
+
+
+def _search(robot: Robot, limits: Limits, motion: Motion, grid: np.ndarray) -> PeakSearch:
+    """Every limit's peak search over the motion from the first-pass ``grid`` (s)."""
+    names, scalars = _names(limits)
     width = 12 * len(names) + len(scalars)
     eta = np.full(width, PEAK_RESOLUTION)
     slope_columns = slope_eta = None
     if limits.jerk is not None:
-        start = 24  # the acceleration columns
+        first = 24  # the acceleration columns
         scale = limits.acceleration or 1.0
-        slope_columns = np.arange(start, start + 6)
+        slope_columns = np.arange(first, first + 6)
         slope_eta = np.full(6, PEAK_RESOLUTION * limits.jerk / scale)
+    evaluate = _evaluator(robot, limits, motion)
     try:
-        search = search_peaks(motion.knots, evaluate, grid, eta, slope_columns, slope_eta)
+        return search_peaks(motion.knots, evaluate, grid, eta, slope_columns, slope_eta)
     except _OutsideWorkVolumeError as exc:
         raise PlanRejectedError((exc.rejection,)) from None
+
+
+def _judged(
+    plan: Plan,
+    robot: Robot,
+    limits: Limits,
+    motion: Motion,
+    search: PeakSearch,
+    rate_hz: float,
+    requested: _Requested,
+) -> Certificate:
+    """The certificate of a plan from its motion's search, or every reason it fails."""
+    names, scalars = _names(limits)
+    ends, rejections = _ends(search, motion, requested, len(plan.times) - 1)
     rejections += _stored(plan, motion, search, robot)
     left, right = _knot_sides(search, motion)
     rejections += _continuity(search, motion, left, right)
@@ -470,4 +693,5 @@ def validate(plan: Plan, robot: Robot, limits: Limits, rate_hz: float = 1000.0) 
         motion=motion.description,
         exact=motion.exact,
         points=len(search.t),
+        ends=ends,
     )
