@@ -69,6 +69,10 @@ __all__ = ["COMMANDS", "SIM_COMMANDS", "Command", "SimController", "SimSnapshot"
 log = logging.getLogger(__name__)
 
 _TOUCHING = (DriveState.ENABLED, DriveState.MOVING, DriveState.HOMING)
+HISTORY_LENGTH = 1000
+"""State changes and faults a simulated controller remembers, at least (the oldest are
+dropped in blocks: a long-lived mock adapter would otherwise grow by about 12 per
+execution)."""
 """States in which the drive is powered and following its own reference."""
 
 
@@ -184,8 +188,15 @@ class SimController:
         self._homing_until: float | None = None
         self._refuse_next: tuple[int, str] = (0, "")  # SIM REFUSE: how many more, with what code
         self.history: list[tuple[float, str]] = []
-        """(time, what) of every state change and fault, for tests."""
+        """(time, what) of the latest state changes and faults (at least
+        :data:`HISTORY_LENGTH`), for tests."""
         port.hold()
+
+    def _remember(self, what: str) -> None:
+        """Add ``what`` at the drive's time to :attr:`history`, dropping the oldest block."""
+        self.history.append((self._now, what))
+        if len(self.history) > 2 * HISTORY_LENGTH:
+            del self.history[:HISTORY_LENGTH]
 
     # Clock and wiring -------------------------------------------------------
 
@@ -502,14 +513,14 @@ class SimController:
         return True
 
     def _refuse(self, seq: int, refusal: Refusal) -> None:
-        self.history.append((self._now, f"REFUSED {refusal.code} {refusal.detail}"))
+        self._remember(f"REFUSED {refusal.code} {refusal.detail}")
         self._err(seq, refusal.code, refusal.detail)
 
     # The state machine ------------------------------------------------------
 
     def _set_state(self, state: DriveState, why: str = "") -> None:
         if state is not self.state:
-            self.history.append((self._now, f"{state.value} {why}".strip()))
+            self._remember(f"{state.value} {why}".strip())
             self.state = state
 
     def _start_moving(self) -> None:
@@ -524,7 +535,7 @@ class SimController:
         new = fault & ~self.faults
         self.faults |= fault
         if new:
-            self.history.append((self._now, f"FAULT {new.name}"))
+            self._remember(f"FAULT {new.name}")
             self._event("FAULT", f"{int(self.faults):X}", why)
         if self.state in _TOUCHING:
             self._begin_stop(fault)
@@ -546,7 +557,7 @@ class SimController:
     def _trip(self, fault: Fault, why: str) -> None:
         """Category 0: power off at once (the brake stops the motor), fault latched."""
         self.faults |= fault
-        self.history.append((self._now, f"FAULT {fault.name} {why}"))
+        self._remember(f"FAULT {fault.name} {why}")
         self._event("FAULT", f"{int(self.faults):X}", why)
         self._power_off()
         self._set_state(DriveState.FAULT, why)

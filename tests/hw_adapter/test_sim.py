@@ -776,3 +776,21 @@ def test_requests_bring_a_held_up_clock_up_to_now() -> None:
     assert travel == pytest.approx(v[0] * 0.2, abs=3e-3)  # followed the stream throughout
     assert b.rack.kept_up >= 119
     assert all(c.state is DriveState.MOVING for c in b.rack.controllers)
+
+
+def test_a_controllers_history_keeps_the_latest_changes_and_stays_bounded() -> None:
+    """A long-lived mock adapter must not grow without bound: about 12 entries per execution."""
+    bench = Bench()
+    bench.ready()
+    sim = bench.rack.controllers[0]
+    cycles = engine.HISTORY_LENGTH + 100  # two state changes each
+    for k in range(cycles):
+        bench.ok(0, Op.DISABLE)
+        bench.ok(0, Op.ENABLE)
+        assert len(sim.history) <= 2 * engine.HISTORY_LENGTH, k
+    assert len(sim.history) >= engine.HISTORY_LENGTH
+    # The newest are kept, in order: the last change is the last ENABLE.
+    assert sim.history[-1][1].startswith(DriveState.ENABLED.value)
+    assert sim.history[-2][1].startswith(DriveState.DISABLED.value)
+    # The controllers that saw nothing kept their short histories.
+    assert len(bench.rack.controllers[1].history) < 20
