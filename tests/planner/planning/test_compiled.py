@@ -13,35 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import Limits, Robot, plan_path
-from planner.model import so3
+from planner import Limits, Robot
 from planner.planning.optimal import compiled
-from planner.planning.optimal.planner import _initial_guess
 from planner.planning.optimal.problem import Problem, _build, cached_problem
-from tests.support.poses import OPTIMAL_BENCHMARK_MOVES
+from tests.support.optimal import solve_move
 
 _INTERVALS = 6  # small: a real compile takes a minute or more even so
 
 
 def _solve(robot: Robot, limits: Limits) -> tuple[Problem, np.ndarray, dict]:
-    """One IPOPT solve of the yaw move on the cached problem, from the path plan."""
-    a, b = OPTIMAL_BENCHMARK_MOVES["yaw -40 to +40 deg"]
-    path = plan_path(robot, [a, b], limits)
-    problem = cached_problem(robot.params, robot.mode, limits, _INTERVALS)
-    guess = _initial_guess(robot, path.motion, _INTERVALS, 1.01)
-    start = np.concatenate([a.position, np.zeros(9)])
-    goal = np.concatenate([b.position, so3.log(b.rotation @ a.rotation.T), np.zeros(6)])
-    bounds = problem.bounds(limits, start, goal, [], a.rotation, path.duration)
-    solver = problem.solver()
-    result = solver(
-        x0=problem.join(guess.duration, guess.x, guess.u, guess.forces),
-        lbx=bounds.lbx,
-        ubx=bounds.ubx,
-        lbg=bounds.lbg,
-        ubg=bounds.ubg,
-        p=bounds.p,
-    )
-    return problem, np.asarray(result["x"]).ravel(), solver.stats()
+    """One IPOPT solve of the yaw move on the cached problem, from the path's time law."""
+    return solve_move(robot, limits, "yaw -40 to +40 deg", _INTERVALS)
 
 
 @pytest.fixture

@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import Limits, Robot, plan_path
-from planner.model import so3
-from planner.planning.optimal.planner import _initial_guess, _node_forces
-from planner.planning.optimal.problem import Problem, cached_problem
+from planner import Limits, Robot
+from planner.planning.optimal.planner import _node_forces
+from planner.planning.optimal.problem import Problem
+from tests.support.optimal import solve_move
 from tests.support.poses import OPTIMAL_BENCHMARK_MOVES
 
 _INTERVALS = 6  # small: each formulation is built (SX expansion) for this test
@@ -26,24 +26,7 @@ _MOVE = "yaw -40 to +40 deg"
 
 
 def _solve(robot: Robot, limits: Limits, condensed: bool) -> tuple[Problem, np.ndarray, dict]:
-    """One IPOPT solve of the yaw move from the path's time law, slowed by 1 %."""
-    a, b = OPTIMAL_BENCHMARK_MOVES[_MOVE]
-    path = plan_path(robot, [a, b], limits)
-    problem = cached_problem(robot.params, robot.mode, limits, _INTERVALS, condensed=condensed)
-    guess = _initial_guess(robot, path.motion, _INTERVALS, 1.01)
-    start = np.concatenate([a.position, np.zeros(9)])
-    goal = np.concatenate([b.position, so3.log(b.rotation @ a.rotation.T), np.zeros(6)])
-    bounds = problem.bounds(limits, start, goal, [], a.rotation, path.duration)
-    solver = problem.solver()
-    result = solver(
-        x0=problem.join(guess.duration, guess.x, guess.u, guess.forces),
-        lbx=bounds.lbx,
-        ubx=bounds.ubx,
-        lbg=bounds.lbg,
-        ubg=bounds.ubg,
-        p=bounds.p,
-    )
-    return problem, np.asarray(result["x"]).ravel(), solver.stats()
+    return solve_move(robot, limits, _MOVE, _INTERVALS, condensed=condensed)
 
 
 @pytest.mark.slow
