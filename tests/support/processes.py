@@ -43,6 +43,13 @@ EXIT_SLACK_S = 15.0
 bound: an adapter asked to stop ends its motion, closes its controllers and exits)."""
 
 
+HOST_TIMING_REASONS = ("host_stall",)
+"""End reasons a motion streamed on the wall clock by a real adapter process may get on a
+loaded machine whatever the code does: the host fell behind its controllers and the
+adapter stopped the motion, as it must (a process test whose subject is not timing may
+accept them, by name, for a motion it only needs run)."""
+
+
 def adapter_pids(tag: str) -> set[int]:
     """Pids of the running adapter processes (as ``pgrep -f api.adapter``) tagged ``tag``."""
     mark = f"{SESSION_ENV}={tag}".encode()
