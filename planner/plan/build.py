@@ -21,7 +21,13 @@ from planner.plan.plan import Plan
 from planner.plan.sampling import knot_sides, stored_times
 from planner.robot import Robot
 
-__all__ = ["package_versions", "plan_from_motion", "plan_from_states", "stored_states"]
+__all__ = [
+    "package_versions",
+    "plan_from_motion",
+    "plan_from_states",
+    "stored_grid",
+    "stored_states",
+]
 
 _PACKAGES = ("planar-robot", "numpy", "scipy", "numba", "toppra", "ruckig", "casadi")
 
@@ -86,8 +92,8 @@ def plan_from_states(
     )
 
 
-def stored_states(motion: Motion, rate_hz: float = 1000.0) -> tuple[np.ndarray, MotionState]:
-    """The times a plan of ``motion`` stores, and the motion's states there.
+def stored_grid(motion: Motion, rate_hz: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
+    """The times a plan of ``motion`` stores, and the segment each is taken from.
 
     The uniform grid at ``rate_hz`` and both sides of every interior knot
     (:func:`planner.plan.sampling.stored_times`), each side from its segment.
@@ -96,14 +102,29 @@ def stored_states(motion: Motion, rate_hz: float = 1000.0) -> tuple[np.ndarray, 
     -------
     times : ndarray, shape (T,)
         s.
-    state : MotionState
-        Poses, twists and accelerations at ``times``.
+    segment : ndarray of int, shape (T,)
+        The motion's segment of each time (the left one of a knot's first
+        sample, the right one of its second).
     """
     times = stored_times(motion.duration, rate_hz, motion.knots)
     sides = knot_sides(times)
     segment = np.where(
         sides > 0, motion.segment_of(times, "right"), motion.segment_of(times, "left")
     )
+    return times, segment
+
+
+def stored_states(motion: Motion, rate_hz: float = 1000.0) -> tuple[np.ndarray, MotionState]:
+    """The times a plan of ``motion`` stores (:func:`stored_grid`), and the motion's states there.
+
+    Returns
+    -------
+    times : ndarray, shape (T,)
+        s.
+    state : MotionState
+        Poses, twists and accelerations at ``times``.
+    """
+    times, segment = stored_grid(motion, rate_hz)
     return times, motion.state(times, segment=segment)
 
 

@@ -43,12 +43,12 @@ from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_marg
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
 from planner.model.pose import Pose
-from planner.plan.build import package_versions
+from planner.plan.build import package_versions, stored_grid
 from planner.plan.instants import instants, motor_state_once
 from planner.plan.motion import Motion
 from planner.plan.peaks import Evaluate, PeakSearch, search_peaks
 from planner.plan.plan import PLAN_ARRAYS, Certificate, EndGap, LimitRatio, Plan
-from planner.plan.sampling import knot_sides, stored_times, uniform_times
+from planner.plan.sampling import knot_sides, uniform_times
 from planner.robot import Robot
 
 __all__ = ["END_TOLERANCES", "PEAK_RESOLUTION", "TOLERANCES", "certified_plan", "validate"]
@@ -552,10 +552,7 @@ def certified_plan(
     """
     _check_rate(check_rate_hz)
     requested = _Requested(start, goal, start_twist, end_twist).checked()
-    times = stored_times(motion.duration, rate_hz, motion.knots)
-    segment = np.where(
-        knot_sides(times) > 0, motion.segment_of(times, "right"), motion.segment_of(times, "left")
-    )
+    times, segment = stored_grid(motion, rate_hz)
     search = _search(
         robot, limits, motion, np.union1d(uniform_times(motion.duration, check_rate_hz), times)
     )
