@@ -26,6 +26,7 @@ ends at rest):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import time as _time
 from collections.abc import Sequence
@@ -326,13 +327,11 @@ def plan_time_optimal(
     timing = time_waypoints(robot, [start, *via, goal], limits)
     path_law, path_duration = timing.motion, timing.motion.duration
     t_path = _time.perf_counter() - started
-    path_plans: list[Plan] = []
 
+    @functools.cache
     def path_plan() -> Plan:
         """The validated path plan of ``timing`` (built once)."""
-        if not path_plans:
-            path_plans.append(validated_path_plan(robot, limits, timing, rate_hz))
-        return path_plans[0]
+        return validated_path_plan(robot, limits, timing, rate_hz)
 
     r0 = start.rotation
     n = intervals
