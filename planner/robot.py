@@ -21,6 +21,7 @@ from planner.kinematics.inverse import (
 )
 from planner.kinematics.jacobian import SingularityMeasures, motor_jacobian, singularity_measures
 from planner.kinematics.motion import motor_state
+from planner.kinematics.once import PoseKinematics, motor_state_of, pose_kinematics, singularity_of
 from planner.model.params import JointOrder, RobotParams
 from planner.model.payload import Payload
 from planner.model.pose import Pose
@@ -229,6 +230,29 @@ class Robot:
         where a pose is outside the work volume).
         """
         return motor_state(self._params, self.mode, _as_pose(pose), twist, accel)
+
+    # The same, from kinematics solved once ------------------------------
+
+    def pose_kinematics(self, pose: Pose) -> PoseKinematics:
+        """Inverse kinematics and Jacobian of a batch of poses, once, for the ``*_of`` methods.
+
+        Never raises for unreachable poses (see ``ik.reachable``).
+        """
+        return pose_kinematics(self._geom, _as_pose(pose), self._mode)
+
+    def motor_state_of(
+        self, kin: PoseKinematics, twist: np.ndarray, accel: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`motor_state` of the poses of ``kin`` (:meth:`pose_kinematics`), each (N, 3, 2).
+
+        Solves only the kinematics a step ahead and behind along the twist
+        (the Jacobian's rate); ``UnreachablePoseError`` as :meth:`motor_state`.
+        """
+        return motor_state_of(self._geom, self._mode, kin, twist, accel)
+
+    def singularity_of(self, kin: PoseKinematics) -> SingularityMeasures:
+        """:meth:`singularity` of the poses of ``kin`` (:meth:`pose_kinematics`), batched."""
+        return singularity_of(kin, self._params.platform_radius)
 
     # Dynamics ------------------------------------------------------------
 

@@ -30,7 +30,13 @@ from planner.kinematics.geometry import KinematicGeometry
 from planner.kinematics.inverse import InverseKinematicsSolution
 from planner.model.pose import Pose
 
-__all__ = ["SingularityMeasures", "motor_jacobian", "singularity_measures"]
+__all__ = [
+    "SingularityMeasures",
+    "jacobian_terms",
+    "measures_from_terms",
+    "motor_jacobian",
+    "singularity_measures",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,9 +71,27 @@ class SingularityMeasures:
         return np.minimum(self.to_vertical, self.to_horizontal).min(axis=-1)
 
 
-def _kernel_jacobian(
+def jacobian_terms(
     geom: KinematicGeometry, pose: Pose, ik: InverseKinematicsSolution
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One pass of the Jacobian kernel: ``J``, the constraint lines ``W`` and ``det Q``.
+
+    Parameters
+    ----------
+    geom : KinematicGeometry
+    pose : Pose
+        Single or batched pose (``N`` = 1 for a single one).
+    ik : InverseKinematicsSolution
+        The inverse kinematics of ``pose``.
+
+    Returns
+    -------
+    jacobian, wrench : ndarray, shape (N, 6, 6)
+        ``J`` (see :func:`motor_jacobian`) and ``W`` (rows per link: the link's
+        axis, then the revolute axis through the platform joint).
+    detq : ndarray, shape (N, 3)
+        ``det Q_i`` per link.
+    """
     rot = np.ascontiguousarray(pose.rotation.reshape(-1, 3, 3))
     n = rot.shape[0]
     link_dir = np.ascontiguousarray(ik.link_directions.reshape(n, 3, 3))
@@ -108,7 +132,7 @@ def motor_jacobian(
         Rows ``(b0x, b0y, b1x, b1y, b2x, b2y)`` in m/s, columns ``(v, omega)`` per
         m/s and rad/s. Infinite or NaN entries at an inverse singularity.
     """
-    jac, _, _ = _kernel_jacobian(geom, pose, ik)
+    jac, _, _ = jacobian_terms(geom, pose, ik)
     return jac if pose.is_batch else jac[0]
 
 
@@ -126,7 +150,32 @@ def singularity_measures(
     length_scale : float
         Length dividing the moment parts of W, m (the platform radius).
     """
-    _, wrench, detq = _kernel_jacobian(geom, pose, ik)
+    _, wrench, detq = jacobian_terms(geom, pose, ik)
+    return measures_from_terms(wrench, detq, ik, length_scale, pose.is_batch)
+
+
+def measures_from_terms(
+    wrench: np.ndarray,
+    detq: np.ndarray,
+    ik: InverseKinematicsSolution,
+    length_scale: float,
+    batch: bool = True,
+) -> SingularityMeasures:
+    """:func:`singularity_measures` from the Jacobian kernel's outputs (:func:`jacobian_terms`).
+
+    Parameters
+    ----------
+    wrench : ndarray, shape (N, 6, 6)
+        The constraint lines ``W``.
+    detq : ndarray, shape (N, 3)
+        ``det Q_i`` per link.
+    ik : InverseKinematicsSolution
+        Inverse kinematics of the same poses.
+    length_scale : float
+        Length dividing the moment parts of W, m (the platform radius).
+    batch : bool
+        The poses are a batch (else ``N`` = 1 and the measures are unbatched).
+    """
     scaled = wrench.copy()
     scaled[:, :, 3:] /= length_scale
     finite = np.isfinite(scaled).all(axis=(1, 2))
@@ -136,7 +185,7 @@ def singularity_measures(
     measure = sigma[:, -1] / sigma[:, 0]
     to_vertical = np.asarray(ik.branch_margin)
     to_horizontal = np.arcsin(np.clip(np.abs(ik.link_directions[..., 2]), 0.0, 1.0))
-    if pose.is_batch:
+    if batch:
         return SingularityMeasures(np.abs(detq), to_vertical, to_horizontal, measure, sigma[:, -1])
     return SingularityMeasures(
         np.abs(detq[0]), to_vertical, to_horizontal, measure[0], sigma[0, -1]

@@ -11,9 +11,10 @@ from planner.model import so3
 from planner.model.params import RobotParams
 from planner.model.pose import Pose
 
-__all__ = ["motor_state"]
+__all__ = ["STEP", "motor_state"]
 
-_STEP = 1e-6  # s, central-difference step of the Jacobian's rate
+STEP = 1e-6
+"""Central-difference step of the Jacobian's rate along the motion, s."""
 
 
 def motor_state(
@@ -59,7 +60,7 @@ def motor_state(
         return Pose(pose.position + step * twist[:, :3], rot)
 
     jac = motor_jacobian(geom, pose, sol)
-    jdot = (jacobian(moved(_STEP)) - jacobian(moved(-_STEP))) / (2 * _STEP)
+    jdot = (jacobian(moved(STEP)) - jacobian(moved(-STEP))) / (2 * STEP)
     vel = np.einsum("nij,nj->ni", jac, twist)
     acc = np.einsum("nij,nj->ni", jac, accel) + np.einsum("nij,nj->ni", jdot, twist)
     n = len(twist)

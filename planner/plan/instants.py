@@ -17,10 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.kinematics.once import PoseKinematics
 from planner.model.pose import Pose
 from planner.robot import Robot
 
-__all__ = ["Instants", "instants", "motor_state_once"]
+__all__ = ["Instants", "instants", "motor_state_once", "rows"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,13 +51,24 @@ def instants(times: np.ndarray) -> Instants:
     return Instants(first, inverse, again)
 
 
+def rows(pose: Pose, index: np.ndarray) -> Pose:
+    """The poses of a batch at ``index`` (ndarray of int), without checking them again."""
+    return Pose._trusted(pose.position[index], pose.rotation[index])
+
+
 def motor_state_once(
-    robot: Robot, pose: Pose, twist: np.ndarray, accel: np.ndarray, at: Instants
+    robot: Robot,
+    pose: Pose,
+    twist: np.ndarray,
+    accel: np.ndarray,
+    at: Instants,
+    kinematics: PoseKinematics | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Motor centres (m), velocities (m/s), accelerations (m/s^2), each (N, 3, 2).
 
     As :meth:`planner.robot.Robot.motor_state` of the N rows, with the pose
-    and twist of each instant taken from its first row.
+    and twist of each instant taken from its first row (its Jacobian too,
+    for the acceleration of the instant's other row).
 
     Parameters
     ----------
@@ -67,12 +79,16 @@ def motor_state_once(
         In N.
     at : Instants
         ``instants`` of the rows' times.
+    kinematics : PoseKinematics, optional
+        ``robot.pose_kinematics`` of the first rows (``pose`` at ``at.first``),
+        when the caller has it already.
     """
     first, inverse, again = at.first, at.inverse, at.again
-    motors, vel, acc = robot.motor_state(pose[first], twist[first], accel[first])
+    kin = robot.pose_kinematics(rows(pose, first)) if kinematics is None else kinematics
+    motors, vel, acc = robot.motor_state_of(kin, twist[first], accel[first])
     motors, vel, acc = motors[inverse], vel[inverse], acc[inverse]
     if len(again):
-        jac = robot.jacobian(pose[again])
+        jac = kin.jacobian[inverse[again]]
         step = accel[again] - accel[first[inverse[again]]]
         acc[again] += np.einsum("nij,nj->ni", jac, step).reshape(-1, 3, 2)
     return motors, vel, acc

@@ -44,8 +44,8 @@ from planner.model.labels import motor_axis
 from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.plan.build import package_versions, stored_grid
-from planner.plan.instants import instants, motor_state_once
-from planner.plan.motion import Motion
+from planner.plan.instants import Instants, instants, motor_state_once, rows
+from planner.plan.motion import Motion, MotionState
 from planner.plan.peaks import Evaluate, PeakSearch, search_peaks
 from planner.plan.plan import PLAN_ARRAYS, Certificate, EndGap, LimitRatio, Plan
 from planner.plan.sampling import knot_sides, uniform_times
@@ -172,6 +172,66 @@ def _span(plan: Plan, motion: Motion) -> list[Rejection]:
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class _InstantKinematics:
+    """What the checks need from the kinematics of a batch of N rows at U instants.
+
+    Attributes
+    ----------
+    motors, velocity, acceleration : ndarray, shape (N, 3, 2)
+        Per row: m, m/s, m/s^2.
+    margins : ndarray, shape (U, 7, 3)
+        Per instant: the constraint margins with the limits' own
+        (:func:`planner.kinematics.margins.apply_limit_margins`), m or rad.
+    direct : ndarray, shape (U,)
+        Per instant: the direct singularity measure.
+    to_vertical : ndarray, shape (U, 3)
+        Per instant: each link's angle to its inverse singularity, rad.
+    """
+
+    motors: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    margins: np.ndarray
+    direct: np.ndarray
+    to_vertical: np.ndarray
+
+
+def _inside_work_volume(margins: np.ndarray, limits: Limits, t: np.ndarray, at: Instants
+                        ) -> np.ndarray:  # fmt: skip
+    """The margins (U, 7, 3) with the limits' own; ends the search at the first one outside."""
+    margins = apply_limit_margins(margins, limits)
+    bad = np.any(margins < 0, axis=(1, 2)) | np.any(np.isnan(margins), axis=(1, 2))
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        v = violations_of(margins[k])
+        detail = v[0].describe() if v else "unreachable"
+        when = float(t[at.first[k]])
+        raise _OutsideWorkVolumeError(Rejection("work_volume", when, None, detail))
+    return margins
+
+
+def _kinematics(
+    robot: Robot,
+    limits: Limits,
+    t: np.ndarray,
+    state: MotionState,
+    at: Instants,
+) -> _InstantKinematics:
+    """The kinematics of each instant, solved once: IK and Jacobian, then all that needs them.
+
+    Both sides of a knot share the instant: what depends on the pose and the
+    twist alone is computed once per instant (from its first side; a motion
+    whose pose or twist jumps there is rejected by :func:`_continuity`,
+    which compares the states themselves).
+    """
+    kin = robot.pose_kinematics(rows(state.pose, at.first))
+    margins = _inside_work_volume(kin.ik.margins, limits, t, at)
+    motors, vel, acc = motor_state_once(robot, state.pose, state.twist, state.accel, at, kin)
+    sing = robot.singularity_of(kin)
+    return _InstantKinematics(motors, vel, acc, margins, sing.direct_measure, sing.to_vertical)
+
+
 def _evaluator(robot: Robot, limits: Limits, motion: Motion) -> Evaluate:
     """The search's evaluation: limit quantities and everything else the checks need."""
     acc_limited = limits.acceleration is not None or limits.jerk is not None
@@ -179,27 +239,13 @@ def _evaluator(robot: Robot, limits: Limits, motion: Motion) -> Evaluate:
     def evaluate(t: np.ndarray, segment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         state = motion.state(t, segment=segment)
         pose, twist, accel = state.pose, state.twist, state.accel
-        # Both sides of a knot share the instant: what depends on the pose and
-        # the twist alone is computed once per instant (from its first side; a
-        # motion whose pose or twist jumps there is rejected by _continuity,
-        # which compares the states themselves).
         at = instants(t)
-        once = pose[at.first]
-        ik = robot.solve_inverse(once)
-        margins = apply_limit_margins(ik.margins, limits)
-        bad = np.any(margins < 0, axis=(1, 2)) | np.any(np.isnan(margins), axis=(1, 2))
-        if np.any(bad):
-            k = int(np.flatnonzero(bad)[0])
-            v = violations_of(margins[k])
-            detail = v[0].describe() if v else "unreachable"
-            when = float(t[at.first[k]])
-            raise _OutsideWorkVolumeError(Rejection("work_volume", when, None, detail))
-        motors, vel, acc = motor_state_once(robot, pose, twist, accel, at)
-        sing = robot.singularity(once)
-        margins = margins[at.inverse]
+        kin = _kinematics(robot, limits, t, state, at)
+        motors, vel, acc = kin.motors, kin.velocity, kin.acceleration
+        margins = kin.margins[at.inverse]
+        direct, to_vertical = kin.direct[at.inverse], kin.to_vertical[at.inverse]
         n = len(t)
         force = robot.inverse_dynamics(pose, twist, accel)
-        direct, to_vertical = sing.direct_measure[at.inverse], sing.to_vertical[at.inverse]
         f, v6, a6 = force.reshape(n, 6), vel.reshape(n, 6), acc.reshape(n, 6)
         values = [f / limits.force, -f / limits.force, v6 / limits.velocity, -v6 / limits.velocity]
         if acc_limited:
