@@ -599,45 +599,49 @@ def jacobian(rot, joints_k, link_dir, axes, variant, link_length, jac, wrench, d
     detq : (N, 3) out, det Q per link (dimensionless; 0 at an inverse singularity)
     """
     n = rot.shape[0]
-    r_vec = np.empty(3)
-    t_vec = np.empty(3)
-    s_vec = np.empty(3)
+    # Scalars throughout (no small arrays: an allocation per link made the
+    # kernel ten times slower); the same operations in the same order.
     for k in range(n):
         for i in range(3):
-            for a in range(3):
-                r_vec[a] = (
-                    rot[k, a, 0] * joints_k[i, 0]
-                    + rot[k, a, 1] * joints_k[i, 1]
-                    + rot[k, a, 2] * joints_k[i, 2]
-                )
-                s_vec[a] = link_dir[k, i, a]
-                if variant == REVOLUTE_AT_MOTOR:
-                    t_vec[a] = axes[i, a]
-                else:
-                    t_vec[a] = (
-                        rot[k, a, 0] * axes[i, 0]
-                        + rot[k, a, 1] * axes[i, 1]
-                        + rot[k, a, 2] * axes[i, 2]
-                    )
-            rs = np.cross(r_vec, s_vec)
-            rt = np.cross(r_vec, t_vec)
+            r0, r1, r2 = _rotated(rot, k, joints_k, i)
+            s0, s1, s2 = link_dir[k, i, 0], link_dir[k, i, 1], link_dir[k, i, 2]
+            if variant == REVOLUTE_AT_MOTOR:
+                t0, t1, t2 = axes[i, 0], axes[i, 1], axes[i, 2]
+            else:
+                t0, t1, t2 = _rotated(rot, k, axes, i)
+            rs0, rs1, rs2 = _cross(r0, r1, r2, s0, s1, s2)
+            rt0, rt1, rt2 = _cross(r0, r1, r2, t0, t1, t2)
             if variant == SPHERICAL_AT_MOTOR:
-                rt = rt + link_length * np.cross(t_vec, s_vec)
+                ts0, ts1, ts2 = _cross(t0, t1, t2, s0, s1, s2)
+                rt0 = rt0 + link_length * ts0
+                rt1 = rt1 + link_length * ts1
+                rt2 = rt2 + link_length * ts2
             row_s = 2 * i
             row_t = 2 * i + 1
-            for a in range(3):
-                wrench[k, row_s, a] = s_vec[a]
-                wrench[k, row_s, 3 + a] = rs[a]
-                wrench[k, row_t, a] = t_vec[a]
-                wrench[k, row_t, 3 + a] = rt[a]
-            q00 = s_vec[0]
-            q01 = s_vec[1]
-            q10 = t_vec[0]
-            q11 = t_vec[1]
-            det = q00 * q11 - q01 * q10
+            wrench[k, row_s, 0], wrench[k, row_s, 1], wrench[k, row_s, 2] = s0, s1, s2
+            wrench[k, row_s, 3], wrench[k, row_s, 4], wrench[k, row_s, 5] = rs0, rs1, rs2
+            wrench[k, row_t, 0], wrench[k, row_t, 1], wrench[k, row_t, 2] = t0, t1, t2
+            wrench[k, row_t, 3], wrench[k, row_t, 4], wrench[k, row_t, 5] = rt0, rt1, rt2
+            det = s0 * t1 - s1 * t0  # det Q, Q = [[s0, s1], [t0, t1]]
             detq[k, i] = det
             for c in range(6):
                 ws = wrench[k, row_s, c]
                 wt = wrench[k, row_t, c]
-                jac[k, row_s, c] = (q11 * ws - q01 * wt) / det
-                jac[k, row_t, c] = (-q10 * ws + q00 * wt) / det
+                jac[k, row_s, c] = (t1 * ws - s1 * wt) / det
+                jac[k, row_t, c] = (-t0 * ws + s0 * wt) / det
+
+
+@njit(cache=True, error_model="numpy")
+def _rotated(rot, k, vectors, i):
+    """``rot[k] @ vectors[i]`` as three scalars."""
+    return (
+        rot[k, 0, 0] * vectors[i, 0] + rot[k, 0, 1] * vectors[i, 1] + rot[k, 0, 2] * vectors[i, 2],
+        rot[k, 1, 0] * vectors[i, 0] + rot[k, 1, 1] * vectors[i, 1] + rot[k, 1, 2] * vectors[i, 2],
+        rot[k, 2, 0] * vectors[i, 0] + rot[k, 2, 1] * vectors[i, 1] + rot[k, 2, 2] * vectors[i, 2],
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _cross(a0, a1, a2, b0, b1, b2):
+    """``a x b`` as three scalars."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
