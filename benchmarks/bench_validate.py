@@ -4,7 +4,7 @@ In one process, on the plans of ``plan_time_optimal`` for the three benchmark
 moves (:data:`tests.support.poses.OPTIMAL_BENCHMARK_MOVES`) and of
 ``plan_path`` for the moves of ``benchmarks/path_timing.py``:
 
-* the kernel work per checked instant of one ``validate`` (rows through the
+* the kernel work per checked instant (a distinct time) of one ``validate`` (rows through the
   inverse-kinematics kernel and the Jacobian kernel, and ``Pose`` checks),
   on the new route and on the old one (:mod:`tests.support.validator_old_route`,
   the robot's public per-pose calls);
@@ -40,6 +40,8 @@ from path_timing import MOVES as PATH_MOVES
 from planner import Limits, Plan, Pose, Robot, plan_path
 from planner.kinematics import _kernels
 from planner.model.pose import rotation_about
+from planner.plan import validate as validate_module
+from planner.plan.peaks import PeakSearch, search_peaks
 from planner.plan.validate import certified_plan, validate
 from planner.planning.optimal.planner import plan_time_optimal
 from tests.support.poses import OPTIMAL_BENCHMARK_MOVES
@@ -91,6 +93,19 @@ def _validate(robot: Robot, limits: Limits, case: Case) -> int:
     return validate(plan, robot, limits, start=a, goal=b).points
 
 
+def _instants(robot: Robot, limits: Limits, case: Case) -> int:
+    """The distinct times the validation of ``case`` checks (both sides of a knot: one)."""
+    found: list[PeakSearch] = []
+
+    def kept(*args: Any) -> PeakSearch:
+        found.append(search_peaks(*args))
+        return found[-1]
+
+    with mock.patch.object(validate_module, "search_peaks", kept):
+        _validate(robot, limits, case)
+    return len(np.unique(found[0].t))
+
+
 def kernel_work(robot: Robot, limits: Limits, cases: list[Case]) -> None:
     print("# kernel work per checked instant of one validate (rows; Pose checks per call)")
     for name, route in (("new", nullcontext), ("old", old_route)):
@@ -98,9 +113,10 @@ def kernel_work(robot: Robot, limits: Limits, cases: list[Case]) -> None:
         for case in cases:
             rows: Counter[str] = Counter()
             with route(), _counted(rows):
-                points = _validate(robot, limits, case)
+                _validate(robot, limits, case)
+            checked = _instants(robot, limits, case)
             for key in ("IK", "Jacobian"):
-                per_point[key] += rows[key] / points / len(cases)
+                per_point[key] += rows[key] / checked / len(cases)
             per_point["Pose checks"] += rows["Pose checks"] / len(cases)
         print(f"{name} route: IK {per_point['IK']:.2f}, Jacobian {per_point['Jacobian']:.2f} "
               f"per instant; {per_point['Pose checks']:.1f} Pose checks per validate "

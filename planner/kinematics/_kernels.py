@@ -645,3 +645,67 @@ def _rotated(rot, k, vectors, i):
 def _cross(a0, a1, a2, b0, b1, b2):
     """``a x b`` as three scalars."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+_JACOBI_SWEEPS = 30  # a 6x6 matrix converges in 6-10 sweeps
+_ORTHOGONAL = 2.2e-16  # columns count as orthogonal below this cosine (machine epsilon)
+
+
+@njit(cache=True, error_model="numpy")
+def extreme_singular_values(matrices, out):
+    """Smallest and largest singular value of each 6x6 matrix, by one-sided Jacobi.
+
+    Hestenes' method: plane rotations of column pairs until every pair is
+    orthogonal to machine precision; the singular values are then the column
+    norms. Each singular value comes out with a small relative error (also
+    the smallest of an ill-conditioned matrix), at half the cost of LAPACK's
+    batched ``gesdd`` for 6x6 matrices. Finite inputs only.
+
+    Parameters
+    ----------
+    matrices : (N, 6, 6) float
+    out : (N, 2) out, ``(sigma_min, sigma_max)``
+    """
+    a = np.empty((6, 6))
+    for k in range(matrices.shape[0]):
+        for i in range(6):
+            for j in range(6):
+                a[i, j] = matrices[k, i, j]
+        for _ in range(_JACOBI_SWEEPS):
+            rotated = False
+            for p in range(5):
+                for q in range(p + 1, 6):
+                    alpha = 0.0
+                    beta = 0.0
+                    gamma = 0.0
+                    for i in range(6):
+                        alpha += a[i, p] * a[i, p]
+                        beta += a[i, q] * a[i, q]
+                        gamma += a[i, p] * a[i, q]
+                    if gamma == 0.0 or abs(gamma) <= _ORTHOGONAL * math.sqrt(alpha * beta):
+                        continue
+                    rotated = True
+                    zeta = (beta - alpha) / (2.0 * gamma)
+                    t = 1.0 / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                    if zeta < 0.0:
+                        t = -t
+                    c = 1.0 / math.sqrt(1.0 + t * t)
+                    s = c * t
+                    for i in range(6):
+                        ap = a[i, p]
+                        aq = a[i, q]
+                        a[i, p] = c * ap - s * aq
+                        a[i, q] = s * ap + c * aq
+            if not rotated:
+                break
+        lo = math.inf
+        hi = 0.0
+        for j in range(6):
+            norm2 = 0.0
+            for i in range(6):
+                norm2 += a[i, j] * a[i, j]
+            norm = math.sqrt(norm2)
+            lo = min(lo, norm)
+            hi = max(hi, norm)
+        out[k, 0] = lo
+        out[k, 1] = hi

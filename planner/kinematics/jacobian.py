@@ -31,12 +31,17 @@ from planner.kinematics.inverse import InverseKinematicsSolution
 from planner.model.pose import Pose
 
 __all__ = [
+    "JACOBI_FLOOR",
     "SingularityMeasures",
     "jacobian_terms",
     "measures_from_terms",
     "motor_jacobian",
     "singularity_measures",
 ]
+
+JACOBI_FLOOR = 1e-3
+"""Direct measure below which :func:`measures_from_terms` takes LAPACK's singular values
+even when asked for Jacobi's (they agree to 1e-12 relative only above about 1e-5)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,6 +165,7 @@ def measures_from_terms(
     ik: InverseKinematicsSolution,
     length_scale: float,
     batch: bool = True,
+    jacobi: bool = False,
 ) -> SingularityMeasures:
     """:func:`singularity_measures` from the Jacobian kernel's outputs (:func:`jacobian_terms`).
 
@@ -175,18 +181,28 @@ def measures_from_terms(
         Length dividing the moment parts of W, m (the platform radius).
     batch : bool
         The poses are a batch (else ``N`` = 1 and the measures are unbatched).
+    jacobi : bool
+        The extreme singular values of ``W`` by the one-sided Jacobi kernel
+        (:func:`planner.kinematics._kernels.extreme_singular_values`, about half
+        the cost of LAPACK's batched SVD), LAPACK's only where the measure is
+        below :data:`JACOBI_FLOOR`: the two agree to about 1e-13 relative above
+        it, less closely (each to its own rounding) near a direct singularity.
     """
     scaled = wrench.copy()
     scaled[:, :, 3:] /= length_scale
     finite = np.isfinite(scaled).all(axis=(1, 2))
-    sigma = np.full((scaled.shape[0], 6), np.nan)
-    if np.any(finite):
-        sigma[finite] = np.linalg.svd(scaled[finite], compute_uv=False)
-    measure = sigma[:, -1] / sigma[:, 0]
+    sigma = np.full((scaled.shape[0], 2), np.nan)  # (smallest, largest)
+    lapack = finite
+    if np.any(finite) and jacobi:
+        extremes = np.empty((int(np.count_nonzero(finite)), 2))
+        _kernels.extreme_singular_values(np.ascontiguousarray(scaled[finite]), extremes)
+        sigma[finite] = extremes
+        lapack = finite & ~(sigma[:, 0] >= JACOBI_FLOOR * sigma[:, 1])
+    if np.any(lapack):
+        sigma[lapack] = np.linalg.svd(scaled[lapack], compute_uv=False)[:, [-1, 0]]
+    measure = sigma[:, 0] / sigma[:, 1]
     to_vertical = np.asarray(ik.branch_margin)
     to_horizontal = np.arcsin(np.clip(np.abs(ik.link_directions[..., 2]), 0.0, 1.0))
     if batch:
-        return SingularityMeasures(np.abs(detq), to_vertical, to_horizontal, measure, sigma[:, -1])
-    return SingularityMeasures(
-        np.abs(detq[0]), to_vertical, to_horizontal, measure[0], sigma[0, -1]
-    )
+        return SingularityMeasures(np.abs(detq), to_vertical, to_horizontal, measure, sigma[:, 0])
+    return SingularityMeasures(np.abs(detq[0]), to_vertical, to_horizontal, measure[0], sigma[0, 0])

@@ -6,10 +6,12 @@ inverse kinematics and run the Jacobian kernel of their poses again. A caller
 that needs both at the same poses (the plan validator, at every checked
 instant) solves them once here (:func:`pose_kinematics`) and passes the
 result to :func:`motor_state_of` and :func:`singularity_of`, which give what
-those two functions give, the same arithmetic on the same kernel outputs.
-The only kinematics left per pose are those of the two poses a step of the
-twist ahead and behind (the central difference of ``J``), solved in one
-batch.
+those two functions give: the same arithmetic on the same kernel outputs,
+except the singular values of the constraint lines, taken by one-sided Jacobi
+(equal to 1e-12 relative; see
+:func:`planner.kinematics.jacobian.measures_from_terms`). The only kinematics
+left per pose are those of the two poses a step of the twist ahead and behind
+(the central difference of ``J``), solved in one batch.
 """
 
 from __future__ import annotations
@@ -125,10 +127,13 @@ def motor_state_of(
 def singularity_of(kin: PoseKinematics, length_scale: float) -> SingularityMeasures:
     """:func:`planner.kinematics.jacobian.singularity_measures` of the poses of ``kin`` (batched).
 
+    The singular values of the constraint lines by the one-sided Jacobi kernel
+    (see :func:`planner.kinematics.jacobian.measures_from_terms`).
+
     Parameters
     ----------
     kin : PoseKinematics
     length_scale : float
         Length dividing the moment parts of W, m (the platform radius).
     """
-    return measures_from_terms(kin.wrench, kin.detq, kin.ik, length_scale, batch=True)
+    return measures_from_terms(kin.wrench, kin.detq, kin.ik, length_scale, batch=True, jacobi=True)

@@ -101,3 +101,31 @@ def test_yaw_ninety_degrees(variant: str) -> None:
         assert s.direct_measure < 1e-9
     else:
         assert s.direct_measure > 0.05
+
+
+def test_the_measures_from_kinematics_solved_once_are_those_of_singularity(robot: Robot) -> None:
+    # Robot.singularity_of (the plan validator's route: IK and Jacobian solved
+    # once, the singular values by one-sided Jacobi) against Robot.singularity
+    # (LAPACK's SVD): random reachable poses, poses nearing the direct
+    # singularity (platform toward the table plane, where the two SVDs part
+    # below JACOBI_FLOOR), an inverse one (links vertical) and yaw 90 deg.
+    rng = np.random.default_rng(8)
+    reachable = reachable_poses(robot, rng, 400)
+    special = [Pose(np.array([0.0, 0.0, z]), np.eye(3)) for z in (1e-9, 1e-6, 1e-4, 2e-3, 0.01)]
+    special += [Pose(np.array([0.0, 0.0, 0.19999]), np.eye(3))]
+    special += [
+        Pose(np.array([0.0, 0.0, 0.12]), rotation_about([0, 0, 1.0], math.pi / 2 + d))
+        for d in (0.0, 1e-6, 1e-3)
+    ]
+    poses = Pose(
+        np.concatenate([reachable.position, Pose.stack(special).position]),
+        np.concatenate([reachable.rotation, Pose.stack(special).rotation]),
+    )
+    once = robot.singularity_of(robot.pose_kinematics(poses))
+    alone = robot.singularity(poses)
+    for name in ("inverse_measure", "to_vertical", "to_horizontal", "direct_measure",
+                 "direct_sigma_min"):  # fmt: skip
+        np.testing.assert_allclose(
+            getattr(once, name), getattr(alone, name), rtol=1e-12, atol=0.0, err_msg=name
+        )
+    assert alone.direct_measure.min() < 1e-6  # the singular side of the floor was checked
