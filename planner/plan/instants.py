@@ -5,8 +5,10 @@ the same pose and twist (the motion is continuous there) and different
 accelerations. The motor positions and velocities depend on the pose and
 the twist only, and the motor accelerations ``b_ddot = J xi_dot + J_dot xi``
 are linear in the platform acceleration, so the second row of an instant
-needs only ``J (xi_dot_2 - xi_dot_1)`` on top of the first row's. That is a
-third of the work of :meth:`planner.robot.Robot.motor_state` for that row.
+needs only ``J (xi_dot_2 - xi_dot_1)`` on top of the first row's, with the
+first row's ``J``: each instant's kinematics are solved once
+(:meth:`planner.robot.Robot.pose_kinematics`), and a caller that has them
+already (the validator) passes them in.
 Whether the pose and the twist really agree at a knot is the validator's
 check, on the motion's own states (``planner.plan.validate``).
 """

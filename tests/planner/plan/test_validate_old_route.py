@@ -168,7 +168,10 @@ CHECKS = {
 def test_every_rejection_as_on_the_old_route(name: str) -> None:
     make, limits, ends = REJECTED[name]
     motion = make()
-    certify = lambda: certified_plan(ROBOT, limits, "m", motion, **ends)  # noqa: E731
+
+    def certify() -> Plan:
+        return certified_plan(ROBOT, limits, "m", motion, **ends)
+
     new, old = _both(lambda: _rejections(certify))
     _close(new, old, "certified_plan")
     assert CHECKS[name] in {r.check for r in new}  # type: ignore[attr-defined]
