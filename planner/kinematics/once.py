@@ -92,15 +92,9 @@ def motor_state_of(
     twist, accel : ndarray, shape (N, 6)
         ``(v, omega)`` and ``(a, alpha)`` in N; finite.
 
-    Returns
-    -------
-    motors, velocity, acceleration : ndarray, shape (N, 3, 2)
-        m, m/s, m/s^2.
-
-    Raises
-    ------
-    UnreachablePoseError
-        Where a pose is outside the work volume.
+    Returns the motor centres (m), velocities (m/s) and accelerations
+    (m/s^2), each (N, 3, 2), and raises ``UnreachablePoseError``, as
+    ``motor_state`` does.
     """
     kin.ik.raise_if_unreachable()
     twist = np.asarray(twist, dtype=float)

@@ -15,12 +15,11 @@ from planner.errors import PlanRejectedError
 from planner.model.limits import Limits
 from planner.model.pose import rotation_about
 from planner.plan.build import plan_from_motion
-from planner.plan.control_law import ControlMotion
-from planner.plan.jerk_law import JerkMotion
 from planner.plan.motion import Motion
 from planner.plan.plan import PLAN_ARRAYS
 from planner.plan.validate import certified_plan, validate
 from planner.planning.toppra.planner import plan_path
+from tests.support.motions import control_motion, jerk_motion
 
 ROBOT = Robot.paper()
 A = Pose(np.array([-0.08, 0.0, 0.13]), np.eye(3))
@@ -32,22 +31,11 @@ def _path_motion() -> Motion:
 
 
 def _control_motion() -> Motion:
-    """Bang-bang in x and a yaw rate, 12 intervals of constant accelerations, rest to rest."""
-    u = np.zeros((12, 6))
-    u[:6, 0], u[6:, 0] = 4.0, -4.0
-    u[:6, 5], u[6:, 5] = 20.0, -20.0
-    first = np.concatenate([A.position, np.zeros(9)])
-    return ControlMotion.integrate(first, u, 0.24, A.rotation)
+    return control_motion(A)
 
 
 def _jerk_motion() -> Motion:
-    """Constant jerks in x and in yaw, +J, -J, -J, +J over 16 intervals, rest to rest."""
-    u = np.zeros((16, 6))
-    for k, sign in enumerate((1.0, -1.0, -1.0, 1.0)):
-        u[4 * k : 4 * k + 4, 0] = sign * 50.0
-        u[4 * k : 4 * k + 4, 5] = sign * 100.0
-    first = np.concatenate([A.position, np.zeros(15)])
-    return JerkMotion.integrate(first, u, 0.32, A.rotation)
+    return jerk_motion(A)
 
 
 @pytest.mark.parametrize(
