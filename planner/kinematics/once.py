@@ -90,7 +90,7 @@ def motor_state_of(
     kin : PoseKinematics
         Of N poses.
     twist, accel : ndarray, shape (N, 6)
-        ``(v, omega)`` and ``(a, alpha)`` in N; finite.
+        ``(v, omega)`` and ``(a, alpha)`` in N.
 
     Returns the motor centres (m), velocities (m/s) and accelerations
     (m/s^2), each (N, 3, 2), and raises ``UnreachablePoseError``, as
@@ -101,7 +101,8 @@ def motor_state_of(
     accel = np.asarray(accel, dtype=float)
     pose, n = kin.pose, len(twist)
     # The poses a step ahead and a step behind along the twist, one batch of 2N:
-    # products of rotations, so proper rotations without a check.
+    # products of rotations, so proper rotations without a check, unless the
+    # twist is not finite (then the check raises the PoseError motor_state does).
     steps = np.concatenate([np.full(n, STEP), np.full(n, -STEP)])[:, None]
     rotation = so3.exp(steps * np.concatenate([twist[:, 3:], twist[:, 3:]])) @ np.concatenate(
         [pose.rotation, pose.rotation]
@@ -109,7 +110,9 @@ def motor_state_of(
     position = np.concatenate([pose.position, pose.position]) + steps * np.concatenate(
         [twist[:, :3], twist[:, :3]]
     )
-    around = Pose._trusted(position, rotation)
+    around = (
+        Pose._trusted(position, rotation) if np.isfinite(twist).all() else Pose(position, rotation)
+    )
     jac_around, _, _ = jacobian_terms(geom, around, solve_inverse_kinematics(geom, around, mode))
     jdot = (jac_around[:n] - jac_around[n:]) / (2 * STEP)
     jac = kin.jacobian
