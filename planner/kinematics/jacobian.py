@@ -30,7 +30,18 @@ from planner.kinematics.geometry import KinematicGeometry
 from planner.kinematics.inverse import InverseKinematicsSolution
 from planner.model.pose import Pose
 
-__all__ = ["SingularityMeasures", "motor_jacobian", "singularity_measures"]
+__all__ = [
+    "JACOBI_FLOOR",
+    "SingularityMeasures",
+    "jacobian_terms",
+    "measures_from_terms",
+    "motor_jacobian",
+    "singularity_measures",
+]
+
+JACOBI_FLOOR = 1e-3
+"""Direct measure below which :func:`measures_from_terms` takes LAPACK's singular values
+even when asked for Jacobi's (they agree to 1e-12 relative only above about 1e-5)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,9 +76,27 @@ class SingularityMeasures:
         return np.minimum(self.to_vertical, self.to_horizontal).min(axis=-1)
 
 
-def _kernel_jacobian(
+def jacobian_terms(
     geom: KinematicGeometry, pose: Pose, ik: InverseKinematicsSolution
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One pass of the Jacobian kernel: ``J``, the constraint lines ``W`` and ``det Q``.
+
+    Parameters
+    ----------
+    geom : KinematicGeometry
+    pose : Pose
+        Single or batched pose (``N`` = 1 for a single one).
+    ik : InverseKinematicsSolution
+        The inverse kinematics of ``pose``.
+
+    Returns
+    -------
+    jacobian, wrench : ndarray, shape (N, 6, 6)
+        ``J`` (see :func:`motor_jacobian`) and ``W`` (rows per link: the link's
+        axis, then the revolute axis through the platform joint).
+    detq : ndarray, shape (N, 3)
+        ``det Q_i`` per link.
+    """
     rot = np.ascontiguousarray(pose.rotation.reshape(-1, 3, 3))
     n = rot.shape[0]
     link_dir = np.ascontiguousarray(ik.link_directions.reshape(n, 3, 3))
@@ -108,7 +137,7 @@ def motor_jacobian(
         Rows ``(b0x, b0y, b1x, b1y, b2x, b2y)`` in m/s, columns ``(v, omega)`` per
         m/s and rad/s. Infinite or NaN entries at an inverse singularity.
     """
-    jac, _, _ = _kernel_jacobian(geom, pose, ik)
+    jac, _, _ = jacobian_terms(geom, pose, ik)
     return jac if pose.is_batch else jac[0]
 
 
@@ -126,18 +155,54 @@ def singularity_measures(
     length_scale : float
         Length dividing the moment parts of W, m (the platform radius).
     """
-    _, wrench, detq = _kernel_jacobian(geom, pose, ik)
+    _, wrench, detq = jacobian_terms(geom, pose, ik)
+    return measures_from_terms(wrench, detq, ik, length_scale, pose.is_batch)
+
+
+def measures_from_terms(
+    wrench: np.ndarray,
+    detq: np.ndarray,
+    ik: InverseKinematicsSolution,
+    length_scale: float,
+    batch: bool = True,
+    jacobi: bool = False,
+) -> SingularityMeasures:
+    """:func:`singularity_measures` from the Jacobian kernel's outputs (:func:`jacobian_terms`).
+
+    Parameters
+    ----------
+    wrench : ndarray, shape (N, 6, 6)
+        The constraint lines ``W``.
+    detq : ndarray, shape (N, 3)
+        ``det Q_i`` per link.
+    ik : InverseKinematicsSolution
+        Inverse kinematics of the same poses.
+    length_scale : float
+        Length dividing the moment parts of W, m (the platform radius).
+    batch : bool
+        The poses are a batch (else ``N`` = 1 and the measures are unbatched).
+    jacobi : bool
+        The extreme singular values of ``W`` by the one-sided Jacobi kernel
+        (:func:`planner.kinematics._kernels.extreme_singular_values`, about half
+        the cost of LAPACK's batched SVD), LAPACK's only where the measure is
+        below :data:`JACOBI_FLOOR`: the two agree to about 1e-13 relative above
+        it, less closely (each to its own rounding) near a direct singularity.
+    """
     scaled = wrench.copy()
     scaled[:, :, 3:] /= length_scale
     finite = np.isfinite(scaled).all(axis=(1, 2))
-    sigma = np.full((scaled.shape[0], 6), np.nan)
-    if np.any(finite):
-        sigma[finite] = np.linalg.svd(scaled[finite], compute_uv=False)
-    measure = sigma[:, -1] / sigma[:, 0]
+    sigma = np.full((scaled.shape[0], 2), np.nan)  # (smallest, largest)
+    lapack = finite
+    if np.any(finite) and jacobi:
+        extremes = np.empty((int(np.count_nonzero(finite)), 2))
+        _kernels.extreme_singular_values(np.ascontiguousarray(scaled[finite]), extremes)
+        sigma[finite] = extremes
+        lapack = finite & ~(sigma[:, 0] >= JACOBI_FLOOR * sigma[:, 1])
+    if np.any(lapack):
+        sigma[lapack] = np.linalg.svd(scaled[lapack], compute_uv=False)[:, [-1, 0]]
+    measure = sigma[:, 0] / sigma[:, 1]
     to_vertical = np.asarray(ik.branch_margin)
     to_horizontal = np.arcsin(np.clip(np.abs(ik.link_directions[..., 2]), 0.0, 1.0))
-    if pose.is_batch:
-        return SingularityMeasures(np.abs(detq), to_vertical, to_horizontal, measure, sigma[:, -1])
-    return SingularityMeasures(
-        np.abs(detq[0]), to_vertical, to_horizontal, measure[0], sigma[0, -1]
-    )
+    if batch:
+        return SingularityMeasures(np.abs(detq), to_vertical, to_horizontal, measure, sigma[:, 0])
+    return SingularityMeasures(np.abs(detq[0]), to_vertical, to_horizontal, measure[0], sigma[0, 0])
