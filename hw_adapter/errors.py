@@ -154,7 +154,8 @@ class Refusal:
     ----------
     check : str
         ``"validate"``, ``"finite"``, ``"table"``, ``"velocity"``, ``"acceleration"``,
-        ``"start_tolerance"``, ``"homing"``, ``"estop"``, ``"busy"``, ``"controller"``.
+        ``"start_tolerance"``, ``"approach"``, ``"homing"``, ``"estop"``, ``"busy"``,
+        ``"controller"``.
     detail : str
         What is wrong, with the values.
     time : float or None

@@ -3,23 +3,28 @@
 :func:`preflight` refuses a plan (with every reason) unless it passes the
 planner's validator, every set-point that would be streamed is finite, on the
 table and within the motor limits, and the measured motor positions are within
-the start tolerance of the first set-point, or (only when asked) a ruckig
-approach move to it is possible and itself passes the same checks.
+the start tolerance of the first set-point, or (only when asked) an approach
+to it can be planned as a plan is (:mod:`hw_adapter.approach`: the pose of the
+measured motors, the path planner's certified move to the plan's start at rest
+under the same limits, validated with its ends) and its set-points, sampled as
+the plan's are (with their force feed-forward), pass the same checks.
+Stopping profiles remain ruckig moves of the six motor axes (:func:`stop_track`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hw_adapter.approach import JOIN_TOLERANCE, approach_plan
 from hw_adapter.errors import ExecutionRefusedError, Refusal
 from planner.errors import PlanarRobotError, PlanRejectedError
 from planner.model.limits import Limits
-from planner.plan.plan import Plan, PlanSample
+from planner.plan.plan import Certificate, Plan, PlanSample
 from planner.plan.sampling import uniform_times
 from planner.plan.validate import validate
-from planner.planning.motor_profiles import MotorProfile, move_motors, stopping_profile
+from planner.planning.motor_profiles import MotorProfile, stopping_profile
 from planner.robot import Robot
 
 __all__ = [
@@ -108,8 +113,9 @@ class SetpointTrack:
         Force feed-forward of each axis, N: the plan's motor forces less the
         static part that holds the robot at rest at the same pose (what a
         drive's integrator carries while it holds), so a track is zero at rest
-        and joins a hold, an approach or a stop without a step. None: no
-        feed-forward (approach and stopping profiles), the position loop alone.
+        and joins a hold, an approach or a stop without a step (an approach is
+        a plan and carries its own). None: no feed-forward (stopping
+        profiles), the position loop alone.
     """
 
     dt: float
@@ -282,11 +288,17 @@ class Preflight:
     track : SetpointTrack
         The plan's set-points.
     approach : SetpointTrack or None
-        The approach move to the first set-point, when one is needed and allowed.
+        The approach move to the first set-point, when one is needed and allowed:
+        a certified plan's set-points (with their force feed-forward; plan time
+        NaN), its last set-point the plan's first.
+    approach_certificate : Certificate or None
+        The approach plan's certificate (its largest ratio of each limit in
+        continuous time), with ``approach``.
     """
 
     track: SetpointTrack
     approach: SetpointTrack | None
+    approach_certificate: Certificate | None = None
 
 
 def preflight(
@@ -311,11 +323,20 @@ def preflight(
         Stream rate, Hz.
     config : SafetyConfig
     allow_approach : bool
-        Make a ruckig approach move when the start is beyond the tolerance.
+        When the start is beyond the tolerance, plan an approach
+        (:func:`hw_adapter.approach.approach_plan`: from the pose of the
+        measured motors to the plan's first pose at rest, certified against
+        ``limits``), sample it at ``rate_hz`` like the plan (force
+        feed-forward included) and check its set-points like the plan's.
 
     Raises
     ------
     ExecutionRefusedError
+        Every reason found; for an approach that cannot be made, one refusal
+        ``"approach"`` naming what failed (no pose of the robot's mode for
+        the measured motors, the planner's or the validator's message, an end
+        off the plan's first set-point by more than
+        :data:`~hw_adapter.approach.JOIN_TOLERANCE`).
     """
     try:
         validate(plan, robot, limits)
@@ -339,6 +360,7 @@ def preflight(
         raise ExecutionRefusedError((Refusal("start_tolerance", "measured positions unknown"),))
     dist = np.linalg.norm(m - track.positions[0], axis=1)
     approach = None
+    certificate = None
     if dist.max() > config.start_tolerance:
         worst = int(np.argmax(dist))
         if not allow_approach:
@@ -355,12 +377,24 @@ def preflight(
                     ),
                 )
             )
-        try:
-            profile = move_motors(robot.params, limits, m, track.positions[0])
-        except PlanarRobotError as exc:
-            raise ExecutionRefusedError((Refusal("approach", str(exc)),)) from None
-        approach = profile_track(profile, track.dt)
+        approach_motion = approach_plan(robot, limits, m, plan.sample(0.0).pose, rate_hz)
+        sampled = plan_track(approach_motion, rate_hz)
+        approach = replace(sampled, plan_t=np.full(len(sampled), np.nan))  # not plan time
+        join = float(np.abs(approach.positions[-1] - track.positions[0]).max())
+        if not join <= JOIN_TOLERANCE:  # one pose, one IK: only a defect could part them
+            raise ExecutionRefusedError(
+                (
+                    Refusal(
+                        "approach",
+                        f"the approach ends {join:.3g} m from the plan's first set-point "
+                        f"(tolerance {JOIN_TOLERANCE:g} m)",
+                        value=join,
+                        limit=JOIN_TOLERANCE,
+                    ),
+                )
+            )
         refusals = check_track(approach, robot, limits, config.limit_tolerance, "approach")
         if refusals:
             raise ExecutionRefusedError(tuple(refusals))
-    return Preflight(track, approach)
+        certificate = approach_motion.certificate
+    return Preflight(track, approach, certificate)

@@ -112,6 +112,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hw_adapter.assembly import assembly_of
 from hw_adapter.protocol import TrackingReport
 from hw_adapter.sim import _twin_kernel as kernel
 from hw_adapter.sim.errors import TwinConfigurationError, TwinInputError
@@ -241,23 +242,18 @@ class TwinFailure:
 _FAILURES = {kernel.UNREACHABLE: "unreachable", kernel.SINGULAR: "singular"}
 
 
+TWIN_FK_TOLERANCE = 1e-7
+"""Largest distance of a motor centre from the inverse kinematics of the assembly, m."""
+
+
 def _initial_pose(robot: Robot, motors: np.ndarray) -> Pose:
     """The assembly of ``motors`` in the robot's IK branch: in the work volume, nearest home."""
-    home = robot.home_pose()
-    best: tuple[tuple[bool, float], Pose] | None = None
-    for pose in robot.forward_kinematics(motors):
-        sol = robot.solve_inverse(pose)
-        if not np.all(np.isfinite(sol.motors)) or np.abs(sol.motors - motors).max() > 1e-7:
-            continue  # another IK branch
-        tilt = float(np.abs(pose.rotation - home.rotation).max())
-        key = (not bool(sol.reachable), float(np.linalg.norm(pose.position - home.position)) + tilt)
-        if best is None or key < best[0]:
-            best = (key, pose)
-    if best is None:
+    found = assembly_of(robot, motors, robot.home_pose(), TWIN_FK_TOLERANCE)
+    if found.pose is None:
         raise TwinConfigurationError(
             "motors", f"no assembly of the robot has its motors at {motors.tolist()}"
         )
-    return best[1]
+    return found.pose
 
 
 class RobotTwin:

@@ -1,0 +1,110 @@
+"""The platform pose a set of measured motor centres holds (forward kinematics, one assembly).
+
+The links close in up to eight assemblies for given motor centres
+(:meth:`planner.robot.Robot.forward_kinematics`); the robot is in one whose
+inverse kinematics in the robot's IK mode puts the motors back, and of those
+the one in the work volume and nearest a reference pose (the plan's start for
+an approach, home for the twin) is taken.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.model.pose import Pose
+from planner.robot import Robot
+
+__all__ = ["Assembly", "assembly_of", "pose_distance"]
+
+
+def pose_distance(a: Pose, b: Pose, rotation_scale: float) -> float:
+    """Distance of two single poses: ``|p_a - p_b| + rotation_scale * angle(R_a^T R_b)``, m.
+
+    ``rotation_scale`` (m per rad) is the path planner's: the platform radius.
+    """
+    chord = float(np.linalg.norm(a.rotation - b.rotation)) / (2.0 * np.sqrt(2.0))
+    angle = 2.0 * np.arcsin(min(1.0, chord))  # accurate at small angles, unlike arccos
+    return float(np.linalg.norm(a.position - b.position)) + rotation_scale * angle
+
+
+@dataclass(frozen=True)
+class Assembly:
+    """The assembly chosen for a set of motor centres, or why there is none.
+
+    Attributes
+    ----------
+    pose : Pose or None
+        The pose (None: no assembly of the robot's mode within the tolerance).
+    reachable : bool
+        Whether ``pose`` is in the work volume (its inverse kinematics checks).
+    assemblies : int
+        How many real assemblies the links close in (any IK branch).
+    gap : float
+        Largest distance of a motor centre from where the inverse kinematics
+        (the robot's mode) of the best candidate puts it back, m (inf when
+        there is no candidate; for ``pose`` at most the tolerance).
+    """
+
+    pose: Pose | None
+    reachable: bool
+    assemblies: int
+    gap: float
+
+    def describe(self, motors: np.ndarray, mode: tuple[int, ...], tolerance: float) -> str:
+        """Why no pose was found (for a refusal)."""
+        where = np.round(np.asarray(motors, dtype=float), 6).tolist()
+        if self.assemblies == 0:
+            return f"the links cannot close at the motor centres {where} m: no assembly"
+        return (
+            f"the motor centres {where} m form no pose of the robot's IK mode {mode}: of "
+            f"{self.assemblies} assemblies, the closest puts a motor back "
+            f"{self.gap * 1e6:.3g} um away (tolerance {tolerance * 1e6:.3g} um)"
+        )
+
+
+def assembly_of(robot: Robot, motors: np.ndarray, near: Pose, tolerance: float) -> Assembly:
+    """The pose the motors hold: in the robot's IK mode, in the work volume, nearest ``near``.
+
+    Parameters
+    ----------
+    robot : Robot
+    motors : array_like, shape (3, 2)
+        Motor centres in N, m (finite).
+    near : Pose
+        Single pose; among the candidates the nearest (:func:`pose_distance`,
+        the platform radius per radian) is chosen.
+    tolerance : float
+        Largest distance of a motor centre from where the inverse kinematics of
+        a candidate puts it back, m.
+
+    Returns
+    -------
+    Assembly
+        Those in the work volume come before the others; ``pose`` is None when
+        no assembly is within ``tolerance``.
+
+    Raises
+    ------
+    DegenerateMotorsError
+        Non-finite or coincident motors, or a wrong shape.
+    """
+    m = np.asarray(motors, dtype=float).reshape(3, 2)
+    found = robot.forward_kinematics(m)
+    scale = robot.params.platform_radius
+    best: tuple[tuple[bool, float], Pose, bool] | None = None
+    closest = np.inf
+    for pose in found:
+        sol = robot.solve_inverse(pose)
+        back = np.asarray(sol.motors, dtype=float)
+        gap = float(np.linalg.norm(back - m, axis=1).max()) if np.isfinite(back).all() else np.inf
+        closest = min(closest, gap)
+        if not gap <= tolerance:
+            continue  # another IK branch
+        key = (not bool(sol.reachable), pose_distance(pose, near, scale))
+        if best is None or key < best[0]:
+            best = (key, pose, bool(sol.reachable))
+    if best is None:
+        return Assembly(None, False, len(found), closest)
+    return Assembly(best[1], best[2], len(found), closest)
