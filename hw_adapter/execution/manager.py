@@ -352,8 +352,9 @@ class ExecutionManager:
         plan_id : str, optional
             The store's id of the plan, recorded with the execution.
         approach : bool
-            Allow a ruckig approach move when the motors are beyond the start
-            tolerance of the first set-point (refused otherwise).
+            Allow an approach when the motors are beyond the start tolerance of
+            the first set-point (refused otherwise): a certified plan from where
+            they are to the plan's start (:mod:`hw_adapter.approach`).
 
         Raises
         ------
