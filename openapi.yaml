@@ -297,8 +297,9 @@ components:
       properties:
         approach:
           default: false
-          description: Move to the plan's first set-point first (a ruckig approach) when the motors are
-            beyond the start tolerance; refused otherwise.
+          description: 'Move to the plan''s first set-point first (an approach: a certified plan from
+            where the motors are to the plan''s start) when the motors are beyond the start tolerance;
+            refused otherwise.'
           title: Approach
           type: boolean
         payload:
@@ -2199,7 +2200,7 @@ paths:
 
         and the measured motor positions compared with the first set-point (with
 
-        ``approach``, a ruckig move gets there first). A refusal is a 422 whose
+        ``approach``, a certified plan gets there first). A refusal is a 422 whose
 
         ``refusals`` say why (``check``, ``detail``, ``time``, ``motor_axis``,
 

@@ -607,8 +607,9 @@ class ExecutionCreate(ApiModel):
     plan_id: str = Field(max_length=64, description="A plan whose status is done.")
     approach: bool = Field(
         False,
-        description="Move to the plan's first set-point first (a ruckig approach) when the "
-        "motors are beyond the start tolerance; refused otherwise.",
+        description="Move to the plan's first set-point first (an approach: a certified plan "
+        "from where the motors are to the plan's start) when the motors are beyond the start "
+        "tolerance; refused otherwise.",
     )
     payload: PayloadModel | None = Field(
         None,

@@ -1,17 +1,22 @@
-"""The forces an approach move needs, which nothing checks or feeds forward yet.
+"""The approach move, old (ruckig in motor space) against new (a certified plan): its forces.
 
-An approach (``hw_adapter.safety.preflight``, ``allow_approach``) is a ruckig
-move of the six motor axes bounded by ``motor_acceleration_limit``: the
-limit's acceleration, or ``force / (motor mass + total moving mass)``, which
-ignores gravity and the coupling through the links; it is checked for
-velocity and acceleration only and carries no force feed-forward. This script
-samples such moves at 1 kHz, follows the platform along them (forward
-kinematics tracked from the home pose), takes its twist from the motor
-velocities (``J^-1``) and its acceleration by central differences, and
-prints the motor forces the robot's inverse dynamics needs: the peak, its
-dynamic part (what a feed-forward would carry; without it the drives' loops
-build it from following error) and the force limit, for approaches from home
-to the demo plan's ends and to ``--poses`` random poses around home.
+The former approach (until the approach became a plan) was a ruckig move of the
+six motor axes bounded by ``motor_acceleration_limit`` (the limit's
+acceleration, or ``force / (motor mass + total moving mass)``: no gravity, no
+coupling through the links), checked for velocity and acceleration only. The
+approach now (``hw_adapter.approach.approach_plan``, what ``preflight`` streams)
+is the path planner's certified move from the measured pose to the plan's
+start at rest.
+
+For the same moves (from home to the demo plan's ends, and to ``--poses``
+random poses around home, under the service's ``Limits()``, ``DEMO_LIMITS``
+and a 6 N force limit where the robot's weight matters) this script prints,
+for each: the duration, the peak motor force the move needs and its margin to
+the limit, found the same way for both from the set-point positions alone
+(``tests/support/motor_tracks.py``: forward kinematics tracked from home,
+``J^-1`` of finite-differenced motor velocities, central differences, the
+robot's inverse dynamics, at 10 kHz), and for the new one the certificate's
+peak force ratio (continuous time).
 
     python benchmarks/bench_approach_forces.py [--poses 30]
 
@@ -21,40 +26,80 @@ Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from hw_adapter.approach import approach_plan
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
+from hw_adapter.safety import plan_track
 from planner.model.limits import Limits
 from planner.model.pose import Pose
-from planner.planning.motor_profiles import motor_acceleration_limit, move_motors
+from planner.plan.sampling import uniform_times
+from planner.planning.motor_profiles import move_motors
 from planner.robot import Robot
+from tests.support.motor_tracks import track_forces
 
-DT = 1e-3
+RATE_HZ = 10_000.0
+"""Rate of the set-points both approaches are judged on, Hz."""
 
 
-def approach_forces(
-    robot: Robot, limits: Limits, start: Pose, target: np.ndarray
-) -> tuple[float, np.ndarray, np.ndarray]:
-    """The approach from ``start`` to motor centres ``target`` (3, 2): its duration (s),
-    and the motor forces it needs and their static part, (N, 3, 2) N each."""
-    motors = np.asarray(robot.inverse_kinematics(start)).reshape(3, 2)
-    profile = move_motors(robot.params, limits, motors, target)
-    t = np.arange(0.0, profile.duration, DT)
-    p, v, _ = profile.at_time(t)
-    poses, pose = [], start
-    for k in range(len(t)):
-        pose = robot.track_forward_kinematics(p[k], pose)
-        poses.append(pose)
-    twist = np.array(
-        [np.linalg.solve(robot.jacobian(q), v[k].ravel()) for k, q in enumerate(poses)]
+@dataclass(frozen=True)
+class Move:
+    """One approach: its duration (s), the peak force it needs (N) and, new, the certificate's."""
+
+    duration: float
+    peak: float
+    certified: float | None = None
+
+
+def old_approach(robot: Robot, limits: Limits, goal: Pose) -> Move:
+    """The former ruckig approach from home to the motors of ``goal``."""
+    home = robot.home_pose()
+    start = np.asarray(robot.inverse_kinematics(home))
+    profile = move_motors(robot.params, limits, start, robot.inverse_kinematics(goal))
+    positions, _, _ = profile.at_time(uniform_times(profile.duration, RATE_HZ))
+    needed = track_forces(robot, np.asarray(positions), 1.0 / RATE_HZ, home)
+    return Move(profile.duration, float(np.abs(needed.force).max()))
+
+
+def new_approach(robot: Robot, limits: Limits, goal: Pose) -> Move:
+    """The certified approach from home to ``goal``, as ``preflight`` makes it."""
+    home = robot.home_pose()
+    start = np.asarray(robot.inverse_kinematics(home))
+    plan = approach_plan(robot, limits, start, goal, RATE_HZ)
+    track = plan_track(plan, RATE_HZ)
+    needed = track_forces(robot, track.positions, track.dt, home)
+    assert plan.certificate is not None
+    ratio = plan.certificate.ratio("force").ratio
+    return Move(track.duration, float(np.abs(needed.force).max()), ratio)
+
+
+def random_goals(robot: Robot, n: int) -> list[Pose]:
+    """``n`` poses around home (+-6 cm, +-2 cm in height, +-8/8/15 deg), seeded."""
+    home = robot.home_pose()
+    rng = np.random.default_rng(1)
+    goals = []
+    for _ in range(n):
+        shift = rng.uniform(-1, 1, 3) * [0.06, 0.06, 0.02]
+        turn = Rotation.from_euler("xyz", rng.uniform(-1, 1, 3) * np.radians([8, 8, 15]))
+        goals.append(Pose(home.position + shift, turn.as_matrix() @ home.rotation))
+    return goals
+
+
+def line(name: str, limits: Limits, old: Move, new: Move) -> str:
+    """One move, old against new."""
+    f = limits.force
+    return (
+        f"  {name}: old {old.duration:.3f} s, needs {old.peak:.2f} N (margin {f - old.peak:+.3f} N)"
+        f" | new {new.duration:.3f} s, needs {new.peak:.2f} N (margin {f - new.peak:+.3f} N), "
+        f"certificate {new.certified:.4f}"
     )
-    accel = np.gradient(twist, DT, axis=0)
-    rest = np.zeros(6)
-    force = np.array([robot.inverse_dynamics(q, twist[k], accel[k]) for k, q in enumerate(poses)])
-    static = np.array([robot.inverse_dynamics(q, rest, rest) for q in poses])
-    return profile.duration, force, static
 
 
 def main() -> None:
@@ -62,34 +107,33 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=30)
     args = ap.parse_args()
     robot = Robot.paper()
-    home = robot.home_pose()
     plan = demo_plan()
-    for name, limits in (("Limits() (the service's)", Limits()), ("DEMO_LIMITS", DEMO_LIMITS)):
-        bound = motor_acceleration_limit(robot.params, limits)
-        print(f"{name}: acceleration bound {bound:.2f} m/s^2, force limit {limits.force:.1f} N")
-        for end, target in (("first", plan.motors[0]), ("last", plan.motors[-1])):
-            duration, force, static = approach_forces(robot, limits, home, target)
+    ends = {"first": plan.sample(0.0).pose, "last": plan.sample(plan.duration).pose}
+    cases = (("Limits() (the service's)", Limits()), ("DEMO_LIMITS", DEMO_LIMITS),
+             ("Limits(force=6)", Limits(force=6.0)))  # fmt: skip
+    for name, limits in cases:
+        print(f"{name}: force limit {limits.force:.1f} N")
+        for end, goal in ends.items():
+            old, new = old_approach(robot, limits, goal), new_approach(robot, limits, goal)
+            print(line(f"home -> the demo plan's {end} pose", limits, old, new))
+    goals = random_goals(robot, args.poses)
+    for name, limits in (cases[0], cases[2]):
+        olds = [old_approach(robot, limits, g) for g in goals]
+        news = [new_approach(robot, limits, g) for g in goals]
+        f = limits.force
+        for label, moves in (("old", olds), ("new", news)):
+            peak = np.array([m.peak for m in moves])
+            duration = np.array([m.duration for m in moves])
+            certified = [m.certified for m in moves if m.certified is not None]
             print(
-                f"  home -> the demo plan's {end} set-point: {duration:.3f} s, peak force "
-                f"{np.abs(force).max():.2f} N, of which dynamic "
-                f"{np.abs(force - static).max():.2f} N"
+                f"{len(goals)} random approaches from home, {name}, {label}: duration median "
+                f"{np.median(duration):.3f} s (max {duration.max():.3f}), peak force median "
+                f"{np.median(peak):.2f} N, max {peak.max():.3f} N (margin {f - peak.max():+.3f} N);"
+                f" beyond {f:g} N: {(peak > f * 1.001).sum()}"
+                + (f"; certificate max {max(certified):.4f}" if certified else "")
             )
-    rng = np.random.default_rng(1)
-    peaks, dynamic = [], []
-    for _ in range(args.poses):
-        shift = rng.uniform(-1, 1, 3) * [0.06, 0.06, 0.02]
-        turn = Rotation.from_euler("xyz", rng.uniform(-1, 1, 3) * np.radians([8, 8, 15]))
-        goal = Pose(home.position + shift, turn.as_matrix() @ home.rotation)
-        target = np.asarray(robot.inverse_kinematics(goal)).reshape(3, 2)
-        _, force, static = approach_forces(robot, Limits(), home, target)
-        peaks.append(np.abs(force).max())
-        dynamic.append(np.abs(force - static).max())
-    pk = np.array(peaks)
-    print(
-        f"{len(pk)} random approaches from home (Limits(); +-6 cm, +-8/8/15 deg): peak force "
-        f"median {np.median(pk):.1f} N, max {pk.max():.1f} N (dynamic part median "
-        f"{np.median(dynamic):.1f} N); beyond {Limits().force:.0f} N: {(pk > Limits().force).sum()}"
-    )
+        ratio = np.array([n.duration / o.duration for n, o in zip(news, olds, strict=True)])
+        print(f"  new / old duration: median {np.median(ratio):.2f}, max {ratio.max():.2f}")
 
 
 if __name__ == "__main__":

@@ -134,7 +134,7 @@ def create_execution(
     Before any motion the plan is validated against the robot's default
     limits, every set-point checked (finite, on the table, within the limits)
     and the measured motor positions compared with the first set-point (with
-    ``approach``, a ruckig move gets there first). A refusal is a 422 whose
+    ``approach``, a certified plan gets there first). A refusal is a 422 whose
     ``refusals`` say why (``check``, ``detail``, ``time``, ``motor_axis``,
     ``value``, ``limit``); another execution running is a 409. The plan must
     have been made for the payload the execution states (``payload``; the

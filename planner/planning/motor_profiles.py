@@ -3,7 +3,8 @@
 Three jobs, all on the six motor axes ``(b0x, b0y, b1x, b1y, b2x, b2y)``:
 
 * :func:`move_motors`: a synchronized move from any motor state to a target
-  (homing, the approach to a plan's first set-point);
+  (motor space only: no gravity, no coupling through the links; the approach
+  to a plan's start is a certified plan instead, :mod:`hw_adapter.approach`);
 * :func:`stopping_profile`: the controlled stop from any state within the
   limits (IEC 60204-1 stop category 1 brings the motion to rest under control,
   then removes power);
