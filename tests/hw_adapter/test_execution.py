@@ -284,7 +284,8 @@ def test_underruns_are_counted_per_execution(make, clock, plan) -> None:
         m.reset()
     m.home()  # references the motors where the stop left them
     # Each drive stopped on its own, so the platform may be tilted out of the work
-    # volume: an approach (motor space) brings the robot back onto the plan.
+    # volume: an approach (a certified plan from the pose the motors hold) brings the
+    # robot back onto the plan.
     m.config = BUFFERED  # the default queue for the next one
     _, second = execute(m, plan, approach=True)
     assert second.state is ExecutionState.COMPLETED, second.detail

@@ -140,7 +140,7 @@ def test_a_long_stall_mid_motion_is_a_host_stall_and_leaves_the_robot_recoverabl
     assert after.state is ExecutionState.COMPLETED, after.detail
     assert rec.executions[eid].info["approach_duration"] > 0
     _, err = rec.executions[eid].tracking_error()
-    # The approach carries no force feed-forward: 3.0 mm measured (1.5-2 mm from other
-    # stops), under half the bound.
-    assert err.max() < 0.5 * m.config.safety.following_error_limit, err.max()
+    # The approach is a plan and carries its force feed-forward: 0.19 mm measured (3.0 mm
+    # when it was a ruckig move without one), under a tenth of the bound.
+    assert err.max() < 0.1 * m.config.safety.following_error_limit, err.max()
     assert assembly_offset(rack) < 1e-6
