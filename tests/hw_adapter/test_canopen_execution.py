@@ -42,6 +42,7 @@ from hw_adapter.canopen.scaling import ScaleError
 from hw_adapter.canopen.sim.drives import SimulatedDrives
 from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
+from hw_adapter.execution import approve
 from hw_adapter.safety import plan_track
 from hw_adapter.sim.twin import RobotTwin
 from hw_adapter.states import EndReason, ExecutionState
@@ -184,14 +185,31 @@ def test_connect_wires_three_controllers_on_one_bus_to_the_twin():
 
 
 def test_an_approach_then_the_plan_complete_on_the_twin():
-    # From the home pose to the plan's start, then the plan: BUFFERED, on the twin.
+    # From the home pose to the plan's start, then the plan: BUFFERED, on the twin. The
+    # approach is a plan: its force feed-forward goes out as 0x60B2 like the plan's.
     plan = demo_plan()
-    with executing(f"{RATE}&mode=ip", StreamMode.BUFFERED, twin=True, at_home=True) as (_, m):
-        eid = m.start(plan, approach=True)
+    with executing(f"{RATE}&mode=ip", StreamMode.BUFFERED, twin=True, at_home=True) as (rig, m):
+        approved = approve(plan, m.robot, m.limits, m.admit(), approach=True)
+        assert approved.approach is not None
+        eid = m.launch(approved).execution_id
         st = m.wait(eid, plan.duration + TIMEOUT)
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         assert st.max_tracking_error < TRACKING  # the host's: feedback against what was queued
         assert st.link[0]["sent"] > 50 and st.link[0]["emcy"] == 0
+        # Each SYNC's offset (RPDO1) is that of the record the drives take: the approach's
+        # feed-forward, then the plan's, every sample once, in order, zero around them.
+        forces = np.concatenate([approved.approach.forces, approved.track.forces])
+        frames = raw_frames(rig, 1)
+        n, head = len(forces), len(approved.approach)
+        for motor in range(3):
+            got = axis_values(rig, frames, motor, 0x60B2)
+            per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
+            want = np.round(forces[:, motor] * per_n)
+            errors = [np.abs(got[s : s + n] - want).max() for s in range(len(got) - n + 1)]
+            s = int(np.argmin(errors))
+            assert errors[s] <= 1.0, (motor, errors[s])
+            assert not got[:s].any() and not got[s + n :].any()
+        assert np.abs(want[:head]).max() > 100  # the approach's offsets are not all ~0
 
 
 @pytest.mark.parametrize("query", ["nodes=1,2,3", "nodes=1:2,3:4,5:6&velocity_offset=1"])
