@@ -196,20 +196,10 @@ def test_an_approach_then_the_plan_complete_on_the_twin():
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         assert st.max_tracking_error < TRACKING  # the host's: feedback against what was queued
         assert st.link[0]["sent"] > 50 and st.link[0]["emcy"] == 0
-        # Each SYNC's offset (RPDO1) is that of the record the drives take: the approach's
-        # feed-forward, then the plan's, every sample once, in order, zero around them.
+        # The approach's feed-forward, then the plan's, as each SYNC's offset.
         forces = np.concatenate([approved.approach.forces, approved.track.forces])
-        frames = raw_frames(rig, 1)
-        n, head = len(forces), len(approved.approach)
-        for motor in range(3):
-            got = axis_values(rig, frames, motor, 0x60B2)
-            per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
-            want = np.round(forces[:, motor] * per_n)
-            errors = [np.abs(got[s : s + n] - want).max() for s in range(len(got) - n + 1)]
-            s = int(np.argmin(errors))
-            assert errors[s] <= 1.0, (motor, errors[s])
-            assert not got[:s].any() and not got[s + n :].any()
-        assert np.abs(want[:head]).max() > 100  # the approach's offsets are not all ~0
+        want = assert_offsets_in_order(rig, forces)
+        assert np.abs(want[: len(approved.approach)]).max() > 100  # not all ~0
 
 
 @pytest.mark.parametrize("query", ["nodes=1,2,3", "nodes=1:2,3:4,5:6&velocity_offset=1"])
@@ -502,6 +492,27 @@ def axis_values(rig: Rig, frames: dict, motor: int, obj: int) -> np.ndarray:
     return np.array([c[:n] for c in cols]).T
 
 
+def assert_offsets_in_order(rig: Rig, expected: np.ndarray) -> np.ndarray:
+    """Each SYNC's 0x60B2 (RPDO1) is that of the record the drives take at it.
+
+    ``expected`` (N, 3, 2), N: every sample once, in order, within one unit, zero
+    before and after. Returns the units wanted, (N, 3, 2).
+    """
+    frames = raw_frames(rig, 1)
+    n = len(expected)
+    wanted = np.empty_like(expected)
+    for motor in range(3):
+        got = axis_values(rig, frames, motor, 0x60B2)
+        per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
+        want = np.round(expected[:, motor] * per_n)
+        errors = [np.abs(got[s : s + n] - want).max() for s in range(len(got) - n + 1)]
+        s = int(np.argmin(errors))
+        assert errors[s] <= 1.0, (motor, errors[s])
+        assert not got[:s].any() and not got[s + n :].any()
+        wanted[:, motor] = want
+    return wanted
+
+
 @pytest.mark.parametrize("nodes", ["nodes=1,2,3", "nodes=1:2,3:4,5:6"])
 def test_live_force_offsets_are_the_plans_feed_forward(nodes):
     # Two-axis nodes: targets in RPDO1, offsets in RPDO4 (one frame each per cycle);
@@ -537,17 +548,7 @@ def test_buffered_force_offsets_go_with_the_record_the_drives_take(buffered_run)
     # in order, zero before and after.
     rig, plan = buffered_run
     track = plan_track(plan, rig.address.cycle_hz)
-    expected = feed_forward_of(plan, track.plan_t)
-    frames = raw_frames(rig, 1)
-    n = len(track)
-    for motor in range(3):
-        got = axis_values(rig, frames, motor, 0x60B2)
-        per_n = np.array([units_per_n(rig, motor, a) for a in range(2)])
-        want = np.round(expected[:, motor] * per_n)
-        errors = [np.abs(got[s : s + n] - want).max() for s in range(len(got) - n + 1)]
-        s = int(np.argmin(errors))
-        assert errors[s] <= 1.0, (motor, errors[s])
-        assert not got[:s].any() and not got[s + n :].any()
+    want = assert_offsets_in_order(rig, feed_forward_of(plan, track.plan_t))
     assert np.abs(want).max() > 100
 
 
