@@ -51,6 +51,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from hessian_variants import HessianVariant, breakdown, compare
+
 from planner import Plan, Pose, Robot
 from planner.errors import PlanningError
 from planner.model.limits import Limits
@@ -230,6 +232,8 @@ def random_moves(robot: Robot, count: int, seed: int = 7) -> list[tuple[Pose, Po
     The first ``count`` of one draw of :data:`RANDOM_POOL` poses (more if asked): the
     moves do not depend on ``count``.
     """
+    if count <= 0:
+        return []
     poses = reachable_poses(robot, np.random.default_rng(seed), max(RANDOM_POOL, 8 * count))
     moves = []
     for i in range(0, len(poses) - 1, 2):
@@ -297,14 +301,21 @@ def _use_ipopt_options(robot: Robot, base: dict[str, object], options: dict[str,
         optimal_problem.cached_problem(robot.params, robot.mode, Limits(), n)._solvers.clear()
 
 
-def ipopt_variants(robot: Robot, variants: list[dict[str, object]], count: int) -> None:
-    """Iterations, CPU and durations per IPOPT option set, interleaved move by move."""
+def variant_moves(robot: Robot, count: int) -> dict[str, tuple[Pose, Pose]]:
+    """The moves option sets are compared on: the three, the suite's translation at
+    z = 0.1414 and ``count`` seeded random ones."""
     moves = dict(MOVES)
     moves["suite x at z 0.1414"] = (
         Pose(np.array([-0.1, 0.0, 0.1414]), np.eye(3)),
         Pose(np.array([0.1, 0.0, 0.1414]), np.eye(3)),
     )
     moves.update({f"random {k}": m for k, m in enumerate(random_moves(robot, count))})
+    return moves
+
+
+def ipopt_variants(robot: Robot, variants: list[dict[str, object]], count: int) -> None:
+    """Iterations, CPU and durations per IPOPT option set, interleaved move by move."""
+    moves = variant_moves(robot, count)
     base = dict(optimal_problem.IPOPT_OPTIONS)
     totals = [[0, 0.0, 0] for _ in variants]  # iterations, CPU s, optimal
     try:
@@ -349,13 +360,37 @@ def main() -> int:
         metavar="JSON",
         help="IPOPT option sets to compare, e.g. '[{}, {\"obj_scaling_factor\": 10}]'",
     )
+    parser.add_argument(
+        "--hessians",
+        metavar="JSON",
+        help="Hessian variants to compare (hessian_variants.py), e.g. "
+        '\'["limited-memory", "exact", {"coarse": "limited-memory", "fine": "exact"}]\'',
+    )
+    parser.add_argument(
+        "--ipopt-log",
+        metavar="DIR",
+        help="with --hessians: IPOPT's record of each variant's last solve on the three moves "
+        "(factorizations per iteration, regularizations), its logs in DIR; not timed",
+    )
+    parser.add_argument(
+        "--intervals", type=int, default=DEFAULT_INTERVALS, help="fine size of --hessians"
+    )
     args = parser.parse_args()
     if args.compile:
         os.environ[CODEGEN_ENV] = "1"  # the children inherit it (and find the libraries)
     robot = Robot.paper()
     if not args.no_baseline:
         against_baseline(robot, cold=not args.no_cold)
-    if args.ipopt_variants:
+    if args.hessians:
+        variants = [HessianVariant.parse(v) for v in json.loads(args.hessians)]
+        if args.ipopt_log:
+            print("IPOPT's record of the last solve per move and variant:")
+            breakdown(robot, variants, dict(MOVES), args.intervals, Path(args.ipopt_log))
+        else:
+            print(f"Hessian variants on {args.intervals} intervals, per move:")
+            compare(robot, variants, variant_moves(robot, args.random), args.intervals)
+        print("load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    elif args.ipopt_variants:
         print("IPOPT option sets, per move: coarse + fine + room iterations, CPU:")
         ipopt_variants(robot, json.loads(args.ipopt_variants), args.random or 20)
     elif args.random:
