@@ -8,8 +8,8 @@ Variants (:data:`VARIANTS`), interleaved move by move in one process:
 * ``condensed``: the same without the force variables: the inverse dynamics
   ``f = J^-T (M a + c + g) + friction`` bounded directly as rows
   (``cached_problem(..., condensed=True)``); ``... exact``: either with
-  CasADi's exact Hessian instead of IPOPT's limited-memory one (``SX`` only,
-  its C takes minutes to compile);
+  CasADi's exact Hessian instead of IPOPT's limited-memory one (``SX`` only;
+  the exact Hessian compiled: ``bench_optimal.py --hessians``);
 * ``no inner``, ``inner 1/2``: velocity rows at the nodes only, or also at the
   middle of every interval, without the velocity room;
 * ``now``: the planner's default (rows at the middle, and the velocity room:

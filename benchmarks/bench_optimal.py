@@ -24,6 +24,14 @@ In one process:
   default), each planning the three moves, the suite's translation at
   z = 0.1414 and the ``--random`` moves (20 by default), interleaved move by
   move: durations, iterations (coarse + fine + room) and CPU per variant;
+* with ``--hessians JSON``: a list of Hessian variants
+  (:mod:`hessian_variants`: ``"limited-memory"``, ``"exact"``, or
+  ``{"coarse": .., "fine": .., "ipopt": {..}}``), each planning the three moves,
+  the suite's translation and the ``--random`` moves, interleaved move by move,
+  compiled C for all once their libraries are on disk (``--compile``): outcome,
+  duration, iterations, CPU per plan and per iteration, the model's CPU and the
+  regularized iterations; with ``--ipopt-log DIR`` instead, IPOPT's record of
+  each variant's last solve on the three moves (factorizations per iteration);
 * with ``--sizes``: the solve on interval counts from 20 to 200 (a sample by
   default, every size with ``--all-sizes``): method, duration and its excess
   over the 200-interval solution; and the default refined to 160 intervals.
@@ -31,7 +39,8 @@ In one process:
 Ratios only: the machine's absolute times vary.
 
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--sizes | --all-sizes] [--no-cold]
-[--compile] [--random N] [--no-baseline] [--ipopt-variants JSON]``.
+[--compile] [--random N] [--no-baseline] [--ipopt-variants JSON]
+[--hessians JSON [--ipopt-log DIR] [--intervals N]]``.
 """
 
 from __future__ import annotations

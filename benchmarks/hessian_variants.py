@@ -98,7 +98,9 @@ _BUILDS: dict[str, Any] = {}
 _PROBLEMS: dict[tuple[str, tuple[tuple[str, object], ...], int], _VariantProblem] = {}
 
 
-def _built(params: RobotParams, mode: tuple[int, ...], limits: Limits, n: int, hessian: str):
+def _built(
+    params: RobotParams, mode: tuple[int, ...], limits: Limits, n: int, hessian: str
+) -> Problem:
     if hessian not in _BUILDS:
         _BUILDS[hessian] = functools.lru_cache(maxsize=8)(optimal_problem._build.__wrapped__)
     with mock.patch.dict(optimal_problem.IPOPT_OPTIONS, {"hessian_approximation": hessian}):

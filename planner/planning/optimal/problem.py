@@ -32,7 +32,10 @@ speeds, the work volume), and the start, the goal and the via points as bounds
 on ``X``. So one built problem serves every :class:`Limits`, every move and
 every via node: it is keyed by the robot's parameters, the IK mode, ``N``, the
 number of via points and which optional limits exist (a ``None`` limit drops
-its rows). The Hessian of the Lagrangian is CasADi's exact one.
+its rows). IPOPT approximates the Hessian of the Lagrangian by its
+limited-memory update (:data:`IPOPT_OPTIONS`); CasADi's exact Hessian, compiled
+too, took 2.5 times the CPU on 24 moves (``benchmarks/bench_optimal.py
+--hessians``, ``docs/planning.md``).
 """
 
 from __future__ import annotations
