@@ -2,8 +2,10 @@
 
 A variant names the Hessian of the coarse solve and of the fine one (and of its
 room re-solves): ``"limited-memory"`` (IPOPT's quasi-Newton update, the
-planner's default) or ``"exact"`` (CasADi's Hessian of the Lagrangian, held by
-the compiled library too), and IPOPT options for both. Each variant's problems
+planner's default), ``"exact"`` (CasADi's Hessian of the Lagrangian, held by
+the compiled library too) or ``"structured"`` (the same Hessian assembled from
+per-node and per-interval ones, :mod:`structured_hessian`; compiled C only),
+and IPOPT options for both. Each variant's problems
 are built with its Hessian (their own compiled libraries,
 ``planner.planning.optimal.compiled``) and cached apart from the planner's.
 
@@ -29,6 +31,7 @@ from typing import Any
 from unittest import mock
 
 import casadi as ca
+from structured_hessian import compiled_structured
 
 from planner import Plan, Pose, Robot
 from planner.model.limits import Limits
@@ -40,7 +43,9 @@ from planner.planning.optimal.problem import Problem
 
 ITERATION_KEYS = ("coarse_iterations", "fine_iterations", "room_iterations")
 """A plan's IPOPT iterations in all: the coarse solve, the fine one, the room re-solves."""
-HESSIANS = ("limited-memory", "exact")
+HESSIANS = ("limited-memory", "exact", "structured")
+"""``structured``: the exact Hessian assembled from per-node ones (:mod:`structured_hessian`,
+compiled C only)."""
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,11 @@ _PROBLEMS: dict[tuple[str, tuple[tuple[str, object], ...], int], _VariantProblem
 def _built(
     params: RobotParams, mode: tuple[int, ...], limits: Limits, n: int, hessian: str
 ) -> Problem:
+    if hessian == "structured":
+        source, shapes = compiled_structured(params, mode, limits, n)
+        n_smooth = len(optimal_problem.smooth_bounds(params, mode, Limits())[0])
+        structure = optimal_problem.Structure.of(limits)
+        return Problem(source, n, structure, n_smooth, shapes, params, mode)
     if hessian not in _BUILDS:
         _BUILDS[hessian] = functools.lru_cache(maxsize=8)(optimal_problem._build.__wrapped__)
     with mock.patch.dict(optimal_problem.IPOPT_OPTIONS, {"hessian_approximation": hessian}):
@@ -123,7 +133,8 @@ def active(variant: HessianVariant, fine: int, log: list[dict[str, Any]]) -> Ite
             base = _built(params, mode, limits, n, hessian)
             fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(Problem)}
             fields.pop("_solvers")
-            options = (("hessian_approximation", hessian), *variant.ipopt)
+            approximation = "exact" if hessian == "structured" else hessian
+            options = (("hessian_approximation", approximation), *variant.ipopt)
             _PROBLEMS[key] = _VariantProblem(**fields, variant_options=options)
         problem = _PROBLEMS[key]
         problem.log = log
