@@ -7,10 +7,14 @@ An approach is planned like any plan, never improvised in motor space:
    robot's mode puts the motors back within :data:`FK_TOLERANCE`, the one in
    the work volume nearest the plan's start;
 2. :func:`approach_plan` plans the move from that pose to the plan's start
-   pose, rest to rest, with the path planner
-   (:func:`~planner.planning.toppra.planner.plan_path`: gravity, the coupling
-   through the links and friction in its force constraints; certified in
-   continuous time) under the limits the plan is validated against, and
+   pose, rest to rest, under the limits the plan is validated against: with
+   the path planner (:func:`~planner.planning.toppra.planner.plan_path`:
+   gravity, the coupling through the links and friction in its force
+   constraints; certified in continuous time), or, when ``limits.jerk`` is
+   set, which the path planner cannot hold, with the time-optimal planner
+   (:func:`~planner.planning.optimal.planner.plan_time_optimal`, through
+   ``plan_jerk_limited``: constant platform jerks per interval, the motor
+   jerk certified in continuous time, no fallback to a path plan); and
    validates it with its ends (:func:`~planner.plan.validate.validate`,
    ``start=`` the measured pose, ``goal=`` the plan's start, at rest).
 
@@ -32,6 +36,7 @@ from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.plan.plan import Plan
 from planner.plan.validate import validate
+from planner.planning.optimal.planner import plan_time_optimal
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 
@@ -75,7 +80,9 @@ def approach_plan(
     Returns
     -------
     Plan
-        Made by ``plan_path`` from the measured pose to ``start`` and validated
+        Made by ``plan_path`` (``plan_time_optimal`` when ``limits.jerk`` is
+        set: a jerk-limited plan, several seconds of CPU where ``plan_path``
+        takes some 10 ms) from the measured pose to ``start`` and validated
         against ``limits`` with those ends at rest; ``plan.certificate`` holds
         its largest ratio of each limit in continuous time.
 
@@ -95,7 +102,10 @@ def approach_plan(
         raise _refused(found.describe(m, robot.mode, FK_TOLERANCE))
     here = found.pose
     try:
-        plan = plan_path(robot, [here, start], limits, rate_hz=rate_hz)
+        if limits.jerk is None:
+            plan = plan_path(robot, [here, start], limits, rate_hz=rate_hz)
+        else:  # the path planner refuses a jerk limit (JerkNotLimitedError)
+            plan = plan_time_optimal(robot, here, start, limits, rate_hz=rate_hz)
         validate(plan, robot, limits, start=here, goal=start)
     except PlanRejectedError as exc:
         reasons = "; ".join(r.describe() for r in exc.rejections[:4])

@@ -10,6 +10,11 @@ the six motor axes bounded by ``motor_acceleration_limit``, kept here as
 :func:`old_ruckig_approach`, clearly not the code under test) needs 1.18 times
 the limit; the certified one stays within it.
 
+Under a jerk limit (``JERKY``), which the path planner cannot hold, the approach
+is the time-optimal planner's jerk-limited plan: its motor jerk is checked from
+its set-point positions alone (third differences at 20 kHz) and it runs on the
+simulator.
+
 The executions run on virtual time (``tests.support.hw``); no wall-clock bound.
 """
 
@@ -21,7 +26,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hw_adapter.approach import approach_plan
+from hw_adapter.approach import FK_TOLERANCE, approach_plan
 from hw_adapter.controller import StreamMode
 from hw_adapter.errors import ExecutionRefusedError
 from hw_adapter.execution import ExecutionConfig, approve
@@ -29,9 +34,12 @@ from hw_adapter.protocol import LineCodec, Op
 from hw_adapter.safety import SafetyConfig, plan_track, preflight
 from hw_adapter.states import ExecutionState
 from planner import Limits, Pose, Robot, plan_path
+from planner.plan.jerk_law import JerkMotion
+from planner.plan.plan import Plan
 from planner.plan.sampling import uniform_times
-from planner.plan.validate import TOLERANCES
+from planner.plan.validate import TOLERANCES, validate
 from planner.planning.motor_profiles import move_motors
+from planner.planning.optimal.planner import plan_time_optimal
 from tests.support.hw import RackTime, sim_manager, virtual_execution
 from tests.support.motor_tracks import track_forces
 from tests.support.realtime import TIMEOUT
@@ -54,6 +62,14 @@ FEED_FORWARD_TOLERANCE = 1e-5
 """Largest difference of the feed-forward sent from the independent inverse dynamics, N
 (measured 1.8e-7 N, live and buffered: finite differences at 50 us)."""
 RATE = 1000.0
+JERKY = Limits(force=6.0, jerk=1000.0)
+"""A motor jerk limit, m/s^3, that binds on a centimetre's move (the path planner refuses it)."""
+NEAR_START = Pose(
+    HOME.position + np.array([0.01, 0.01, -0.005]),
+    Rotation.from_euler("xyz", [2.0, 2.0, 4.0], degrees=True).as_matrix(),
+)
+"""A plan's start a little over a centimetre from home: the jerk-limited solves stay short
+(some 7 s of CPU each, ``PLANAR_OPTIMAL_CODEGEN=0``)."""
 SAFETY = SafetyConfig(watchdog=0.035, feedback_timeout=0.1)
 MODES = {
     "live": ExecutionConfig(mode=StreamMode.LIVE, safety=SAFETY),
@@ -100,13 +116,13 @@ def test_the_approach_needs_no_force_beyond_the_limit_between_samples(plan) -> N
 
 @pytest.fixture
 def manager():
-    """A factory: a homed manager under ``LOW`` on the simulator, the bytes sent recorded."""
+    """A factory: a homed manager (``LOW`` by default) on the simulator, the bytes sent recorded."""
     with ExitStack() as stack:
 
-        def factory(config: ExecutionConfig, start: np.ndarray):
+        def factory(config: ExecutionConfig, start: np.ndarray, limits: Limits = LOW):
             clock = RackTime()
             m, rack, transports = sim_manager(
-                config=config, start=start, record_bytes=True, limits=LOW, time=clock
+                config=config, start=start, record_bytes=True, limits=limits, time=clock
             )
             stack.callback(rack.close)
             stack.enter_context(virtual_execution(clock))
@@ -204,3 +220,47 @@ def test_an_approach_the_planner_cannot_make_is_refused_and_nothing_moves(
     for tr in transports:
         assert not set(tr.sent_ops()) & {"LSP", "SP", "RUN", "ENABLE"}
     assert m.running is None
+
+
+@pytest.fixture(scope="module")
+def jerky_plan() -> Plan:
+    """A centimetre's move from ``NEAR_START`` under ``JERKY`` (jerk-limited, as it must be)."""
+    goal = Pose(NEAR_START.position + np.array([-0.01, 0.0, 0.0]), NEAR_START.rotation)
+    return plan_time_optimal(ROBOT, NEAR_START, goal, JERKY)
+
+
+def test_under_a_jerk_limit_the_approach_is_jerk_limited_and_runs(manager, jerky_plan) -> None:
+    m, transports = manager(MODES["buffered"], HOME_MOTORS, JERKY)
+    admission = m.admit()
+    approved = approve(jerky_plan, m.robot, m.limits, admission, approach=True)
+    approach = approved.approach
+    assert approach is not None and approved.approach_certificate is not None
+    eid = m.launch(approved).execution_id
+    st = m.wait(eid, TIMEOUT)
+    assert st.state is ExecutionState.COMPLETED, st.detail
+    n = len(approach)
+    for i, tr in enumerate(transports):
+        positions, _ = sent_setpoints(tr)
+        np.testing.assert_allclose(positions[:n], approach.positions[:, i], atol=1e-7)
+    # The law of what was sent: a jerk-limited plan, valid with its ends.
+    measured = np.asarray(admission.positions)  # as the controllers report them
+    law = approach_plan(m.robot, m.limits, measured, NEAR_START, RATE)
+    np.testing.assert_array_equal(plan_track(law, RATE).positions, approach.positions)
+    assert law.method == "optimal" and isinstance(law.law, JerkMotion), law.method
+    validate(law, ROBOT, JERKY, goal=NEAR_START)  # at rest at the plan's start; raises if not
+    # ... and from the measured motors (its start pose is their forward kinematics).
+    np.testing.assert_allclose(law.motors[0], measured, atol=FK_TOLERANCE)
+    # The motor jerk from the set-point positions alone at 20 kHz: a third difference over
+    # dt^3 is the jerk averaged against a positive unit kernel, so it cannot overshoot the
+    # true peak, and an acceleration step (what a jerk-free approach has) shows as a spike of
+    # step / dt.
+    dense = plan_track(law, DENSE_HZ)
+    dt = dense.dt
+    jerk = np.diff(dense.positions.reshape(len(dense), 6), n=3, axis=0) / dt**3
+    peak = float(np.abs(jerk).max())
+    assert peak <= JERKY.jerk * (1 + TOLERANCES["jerk"]), (peak, JERKY.jerk)
+    assert peak >= 0.95 * JERKY.jerk, peak  # the limit binds: the check can fail
+    # The same check fails the jerk-free approach to the same pose (its acceleration steps).
+    free = plan_track(approach_plan(ROBOT, LOW, measured, NEAR_START, RATE), DENSE_HZ)
+    steps = np.diff(free.positions.reshape(len(free), 6), n=3, axis=0) / dt**3
+    assert float(np.abs(steps).max()) > 10 * JERKY.jerk
