@@ -8,12 +8,20 @@ import numpy as np
 
 from planner.errors import Constraint, PathOutsideWorkVolumeError, Violation
 from planner.kinematics.inverse import InverseKinematicsSolution, violations_of
+from planner.kinematics.jacobian import SingularityMeasures
 from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_margins
 from planner.model.limits import Limits
 from planner.plan.paths import PathDerivatives, SE3Path
 from planner.robot import Robot
 
-__all__ = ["PathCheck", "check_path", "sample_spacing"]
+__all__ = [
+    "PathCheck",
+    "check_path",
+    "check_singularity_margin",
+    "path_check_of",
+    "sample_spacing",
+    "work_volume_margins",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +63,10 @@ def check_path(
 ) -> PathCheck:
     """Check every sample of a path against the work volume and the singularity margin.
 
+    Each sample's inverse kinematics and Jacobian are solved once
+    (:meth:`planner.robot.Robot.pose_kinematics`) and serve the work-volume
+    margins and the singularity measures (:meth:`~planner.robot.Robot.singularity_of`).
+
     Parameters
     ----------
     robot : Robot
@@ -73,7 +85,21 @@ def check_path(
     if s is None:
         s = sample_spacing(path)
     samples = path.evaluate(s)
-    ik = robot.solve_inverse(samples.pose)
+    kin = robot.pose_kinematics(samples.pose)  # the IK and Jacobian of every sample, once
+    margins = work_volume_margins(path, s, kin.ik, limits)
+    sing = robot.singularity_of(kin)
+    check_singularity_margin(path, s, sing, limits)
+    return path_check_of(samples, kin.ik, margins, sing)
+
+
+def work_volume_margins(
+    path: SE3Path, s: np.ndarray, ik: InverseKinematicsSolution, limits: Limits
+) -> np.ndarray:
+    """The samples' work-volume margins, ``limits.table_margin`` applied (N, rows, 3).
+
+    Raises ``PathOutsideWorkVolumeError`` at the first sample (in path order)
+    outside the work volume (an unreachable one included).
+    """
     margins = apply_limit_margins(ik.margins, limits)
     bad = np.any(margins < 0, axis=(1, 2)) | np.any(np.isnan(margins), axis=(1, 2))
     if np.any(bad):
@@ -82,7 +108,17 @@ def check_path(
         raise PathOutsideWorkVolumeError(
             float(s[k]), path.nearest_waypoint(float(s[k])), violation, path.length
         )
-    sing = robot.singularity(samples.pose)
+    return margins
+
+
+def check_singularity_margin(
+    path: SE3Path, s: np.ndarray, sing: SingularityMeasures, limits: Limits
+) -> None:
+    """Refuse a path that comes closer to a singularity than ``limits.singularity_margin``.
+
+    Raises ``PathOutsideWorkVolumeError`` at the first sample (in path order)
+    closer than the margin to a direct or an inverse singularity.
+    """
     to_inverse = sing.to_vertical.min(axis=1)
     direct = sing.direct_measure
     m = limits.singularity_margin
@@ -99,11 +135,20 @@ def check_path(
         raise PathOutsideWorkVolumeError(
             float(s[k]), path.nearest_waypoint(float(s[k])), violation, path.length
         )
+
+
+def path_check_of(
+    samples: PathDerivatives,
+    ik: InverseKinematicsSolution,
+    margins: np.ndarray,
+    sing: SingularityMeasures,
+) -> PathCheck:
+    """The :class:`PathCheck` of samples that passed both checks."""
     return PathCheck(
         samples,
         ik,
         float(np.nanmin(margins[:, list(LENGTH_ROWS)])),
         float(np.nanmin(margins[:, list(ANGLE_ROWS)])),
-        float(direct.min()),
-        float(to_inverse.min()),
+        float(sing.direct_measure.min()),
+        float(sing.to_vertical.min()),
     )

@@ -26,6 +26,7 @@ __all__ = [
     "SpeedBoundConstraint",
     "ToppraPath",
     "grid_terms",
+    "motor_path_rates",
     "speed_bounds",
 ]
 
@@ -59,9 +60,7 @@ def grid_terms(robot: Robot, samples: PathDerivatives) -> GridTerms:
     """Force and motor-velocity coefficients at every grid point (one batch)."""
     pd = path_dynamics(robot.params, robot.mode, samples.pose, samples.first, samples.second)
     n = len(samples.s)
-    # db/ds and d2b/ds2 are the motor velocity and acceleration of the motion
-    # with twist xi_s and acceleration xi_ss.
-    _, db, d2b = robot.motor_state(samples.pose, samples.first, samples.second)
+    db, d2b = motor_path_rates(robot, samples)
     return GridTerms(
         samples,
         pd.a.reshape(n, 6),
@@ -71,6 +70,21 @@ def grid_terms(robot: Robot, samples: PathDerivatives) -> GridTerms:
         db.reshape(n, 6),
         d2b.reshape(n, 6),
     )
+
+
+def motor_path_rates(robot: Robot, samples: PathDerivatives) -> tuple[np.ndarray, np.ndarray]:
+    """``db/ds`` and ``d2b/ds2`` at every grid point, each (N+1, 3, 2) (m per m of s, and per m^2).
+
+    The motor velocity and acceleration of the motion with twist ``xi_s`` and
+    acceleration ``xi_ss``, from the grid poses' inverse kinematics and
+    Jacobian solved once (:meth:`planner.robot.Robot.pose_kinematics`; only
+    the poses a step ahead and behind along ``xi_s`` are solved besides, for
+    the Jacobian's rate). Raises ``UnreachablePoseError`` as
+    :meth:`~planner.robot.Robot.motor_state`.
+    """
+    kin = robot.pose_kinematics(samples.pose)
+    _, db, d2b = robot.motor_state_of(kin, samples.first, samples.second)
+    return db, d2b
 
 
 def speed_bounds(terms: GridTerms, limits: Limits) -> np.ndarray:

@@ -12,7 +12,6 @@ rejection and every stored sample column agree to 1e-12 (relative, with
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -28,6 +27,7 @@ from planner.plan.plan import PLAN_ARRAYS, Plan
 from planner.plan.validate import certified_plan, validate
 from planner.planning.optimal.planner import plan_time_optimal
 from planner.planning.toppra.planner import plan_path
+from tests.support.close import assert_close
 from tests.support.motions import control_motion, jerk_motion
 from tests.support.poses import OPTIMAL_BENCHMARK_MOVES
 from tests.support.validator_old_route import old_route
@@ -36,7 +36,6 @@ ROBOT = Robot.paper()
 A = Pose(np.array([-0.08, 0.0, 0.13]), np.eye(3))
 VIA = Pose(np.array([0.0, 0.04, 0.15]), rotation_about(np.array([1.0, 0, 0]), 0.1))
 B = Pose(np.array([0.05, 0.05, 0.14]), rotation_about(np.array([0, 0, 1.0]), 0.3))
-RTOL, ATOL = 1e-12, 1e-15
 
 
 def _path_motion() -> Motion:
@@ -74,25 +73,6 @@ def _at(motion: Motion, t: float) -> Pose:
     return Pose(state.pose.position[0], state.pose.rotation[0])
 
 
-def _close(a: object, b: object, where: str) -> None:
-    """Equal, floats to RTOL (ATOL near zero), through dataclasses, tuples and arrays."""
-    if dataclasses.is_dataclass(a) and not isinstance(a, type):
-        assert type(a) is type(b), where
-        for field in dataclasses.fields(a):
-            _close(getattr(a, field.name), getattr(b, field.name), f"{where}.{field.name}")
-    elif isinstance(a, tuple | list):
-        assert isinstance(b, tuple | list) and len(a) == len(b), where
-        for k, (x, y) in enumerate(zip(a, b, strict=True)):
-            _close(x, y, f"{where}[{k}]")
-    elif isinstance(a, float) and not isinstance(a, bool):
-        assert isinstance(b, float), where
-        assert math.isclose(a, b, rel_tol=RTOL, abs_tol=ATOL) or a == b, f"{where}: {a} != {b}"
-    elif isinstance(a, np.ndarray):
-        np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL, err_msg=where)
-    else:
-        assert a == b, f"{where}: {a!r} != {b!r}"
-
-
 def _both(fn: Callable[[], object]) -> tuple[object, object]:
     """``fn()`` on the new route, then on the old one."""
     new = fn()
@@ -115,17 +95,17 @@ def test_every_certificate_field_and_stored_column_as_on_the_old_route(name: str
     new, old = _both(lambda: certified_plan(ROBOT, limits, "m", motion, start=start, goal=goal))
     assert isinstance(new, Plan) and isinstance(old, Plan)
     for column in PLAN_ARRAYS:
-        _close(getattr(new, column), getattr(old, column), column)
-    _close(new.certificate, old.certificate, "certified_plan")
+        assert_close(getattr(new, column), getattr(old, column), column)
+    assert_close(new.certificate, old.certificate, "certified_plan")
     assert new.certificate is not None and new.certificate.points > len(new.times) // 2
     # The samples of plan_from_motion (the build's motor state of each instant, once)
     # and validate of a plan given whole.
     built_new, built_old = _both(lambda: plan_from_motion(ROBOT, limits, "m", motion))
     for column in PLAN_ARRAYS:
-        _close(getattr(built_new, column), getattr(built_old, column), f"built {column}")
+        assert_close(getattr(built_new, column), getattr(built_old, column), f"built {column}")
     assert isinstance(built_old, Plan)
     checked = _both(lambda: validate(built_old, ROBOT, limits, start=start, goal=goal))
-    _close(*checked, "validate")
+    assert_close(*checked, "validate")
 
 
 def _tampered(plan: Plan) -> Plan:
@@ -161,15 +141,15 @@ def test_every_rejection_as_on_the_old_route(name: str) -> None:
         return certified_plan(ROBOT, limits, "m", motion, **ends)
 
     new, old = _both(lambda: _rejections(certify))
-    _close(new, old, "certified_plan")
+    assert_close(new, old, "certified_plan")
     assert CHECKS[name] in {r.check for r in new}  # type: ignore[attr-defined]
     plan = plan_from_motion(ROBOT, Limits(), "m", motion)
     new, old = _both(lambda: _rejections(lambda: validate(plan, ROBOT, limits, **ends)))
-    _close(new, old, "validate")
+    assert_close(new, old, "validate")
 
 
 def test_a_tampered_column_rejected_as_on_the_old_route() -> None:
     plan = _tampered(plan_from_motion(ROBOT, Limits(), "m", _control_motion()))
     new, old = _both(lambda: _rejections(lambda: validate(plan, ROBOT, Limits())))
-    _close(new, old, "validate")
+    assert_close(new, old, "validate")
     assert [r.check for r in new] == ["consistency"]  # type: ignore[attr-defined]
