@@ -6,7 +6,8 @@ check asked the robot for the inverse kinematics (the work-volume margins)
 and then ``Robot.singularity`` (the inverse kinematics and the Jacobian
 kernel again, LAPACK's SVD), and the constraints asked ``Robot.motor_state``
 (its own inverse kinematics and Jacobian, and the central difference of the
-Jacobian from two separately checked batches of poses).
+Jacobian from two separately checked batches of poses); and the force
+constraint was given to toppra per grid point (:class:`OldMotorForceConstraint`).
 :func:`old_path_route` puts that route back for the duration of a ``with``
 block, for the test that proves the new one changes no plan
 (``tests/planner/planning/test_plan_path_old_route.py``); nothing else uses it.
@@ -21,6 +22,7 @@ from contextlib import contextmanager
 from unittest import mock
 
 import numpy as np
+from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 from planner.model.limits import Limits
 from planner.plan.paths import PathDerivatives, SE3Path
@@ -28,9 +30,10 @@ from planner.planning import path_check
 from planner.planning.path_check import PathCheck
 from planner.planning.toppra import constraints
 from planner.planning.toppra import planner as toppra_planner
+from planner.planning.toppra.constraints import GridTerms, MotorForceConstraint
 from planner.robot import Robot
 
-__all__ = ["old_check_path", "old_motor_path_rates", "old_path_route"]
+__all__ = ["OldMotorForceConstraint", "old_check_path", "old_motor_path_rates", "old_path_route"]
 
 
 def old_check_path(
@@ -59,5 +62,28 @@ def old_path_route() -> Iterator[None]:
     with (
         mock.patch.object(toppra_planner, "check_path", old_check_path),
         mock.patch.object(constraints, "motor_path_rates", old_motor_path_rates),
+        mock.patch.object(toppra_planner, "MotorForceConstraint", OldMotorForceConstraint),
     ):
         yield
+
+
+class OldMotorForceConstraint(MotorForceConstraint):
+    """:class:`MotorForceConstraint` in toppra's per-grid-point form: ``F = (I, -I)`` at each point.
+
+    The form it had before the rows were given once for the whole grid
+    (toppra's seidel wrapper then forms each grid point's rows by its own product).
+    """
+
+    def __init__(self, terms: GridTerms, limits: Limits, x_max: np.ndarray) -> None:
+        super().__init__(terms, limits, x_max)
+        self.identical = False
+
+    def compute_constraint_params(
+        self, path: object, gridpoints: np.ndarray, *args: object, **kwargs: object
+    ) -> tuple[np.ndarray | None, ...]:
+        """The per-point canonical form (``F`` tiled over the grid), interpolated."""
+        a, b, c, g = self.rows
+        m = a.shape[1]
+        f = np.tile(np.vstack([np.eye(m), -np.eye(m)]), (len(g), 1, 1))
+        g2 = np.concatenate([g, g], axis=1)
+        return canlinear_colloc_to_interpolate(a, b, c, f, g2, None, None, np.asarray(gridpoints))

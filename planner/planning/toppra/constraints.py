@@ -132,6 +132,18 @@ class MotorForceConstraint(LinearConstraint):
     Viscous friction ``d s_dot`` cannot enter toppra's form; it is bounded by
     ``|d| sqrt(x_max)`` and taken off the force limit (conservative).
     Also the optional motor acceleration limit: ``b_ddot = (db/ds) u + (d2b/ds2) x``.
+
+    The two-sided bounds ``-g <= a u + b x + c <= g`` are given to toppra as
+    the one-sided rows ``(a, -a) u + (b, -b) x + (c - g, -c - g) <= 0`` under
+    the identity, the same at every grid point (``identical``): toppra's seidel
+    wrapper then forms its rows in one product instead of one per grid point,
+    the same numbers in the same order as ``F = (I, -I)`` per point gives.
+
+    Attributes
+    ----------
+    rows : tuple of 4 ndarray, each shape (N+1, m)
+        ``a``, ``b``, ``c`` and the bound ``g`` of ``|a u + b x + c| <= g``
+        (m = 6 motor axes, 12 with the acceleration limit).
     """
 
     def __init__(self, terms: GridTerms, limits: Limits, x_max: np.ndarray) -> None:
@@ -147,13 +159,14 @@ class MotorForceConstraint(LinearConstraint):
             rows_b.append(terms.d2b_ds2)
             rows_c.append(np.zeros_like(terms.c))
             rows_g.append(np.full_like(terms.c, limits.acceleration))
-        self._a = np.concatenate(rows_a, axis=1)
-        self._b = np.concatenate(rows_b, axis=1)
-        self._c = np.concatenate(rows_c, axis=1)
-        g = np.concatenate(rows_g, axis=1)
-        m = self._a.shape[1]
-        self._F = np.tile(np.vstack([np.eye(m), -np.eye(m)]), (len(g), 1, 1))
-        self._g = np.concatenate([g, g], axis=1)
+        a, b, c, g = (np.concatenate(r, axis=1) for r in (rows_a, rows_b, rows_c, rows_g))
+        self.rows = (a, b, c, g)
+        self.identical = True
+        self._a = np.concatenate([a, -a], axis=1)
+        self._b = np.concatenate([b, -b], axis=1)
+        self._c = np.concatenate([c - g, -c - g], axis=1)
+        self._F = np.eye(self._a.shape[1])
+        self._g = np.zeros(self._a.shape[1])
         self.dof = 6
 
     def compute_constraint_params(
@@ -161,8 +174,9 @@ class MotorForceConstraint(LinearConstraint):
     ) -> tuple[np.ndarray | None, ...]:
         """The canonical linear form, interpolated over each stage (toppra's interface)."""
         return canlinear_colloc_to_interpolate(
-            self._a, self._b, self._c, self._F, self._g, None, None, np.asarray(gridpoints)
-        )
+            self._a, self._b, self._c, self._F, self._g, None, None, np.asarray(gridpoints),
+            identical=True,
+        )  # fmt: skip
 
 
 class SpeedBoundConstraint(LinearConstraint):

@@ -1,15 +1,16 @@
 """plan_path's path kinematics solved once per grid change no plan and no refusal.
 
 The path check and the toppra constraints take their grid's inverse
-kinematics and Jacobian from one ``Robot.pose_kinematics``; against the old
+kinematics and Jacobian from one ``Robot.pose_kinematics``, and the force
+constraint reaches toppra in one form for the whole grid; against the old
 route (:mod:`tests.support.path_old_route`: the robot's public per-pose
-calls, each solving its own), the plans of ``bench_planning``'s five moves,
-moves through a via pose (a spline; blended, between moving ends), both joint
-orders, a move within 0.2 mm of the table edge and an acceleration-limited
-one whose grid is refined agree in every sample column, the time law, the
-certificate and the statistics (but wall times) to 1e-12, and the refusals
-(force, a boundary speed, work volume, singularity margin) name the same
-constraint, place and amount.
+calls, each solving its own, and the constraint per grid point), the plans
+of ``bench_planning``'s five moves, moves through a via pose (a spline;
+blended, between moving ends), both joint orders, a move within 0.2 mm of the
+table edge and an acceleration-limited one whose grid is refined agree in
+every sample column, the time law, the certificate and the statistics (but
+wall times) to 1e-12, and the refusals (force, a boundary speed, work volume,
+singularity margin) name the same constraint, place and amount.
 """
 
 from __future__ import annotations
