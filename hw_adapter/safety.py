@@ -112,10 +112,13 @@ class SetpointTrack:
     forces : ndarray, shape (N, 3, 2), or None
         Force feed-forward of each axis, N: the plan's motor forces less the
         static part that holds the robot at rest at the same pose (what a
-        drive's integrator carries while it holds), so a track is zero at rest
-        and joins a hold, an approach or a stop without a step (an approach is
-        a plan and carries its own). None: no feed-forward (stopping
-        profiles), the position loop alone.
+        drive's integrator carries while it holds), so a track joins a hold,
+        an approach or a stop without a step in the static part; its dynamic
+        part steps wherever the plan's accelerations do (a time-optimal plan
+        leaves rest at full acceleration, so its first set-point's
+        feed-forward is not zero; a jerk-limited plan's is). An approach is a
+        plan and carries its own. None: no feed-forward (stopping profiles),
+        the position loop alone.
     """
 
     dt: float
