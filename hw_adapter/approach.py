@@ -5,7 +5,8 @@ An approach is planned like any plan, never improvised in motor space:
 1. :func:`hw_adapter.assembly.assembly_of` finds the platform pose the measured motors hold: every
    real assembly (forward kinematics), those whose inverse kinematics in the
    robot's mode puts the motors back within :data:`FK_TOLERANCE`, the one in
-   the work volume nearest the plan's start;
+   the work volume nearest the plan's start (refused when another such one is
+   in the work volume too: the motors cannot tell which the robot is in);
 2. :func:`approach_plan` plans the move from that pose to the plan's start
    pose, rest to rest, under the limits the plan is validated against: with
    the path planner (:func:`~planner.planning.toppra.planner.plan_path`:
@@ -29,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hw_adapter.assembly import assembly_of
+from hw_adapter.assembly import assembly_of, pose_distance
 from hw_adapter.errors import ExecutionRefusedError, Refusal
 from planner.errors import PlanarRobotError, PlanRejectedError
 from planner.model.limits import Limits
@@ -90,8 +91,9 @@ def approach_plan(
     ------
     ExecutionRefusedError
         One refusal ``"approach"``: the motors form no pose of the robot's mode
-        (naming the gap), or the planner's message (unreachable, singular,
-        limits that cannot be met), or the validator's reasons.
+        (naming the gap) or two in the work volume (naming how far apart), or
+        the planner's message (unreachable, singular, limits that cannot be
+        met), or the validator's reasons.
     """
     m = np.asarray(measured, dtype=float).reshape(3, 2)
     try:
@@ -101,6 +103,14 @@ def approach_plan(
     if found.pose is None:
         raise _refused(found.describe(m, robot.mode, FK_TOLERANCE))
     here = found.pose
+    if found.others:  # planned from the wrong one, the motors would move another motion
+        apart = pose_distance(found.others[0], here, robot.params.platform_radius)
+        raise _refused(
+            f"the measured motors hold {1 + len(found.others)} poses of the robot's IK mode "
+            f"{robot.mode} in the work volume (the nearest to the plan's start at "
+            f"{np.round(here.position, 4).tolist()} m, another {apart:.3g} m from it): "
+            "which one the robot is in cannot be told from the motors"
+        )
     try:
         if limits.jerk is None:
             plan = plan_path(robot, [here, start], limits, rate_hz=rate_hz)

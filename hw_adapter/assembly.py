@@ -16,7 +16,11 @@ import numpy as np
 from planner.model.pose import Pose
 from planner.robot import Robot
 
-__all__ = ["Assembly", "assembly_of", "pose_distance"]
+__all__ = ["SAME_POSE", "Assembly", "assembly_of", "pose_distance"]
+
+SAME_POSE = 1e-6
+"""Candidates closer than this (:func:`pose_distance`, m) are one assembly (a repeated root
+of the forward kinematics), not two."""
 
 
 def pose_distance(a: Pose, b: Pose, rotation_scale: float) -> float:
@@ -45,12 +49,17 @@ class Assembly:
         Largest distance of a motor centre from where the inverse kinematics
         (the robot's mode) of the best candidate puts it back, m (inf when
         there is no candidate; for ``pose`` at most the tolerance).
+    others : tuple of Pose
+        The other assemblies of the robot's mode in the work volume, nearest
+        ``near`` first: the motors alone cannot tell the robot is not in one
+        of them (empty on every one of 300 random reachable poses around home).
     """
 
     pose: Pose | None
     reachable: bool
     assemblies: int
     gap: float
+    others: tuple[Pose, ...] = ()
 
     def describe(self, motors: np.ndarray, mode: tuple[int, ...], tolerance: float) -> str:
         """Why no pose was found (for a refusal)."""
@@ -93,7 +102,7 @@ def assembly_of(robot: Robot, motors: np.ndarray, near: Pose, tolerance: float) 
     m = np.asarray(motors, dtype=float).reshape(3, 2)
     found = robot.forward_kinematics(m)
     scale = robot.params.platform_radius
-    best: tuple[tuple[bool, float], Pose, bool] | None = None
+    candidates: list[tuple[tuple[bool, float], Pose, bool]] = []
     closest = np.inf
     for pose in found:
         sol = robot.solve_inverse(pose)
@@ -103,8 +112,14 @@ def assembly_of(robot: Robot, motors: np.ndarray, near: Pose, tolerance: float) 
         if not gap <= tolerance:
             continue  # another IK branch
         key = (not bool(sol.reachable), pose_distance(pose, near, scale))
-        if best is None or key < best[0]:
-            best = (key, pose, bool(sol.reachable))
-    if best is None:
+        candidates.append((key, pose, bool(sol.reachable)))
+    if not candidates:
         return Assembly(None, False, len(found), closest)
-    return Assembly(best[1], best[2], len(found), closest)
+    candidates.sort(key=lambda c: c[0])
+    _, pose, reachable = candidates[0]
+    others = tuple(
+        p
+        for _, p, inside in candidates[1:]
+        if inside and pose_distance(p, pose, scale) > SAME_POSE  # not a repeated root
+    )
+    return Assembly(pose, reachable, len(found), closest, others)

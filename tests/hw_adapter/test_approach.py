@@ -264,3 +264,46 @@ def test_under_a_jerk_limit_the_approach_is_jerk_limited_and_runs(manager, jerky
     free = plan_track(approach_plan(ROBOT, LOW, measured, NEAR_START, RATE), DENSE_HZ)
     steps = np.diff(free.positions.reshape(len(free), 6), n=3, axis=0) / dt**3
     assert float(np.abs(steps).max()) > 10 * JERKY.jerk
+
+
+class _SecondAssembly(Robot):
+    """THE PAPER'S ROBOT WITH A MADE-UP SECOND ASSEMBLY (the rule under test, not the kinematics).
+
+    Its forward kinematics adds ``extra`` to the real assemblies, and the inverse
+    kinematics of ``extra`` gives back those of ``twin_of``: two poses of the mode in
+    the work volume for the same motors, which the real robot shows nowhere around home
+    (one on each of 300 random reachable poses), but which the motors alone could not
+    tell apart if it did.
+    """
+
+    def __init__(self, extra: Pose, twin_of: Pose) -> None:
+        super().__init__(ROBOT.params, ROBOT.mode)
+        self._extra, self._twin_of = extra, twin_of
+
+    def forward_kinematics(self, motors: np.ndarray) -> list[Pose]:
+        return [*super().forward_kinematics(motors), self._extra]
+
+    def solve_inverse(self, pose: Pose, mode=None):
+        same = np.array_equal(pose.position, self._extra.position) and np.array_equal(
+            pose.rotation, self._extra.rotation
+        )
+        return super().solve_inverse(self._twin_of if same else pose, mode)
+
+
+@pytest.mark.parametrize(
+    ("offset", "refused"), [(np.array([0.02, 0.0, 0.0]), True), (np.zeros(3), False)],
+    ids=["another_pose", "a_repeated_root"],
+)  # fmt: skip
+def test_motors_that_hold_two_poses_of_the_mode_are_refused(plan, offset, refused) -> None:
+    extra = Pose(HOME.position + offset, HOME.rotation)
+    robot = _SecondAssembly(extra, HOME)
+    if not refused:  # the same pose found twice is one assembly
+        approach = approach_plan(robot, LOW, HOME_MOTORS, plan.sample(0.0).pose, RATE)
+        assert validate(approach, ROBOT, LOW, start=HOME, goal=plan.sample(0.0).pose)
+        return
+    with pytest.raises(ExecutionRefusedError) as info:
+        approach_plan(robot, LOW, HOME_MOTORS, plan.sample(0.0).pose, RATE)
+    (refusal,) = info.value.refusals
+    assert refusal.check == "approach", refusal
+    assert "hold 2 poses of the robot's IK mode" in refusal.detail, refusal.detail
+    assert "another 0.02 m from it" in refusal.detail, refusal.detail
