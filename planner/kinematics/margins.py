@@ -12,7 +12,7 @@ import numpy as np
 from planner.kinematics import _kernels
 from planner.model.limits import Limits
 
-__all__ = ["ANGLE_ROWS", "LENGTH_ROWS", "apply_limit_margins"]
+__all__ = ["ANGLE_ROWS", "LENGTH_ROWS", "apply_limit_margins", "first_outside"]
 
 LENGTH_ROWS = (_kernels.M_HEIGHT, _kernels.M_TABLE, _kernels.M_OVERLAP, _kernels.M_INTERFERENCE)
 """Margins in m: height (reach), table, motor overlap, link interference."""
@@ -40,3 +40,15 @@ def apply_limit_margins(margins: np.ndarray, limits: Limits) -> np.ndarray:
     out = margins.copy()
     out[:, _kernels.M_TABLE] -= limits.table_margin
     return out
+
+
+def first_outside(margins: np.ndarray) -> int | None:
+    """The first row of a batch outside the work volume (a negative or NaN margin), or None.
+
+    Parameters
+    ----------
+    margins : ndarray, shape (N, 7, 3)
+        m and rad (NaN where a pose is unreachable).
+    """
+    bad = np.any(margins < 0, axis=(1, 2)) | np.any(np.isnan(margins), axis=(1, 2))
+    return int(np.flatnonzero(bad)[0]) if np.any(bad) else None

@@ -39,7 +39,12 @@ import numpy as np
 
 from planner.errors import PlanRejectedError, Rejection
 from planner.kinematics.inverse import violations_of
-from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_margins
+from planner.kinematics.margins import (
+    ANGLE_ROWS,
+    LENGTH_ROWS,
+    apply_limit_margins,
+    first_outside,
+)
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
 from planner.model.pose import Pose
@@ -201,9 +206,8 @@ def _inside_work_volume(margins: np.ndarray, limits: Limits, t: np.ndarray, at: 
                         ) -> np.ndarray:  # fmt: skip
     """The margins (U, 7, 3) with the limits' own; ends the search at the first one outside."""
     margins = apply_limit_margins(margins, limits)
-    bad = np.any(margins < 0, axis=(1, 2)) | np.any(np.isnan(margins), axis=(1, 2))
-    if np.any(bad):
-        k = int(np.flatnonzero(bad)[0])
+    k = first_outside(margins)
+    if k is not None:
         v = violations_of(margins[k])
         detail = v[0].describe() if v else "unreachable"
         when = float(t[at.first[k]])

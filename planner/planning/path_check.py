@@ -9,7 +9,7 @@ import numpy as np
 from planner.errors import Constraint, PathOutsideWorkVolumeError, Violation
 from planner.kinematics.inverse import InverseKinematicsSolution, violations_of
 from planner.kinematics.jacobian import SingularityMeasures
-from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_margins
+from planner.kinematics.margins import ANGLE_ROWS, LENGTH_ROWS, apply_limit_margins, first_outside
 from planner.model.limits import Limits
 from planner.plan.paths import PathDerivatives, SE3Path
 from planner.robot import Robot
@@ -101,9 +101,8 @@ def work_volume_margins(
     outside the work volume (an unreachable one included).
     """
     margins = apply_limit_margins(ik.margins, limits)
-    bad = np.any(margins < 0, axis=(1, 2)) | np.any(np.isnan(margins), axis=(1, 2))
-    if np.any(bad):
-        k = int(np.flatnonzero(bad)[0])
+    k = first_outside(margins)
+    if k is not None:
         violation = violations_of(margins[k])[0]
         raise PathOutsideWorkVolumeError(
             float(s[k]), path.nearest_waypoint(float(s[k])), violation, path.length
