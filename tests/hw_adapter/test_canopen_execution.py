@@ -13,8 +13,11 @@ loop, the bus, the drives (their heartbeats too) and the twin, moved by the
 execution thread's own sleeps, cycle by cycle; faults are injected from the loop's
 cycle hook at a given progress. So each execution is the same sequence of cycles
 whatever the load of the machine, and its timing bounds (watchdogs, heartbeats,
-following error) are exact. ``connect``'s own wiring (boot, set-up, homing) is
-checked on the wall clock, with nothing timed.
+following error) are exact; the homing before each execution runs on the same
+time (``controllers_on_virtual_time``: the controllers' waits move the clock), so
+every execution starts from the same state of the drives and the twin.
+``connect``'s own wiring (boot, set-up, homing) is checked on the wall clock, with
+nothing timed.
 """
 
 from __future__ import annotations
@@ -50,7 +53,13 @@ from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
-from tests.support.canopen import REPLY_TIMEOUT, Rig, fresh_channel, virtual_execution
+from tests.support.canopen import (
+    REPLY_TIMEOUT,
+    Rig,
+    controllers_on_virtual_time,
+    fresh_channel,
+    virtual_execution,
+)
 from tests.support.realtime import TIMEOUT
 
 # The watchdogs are wider than the defaults, the same for every case, as when these
@@ -114,9 +123,8 @@ def executing(
         ExecutionManager(rig.driver, rig.robot, DEMO_LIMITS, InMemoryRecorder(), config) as m,
         virtual_execution(rig),
     ):
-        rig.stepping(m.home)
-        # The homing is stepped beside the controller's own wait for it (on the wall
-        # clock), so its cycles vary: the execution starts once the motors are still.
+        with controllers_on_virtual_time(rig):  # the same cycles on every run
+            m.home()
         assert any(still(rig, 1e-8) for _ in range(40)), "the motors still after homing"
         yield rig, m
 
@@ -264,8 +272,7 @@ def test_a_plan_completes_on_the_digital_twin(query, mode):
     plan = demo_plan()
     with executing(RATE + query, mode, twin=True) as (rig, m):
         twin = rig.drives.plant
-        # From the start: the homing before it is stepped beside the controller's
-        # own wait for it (on the wall clock), so its cycles vary.
+        # From the execution's start, not the homing's.
         st = run(m, plan, before=lambda: [twin.motor(i).reset_tracking() for i in range(3)])
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
         error = np.linalg.norm(twin.motors - plan.motors[-1], axis=1).max()

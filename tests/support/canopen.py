@@ -29,6 +29,7 @@ from types import TracebackType
 import can
 import numpy as np
 
+import hw_adapter.canopen.controller
 from hw_adapter.addresses import CanopenAddress, parse_controller_url
 from hw_adapter.canopen.bus import CanopenBus
 from hw_adapter.canopen.connect import canopen_driver
@@ -45,6 +46,7 @@ from tests.support.virtual import VirtualClock, on_virtual_time
 __all__ = [
     "FrameLog",
     "Rig",
+    "controllers_on_virtual_time",
     "fresh_channel",
     "virtual_execution",
     "wait_for",
@@ -83,6 +85,54 @@ def virtual_execution(rig: Rig) -> Iterator[None]:
     assert rig.clock is not None, "virtual_execution needs Rig(virtual=True)"
     with on_virtual_time(rig.clock, rig.sleep):
         yield
+
+
+class _VirtualWait(threading.Condition):
+    """A controller's "something changed" condition whose waits move virtual time.
+
+    ``wait(timeout)`` lets go of the controller's lock (all its levels, as a
+    condition does), moves the rig's clock on by ``timeout`` (every cycle due on
+    the way run to its end: every frame answered and handled) and takes the lock
+    back; the caller then looks again at what it waits for. Notifications have
+    no one to wake.
+    """
+
+    def __init__(self, lock: threading.RLock, sleep: Callable[[float], None]) -> None:
+        super().__init__(lock)
+        self._move = sleep
+
+    def wait(self, timeout: float | None = None) -> bool:
+        assert timeout is not None, "a controller's wait on virtual time needs a timeout"
+        saved = self._release_save()  # type: ignore[attr-defined]
+        try:
+            self._move(timeout)
+        finally:
+            self._acquire_restore(saved)  # type: ignore[attr-defined]
+        return True
+
+
+@contextmanager
+def controllers_on_virtual_time(rig: Rig) -> Iterator[None]:
+    """The controllers' own waits (homing, mode changes, enabling) on the rig's virtual time.
+
+    On the wall clock a controller waits for the drives while the test steps the
+    cycles beside it (:meth:`Rig.stepping`), so how many cycles a homing takes,
+    and the twin's state when its brakes close after it, depend on the machine's
+    load. Inside, the waiting thread moves the clock itself: its polls sleep
+    :meth:`Rig.sleep` and its waits for a statusword move the clock by their
+    timeout, so a homing is the same sequence of cycles on every run. Call the
+    controllers from the test's thread; nothing else may step the rig meanwhile.
+    """
+    assert rig.clock is not None, "controllers_on_virtual_time needs Rig(virtual=True)"
+    kept = [c._changed for c in rig.controllers]
+    with on_virtual_time(rig.clock, rig.sleep, (hw_adapter.canopen.controller,)):
+        for c in rig.controllers:
+            c._changed = _VirtualWait(c._lock, rig.sleep)
+        try:
+            yield
+        finally:
+            for c, changed in zip(rig.controllers, kept, strict=True):
+                c._changed = changed
 
 
 def fresh_channel() -> str:
