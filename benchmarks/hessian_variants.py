@@ -5,7 +5,14 @@ room re-solves): ``"limited-memory"`` (IPOPT's quasi-Newton update, the
 planner's default), ``"exact"`` (CasADi's Hessian of the Lagrangian, held by
 the compiled library too) or ``"structured"`` (the same Hessian assembled from
 per-node and per-interval ones, :mod:`structured_hessian`; compiled C only),
-and IPOPT options for both. Each variant's problems
+and IPOPT options for both (``"ipopt"``) or for the fine solve and its room
+re-solves only (``"fine_ipopt"``, such as a small ``mu_init`` for the warm-started
+solve). ``"end_forces": "free"`` leaves the two duplicated end-node forces
+unbounded (the first node's incoming and the last one's outgoing ones: the same
+equations as their twins, whose bounds hold them; bounds only, the same
+libraries). ``"smoothing": w`` builds the problems with the cost's smoothing weight
+``w`` instead of ``SMOOTHING`` (their libraries in a cache directory of their own,
+``smoothing-<w>`` beside the planner's). Each variant's problems
 are built with its Hessian (their own compiled libraries,
 ``planner.planning.optimal.compiled``) and cached apart from the planner's.
 
@@ -23,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -31,6 +39,7 @@ from typing import Any
 from unittest import mock
 
 import casadi as ca
+import numpy as np
 from structured_hessian import compiled_structured
 
 from planner import Plan, Pose, Robot
@@ -38,9 +47,11 @@ from planner.model.limits import Limits
 from planner.model.params import RobotParams
 from planner.planning.optimal import planner as optimal_planner
 from planner.planning.optimal import problem as optimal_problem
+from planner.planning.optimal.compiled import cache_dir
 from planner.planning.optimal.planner import plan_time_optimal
-from planner.planning.optimal.problem import Problem
+from planner.planning.optimal.problem import Bounds, Problem
 
+CACHE_ENV = "PLANAR_CACHE_DIR"
 ITERATION_KEYS = ("coarse_iterations", "fine_iterations", "room_iterations")
 """A plan's IPOPT iterations in all: the coarse solve, the fine one, the room re-solves."""
 HESSIANS = ("limited-memory", "exact", "structured")
@@ -50,16 +61,21 @@ compiled C only)."""
 
 @dataclass(frozen=True)
 class HessianVariant:
-    """The Hessian of the coarse and of the fine solves, and IPOPT options of both."""
+    """The Hessian of the coarse and of the fine solves, IPOPT options of both and of the
+    fine one only."""
 
     coarse: str = "limited-memory"
     fine: str = "limited-memory"
     ipopt: tuple[tuple[str, object], ...] = ()
     name: str = ""
+    fine_ipopt: tuple[tuple[str, object], ...] = ()
+    free_end_forces: bool = False
+    smoothing: float | None = None
 
     @classmethod
     def parse(cls, spec: str | dict[str, Any]) -> HessianVariant:
-        """``"exact"`` (both sizes) or ``{"coarse": .., "fine": .., "ipopt": {..}, "name": ..}``."""
+        """``"exact"`` (both sizes) or ``{"coarse": .., "fine": .., "ipopt": {..},
+        "fine_ipopt": {..}, "end_forces": "bounded" | "free", "smoothing": w, "name": ..}``."""
         if isinstance(spec, str):
             spec = {"coarse": spec, "fine": spec}
         coarse = spec.get("coarse", "limited-memory")
@@ -68,8 +84,22 @@ class HessianVariant:
             if hessian not in HESSIANS:
                 raise ValueError(f"Hessian {hessian!r} is not one of {HESSIANS}")
         ipopt = tuple(sorted(spec.get("ipopt", {}).items()))
-        name = spec.get("name") or " ".join([f"{coarse}/{fine}", *(f"{k}={v}" for k, v in ipopt)])
-        return cls(coarse, fine, ipopt, name)
+        fine_ipopt = tuple(sorted(spec.get("fine_ipopt", {}).items()))
+        end_forces = spec.get("end_forces", "bounded")
+        if end_forces not in ("bounded", "free"):
+            raise ValueError(f"end_forces {end_forces!r} is not 'bounded' or 'free'")
+        free = end_forces == "free"
+        smoothing = spec.get("smoothing")
+        if smoothing is not None and "structured" in (coarse, fine):
+            raise ValueError("the structured Hessian is built with the planner's SMOOTHING")
+        name = spec.get("name") or " ".join(
+            [f"{coarse}/{fine}", *(f"{k}={v}" for k, v in ipopt)]
+            + [f"fine {k}={v}" for k, v in fine_ipopt]
+            + (["end forces free"] if free else [])
+            + ([f"smoothing {smoothing:g}"] if smoothing is not None else [])
+        )
+        smoothing = None if smoothing is None else float(smoothing)
+        return cls(coarse, fine, ipopt, name, fine_ipopt, free, smoothing)
 
 
 @dataclass(eq=False)
@@ -78,9 +108,22 @@ class _VariantProblem(Problem):
 
     variant_options: tuple[tuple[str, object], ...] = ()
     log: list[dict[str, Any]] = field(default_factory=list)
+    free_end_forces: bool = False
 
     def solver(self, options: tuple[tuple[str, object], ...] = ()) -> Any:
         return _Recorded(super().solver((*self.variant_options, *options)), self.log)
+
+    def bounds(self, *args: Any, **kwargs: Any) -> Bounds:
+        bounds = super().bounds(*args, **kwargs)
+        if not self.free_end_forces:
+            return bounds
+        # F (12, n+1) is last in w, column-major: the first node's incoming forces are
+        # its first 6 entries, the last node's outgoing ones its last 6.
+        lbx, ubx = bounds.lbx.copy(), bounds.ubx.copy()
+        first = len(lbx) - 12 * (self.n + 1)
+        for ends in (slice(first, first + 6), slice(len(lbx) - 6, len(lbx))):
+            lbx[ends], ubx[ends] = -np.inf, np.inf
+        return dataclasses.replace(bounds, lbx=lbx, ubx=ubx)
 
 
 class _Recorded:
@@ -98,24 +141,39 @@ class _Recorded:
         return self._function.stats()
 
 
-_BUILDS: dict[str, Any] = {}
-"""A problem cache per Hessian (the planner's is keyed by none)."""
-_PROBLEMS: dict[tuple[str, tuple[tuple[str, object], ...], int], _VariantProblem] = {}
+_BUILDS: dict[tuple[str, float | None], Any] = {}
+"""A problem cache per Hessian and smoothing weight (the planner's is keyed by neither)."""
+_PROBLEMS: dict[tuple[Any, ...], _VariantProblem] = {}
 
 
 def _built(
-    params: RobotParams, mode: tuple[int, ...], limits: Limits, n: int, hessian: str
+    params: RobotParams,
+    mode: tuple[int, ...],
+    limits: Limits,
+    n: int,
+    hessian: str,
+    smoothing: float | None = None,
 ) -> Problem:
     if hessian == "structured":
         source, shapes = compiled_structured(params, mode, limits, n)
         n_smooth = len(optimal_problem.smooth_bounds(params, mode, Limits())[0])
         structure = optimal_problem.Structure.of(limits)
         return Problem(source, n, structure, n_smooth, shapes, params, mode)
-    if hessian not in _BUILDS:
-        _BUILDS[hessian] = functools.lru_cache(maxsize=8)(optimal_problem._build.__wrapped__)
-    with mock.patch.dict(optimal_problem.IPOPT_OPTIONS, {"hessian_approximation": hessian}):
+    if (hessian, smoothing) not in _BUILDS:
+        build = functools.lru_cache(maxsize=8)(optimal_problem._build.__wrapped__)
+        _BUILDS[hessian, smoothing] = build
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(
+            mock.patch.dict(optimal_problem.IPOPT_OPTIONS, {"hessian_approximation": hessian})
+        )
+        if smoothing is not None:
+            # The library key does not hold the weight: a cache directory of its own.
+            directory = cache_dir().parent / f"smoothing-{smoothing:g}"
+            stack.enter_context(mock.patch.object(optimal_problem, "SMOOTHING", smoothing))
+            stack.enter_context(mock.patch.dict(os.environ, {CACHE_ENV: str(directory)}))
         structure = optimal_problem.Structure.of(limits)
-        return _BUILDS[hessian](params, tuple(int(v) for v in mode), structure, n, False)
+        build = _BUILDS[hessian, smoothing]
+        return build(params, tuple(int(v) for v in mode), structure, n, False)
 
 
 @contextlib.contextmanager
@@ -128,14 +186,17 @@ def active(variant: HessianVariant, fine: int, log: list[dict[str, Any]]) -> Ite
     ) -> Problem:
         assert not condensed
         hessian = variant.fine if n >= fine else variant.coarse
-        key = (hessian, variant.ipopt, n)
+        ipopt = (*variant.ipopt, *variant.fine_ipopt) if n >= fine else variant.ipopt
+        key = (hessian, ipopt, variant.free_end_forces, variant.smoothing, n)
         if key not in _PROBLEMS:
-            base = _built(params, mode, limits, n, hessian)
+            base = _built(params, mode, limits, n, hessian, variant.smoothing)
             fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(Problem)}
             fields.pop("_solvers")
             approximation = "exact" if hessian == "structured" else hessian
-            options = (("hessian_approximation", approximation), *variant.ipopt)
-            _PROBLEMS[key] = _VariantProblem(**fields, variant_options=options)
+            options = (("hessian_approximation", approximation), *ipopt)
+            _PROBLEMS[key] = _VariantProblem(
+                **fields, variant_options=options, free_end_forces=variant.free_end_forces
+            )
         problem = _PROBLEMS[key]
         problem.log = log
         return problem
