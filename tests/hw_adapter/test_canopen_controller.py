@@ -23,7 +23,7 @@ from hw_adapter.demo import DEMO_LIMITS
 from hw_adapter.errors import CommandRejectedError, ControllerFaultError, TransportError
 from hw_adapter.protocol import DriveState, Fault
 from planner.robot import Robot
-from tests.support.canopen import Rig, wait_for
+from tests.support.canopen import Rig, controllers_on_virtual_time, wait_for
 
 S = State402
 MANUAL = "nodes=1,2,3&mode=csp&rate_hz=250&heartbeat_ms=1000"
@@ -387,7 +387,8 @@ def test_homing_goes_to_the_switches():
     start = robot_home + np.array([[0.01, -0.02], [0.0, 0.01], [-0.01, 0.0]])
     query = "nodes=1,2,3&mode=csp&rate_hz=250"
     with Rig(query, motors=start, home=robot_home, virtual=True) as rig:
-        rig.stepping(rig.driver.home)
+        with controllers_on_virtual_time(rig):
+            rig.driver.home()
         assert all(c._homed for c in rig.controllers)
         assert np.abs(rig.driver.status().positions - robot_home).max() < 2e-7
         assert np.abs(rig.drives.plant.motors - robot_home).max() < 1e-9

@@ -385,9 +385,17 @@ class Rig:
         return out[0]
 
     def home(self) -> None:
-        """Home and disable the drives (stepping the cycles when manual)."""
+        """Home and disable the drives.
+
+        On virtual time the controllers' waits move the clock
+        (:func:`controllers_on_virtual_time`); manual, the cycles are stepped beside
+        them (:meth:`stepping`).
+        """
         if self.bus._thread_wanted:
             self.driver.home()
+        elif self.clock is not None:
+            with controllers_on_virtual_time(self):
+                self.driver.home()
         else:
             self.stepping(self.driver.home)
         self.driver.disable()
