@@ -203,8 +203,12 @@ def test_motors_that_form_no_pose_of_the_mode_are_refused(plan, motors, named) -
         # Tilted 40 degrees: holding it alone needs 11.4 N of a 6 N limit.
         (Pose(HOME.position, Rotation.from_euler("x", 40.0, degrees=True).as_matrix()),
          "force limit binds at s = 0 m"),
-        # Raised to 0.2 m: the motors overlap, out of the work volume.
-        (Pose(np.array([0.0, 0.0, 0.2]), np.eye(3)), "leaves the work volume"),
+        # 0.21 m along x: motor 0 off the table by 15 mm, out of the work volume.
+        # (Not raised to 0.2 m, the links vertical: the forward kinematics of those
+        # motors does not hold that pose, and which of its roots the simulated
+        # robot started from, one of undefined dynamics on one machine, came down
+        # to the machine's rounding.)
+        (Pose(np.array([0.21, 0.0, 0.12]), np.eye(3)), "leaves the work volume"),
     ],
     ids=["limit_cannot_hold_it", "outside_the_work_volume"],
 )  # fmt: skip
