@@ -23,7 +23,12 @@ def test_an_execution_over_http_completes_on_canopen_drives(tmp_path, monkeypatc
         "&heartbeat_ms=200&mode=ip"
     )
     monkeypatch.setenv("PLANAR_CONTROLLER", url)
-    settings = settings_for(sqlite_url(tmp_path / "store.sqlite3"), planning_processes=1)
+    # The adapter ends with the test's service (no 30 s linger): its simulated drives
+    # tick every millisecond in its interpreter, which a lingering adapter would go
+    # on doing beside the next module's adapter on a 2-core machine.
+    settings = settings_for(
+        sqlite_url(tmp_path / "store.sqlite3"), planning_processes=1, adapter_linger_s=0.0
+    )
     assert settings.controller == url  # from the environment
     with running_client(settings) as (app, client):
         controller = client.get("/v1/controller", headers=auth(READER)).json()
