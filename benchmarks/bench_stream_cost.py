@@ -73,7 +73,7 @@ class _Meter:
 
         def measured_send(loop, target: int, record: bool = True) -> None:
             send(loop, target, record)
-            if loop.t_run:
+            if loop.t_run and loop.sent < loop.n:  # (the plan's end drains the queue)
                 meter.margins.append(loop.sent * loop.dt - (clock() - loop.t_run))
 
         SimRack._tick = timed_tick
