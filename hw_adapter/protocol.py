@@ -45,6 +45,7 @@ __all__ = [
     "TrackingReport",
     "crc16",
     "feedback_fields",
+    "feedback_values",
     "seq_diff",
     "tracking_fields",
 ]
@@ -484,8 +485,13 @@ class LineCodec(Codec):
 
     def encode_reply(self, seq: int, kind: Kind, ack: int | None, fields: tuple[str, ...]) -> bytes:
         r"""``<seq> <KIND> <ack> [field ...]*<crc>\\n``."""
-        head = [str(seq % SEQ_MODULUS), kind.value, "-" if ack is None else str(ack)]
-        return _frame(" ".join(head + [str(x) for x in fields]))
+        head = f"{seq % SEQ_MODULUS} {kind.value} {'-' if ack is None else str(ack)}"
+        if not fields:
+            return _frame(head)
+        try:
+            return _frame(f"{head} {' '.join(fields)}")
+        except TypeError:  # a field that is not text yet
+            return _frame(f"{head} {' '.join(str(x) for x in fields)}")
 
     def decode_requests(
         self, data: bytes
@@ -511,28 +517,62 @@ class LineCodec(Codec):
             except ProtocolError as exc:
                 out.append(exc)
                 continue
-            try:
-                op = Op(f[1])
-            except ValueError:
+            op = _OPS.get(f[1])
+            if op is None:
                 out.append(BadRequest(seq, "OP", f"unknown operation {f[1][:32]!r}"))
                 continue
             out.append((seq, Request(op, tuple(f[2:]))))
         return out
 
 
+_OPS = {op.value: op for op in Op}
+"""Each operation by its text (what ``Op(text)`` finds, without the enum's call)."""
+
+
 def feedback_fields(fb: Feedback) -> tuple[str, ...]:
     """The ``FB`` payload fields of ``fb`` (controller side)."""
+    return feedback_values(
+        fb.t,
+        fb.traj_t,
+        fb.position[0],
+        fb.position[1],
+        fb.velocity[0],
+        fb.velocity[1],
+        fb.state,
+        fb.faults,
+        fb.queue,
+        fb.underruns,
+    )
+
+
+def feedback_values(
+    t: float,
+    traj_t: float | None,
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    state: DriveState,
+    faults: Fault,
+    queue: int,
+    underruns: int,
+) -> tuple[str, ...]:
+    """The ``FB`` payload fields of the values of a :class:`Feedback` (controller side).
+
+    What :func:`feedback_fields` writes, without building a :class:`Feedback`
+    first (a simulated controller answers 1000 set-points a second).
+    """
     return (
-        str(round(fb.t * 1e6)),
-        "-" if fb.traj_t is None else str(round(fb.traj_t * 1e6)),
-        f"{fb.position[0]:.7f}",
-        f"{fb.position[1]:.7f}",
-        f"{fb.velocity[0]:.6f}",
-        f"{fb.velocity[1]:.6f}",
-        fb.state.value,
-        f"{int(fb.faults):X}",
-        str(fb.queue),
-        str(fb.underruns),
+        str(round(t * 1e6)),
+        "-" if traj_t is None else str(round(traj_t * 1e6)),
+        f"{x:.7f}",
+        f"{y:.7f}",
+        f"{vx:.6f}",
+        f"{vy:.6f}",
+        state.value,
+        f"{int(faults):X}",
+        str(queue),
+        str(underruns),
     )
 
 

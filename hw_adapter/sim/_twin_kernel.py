@@ -20,7 +20,8 @@ this module never allocates per step.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -409,3 +410,18 @@ def make_workspace() -> Workspace:
         np.empty(6),
         ik,
     )
+
+
+def entry_point(kernel: Any, args: tuple[object, ...]) -> Callable[..., Any]:
+    """The compiled function ``kernel`` runs for arguments of the types of ``args``.
+
+    Calling it skips the dispatcher's typing of every argument (about 10 us for
+    :func:`advance`'s two dozen arrays, as much as a step); it must only get
+    arguments of those same types (the twin's own arrays, always). The
+    dispatcher itself when no compiled version matches (a pure-Python run).
+    """
+    try:
+        sig = tuple(kernel.typeof_pyval(a) for a in args)
+        return kernel.overloads[sig].entry_point
+    except (AttributeError, KeyError):
+        return kernel

@@ -31,6 +31,8 @@ __all__ = [
 _INTEGER = re.compile(r"-?[0-9]{1,12}")
 _NUMBER = re.compile(r"[-+]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][-+]?[0-9]{1,3})?")
 _TOKEN = re.compile(r"[!-~]{1,32}")  # printable ASCII, no space
+_is_integer, _is_number, _is_token = _INTEGER.fullmatch, _NUMBER.fullmatch, _TOKEN.fullmatch
+_isfinite = math.isfinite
 
 
 class ArgumentError(SimulatorError):
@@ -44,7 +46,7 @@ def integer(lo: int, hi: int) -> Parser:
     """Decimal integer in ``[lo, hi]``."""
 
     def parse(text: str) -> int:
-        if not _INTEGER.fullmatch(text):
+        if not _is_integer(text):
             raise ValueError(f"{text!r} is not an integer")
         value = int(text)
         if not lo <= value <= hi:
@@ -56,17 +58,17 @@ def integer(lo: int, hi: int) -> Parser:
 
 def number(text: str) -> float:
     """A finite decimal number (no ``nan``, ``inf``, ``0x``, ``_``)."""
-    if len(text) > 32 or not _NUMBER.fullmatch(text):
+    if len(text) > 32 or not _is_number(text):
         raise ValueError(f"{text[:40]!r} is not a finite number")
     value = float(text)
-    if not math.isfinite(value):
+    if not _isfinite(value):
         raise ValueError(f"{text!r} is not a finite number")
     return value
 
 
 def token(text: str) -> str:
     """One printable word of at most 32 characters."""
-    if not _TOKEN.fullmatch(text):
+    if not _is_token(text):
         raise ValueError(f"{text[:40]!r} is not a word of 1-32 printable characters")
     return text
 
@@ -116,6 +118,14 @@ class Signature:
     rest: bool = False
     optional: tuple[Arg, ...] = ()
 
+    def __post_init__(self) -> None:
+        # (name, parser) of each argument, without and with the optional ones:
+        # a controller parses 3000 requests a second.
+        required = tuple((a.name, a.parse) for a in self.args)
+        full = required + tuple((a.name, a.parse) for a in self.optional)
+        object.__setattr__(self, "_required", required)
+        object.__setattr__(self, "_full", full if self.optional else None)
+
     def parse(self, values: tuple[object, ...]) -> tuple[object, ...]:
         """The parsed arguments.
 
@@ -124,20 +134,22 @@ class Signature:
         ArgumentError
             Wrong count, or an argument its parser refuses.
         """
-        args = self.args
-        if self.optional and len(values) == len(args) + len(self.optional):
-            args = (*args, *self.optional)
-        n = len(args)
-        if len(values) < n or (len(values) > n and not self.rest):
-            raise ArgumentError(
-                "", f"expects {self or 'no arguments'}, got {len(values)} arguments"
-            )
+        count = len(values)
+        spec: tuple[tuple[str, Parser], ...] = self._required  # type: ignore[attr-defined]
+        full: tuple[tuple[str, Parser], ...] | None = self._full  # type: ignore[attr-defined]
+        if full is not None and count == len(full):
+            spec = full
+        n = len(spec)
+        if count < n or (count > n and not self.rest):
+            raise ArgumentError("", f"expects {self or 'no arguments'}, got {count} arguments")
         out: list[object] = []
-        for arg, value in zip(args, values[:n], strict=True):
+        for (name, parse), value in zip(spec, values, strict=False):  # the first n values
             try:
-                out.append(arg.parse(str(value)))
+                out.append(parse(value if type(value) is str else str(value)))
             except ValueError as exc:
-                raise ArgumentError(arg.name, str(exc)) from None
+                raise ArgumentError(name, str(exc)) from None
+        if count == n:
+            return tuple(out)
         return (*out, *(str(v) for v in values[n:]))
 
     def __str__(self) -> str:

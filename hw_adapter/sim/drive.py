@@ -10,6 +10,7 @@ refuses the same, so a host bug shows here before it shows on a robot.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,35 +130,38 @@ _AXES = ("x", "y")
 
 def check_target(
     params: DriveParams,
-    position: np.ndarray,
-    velocity: np.ndarray,
-    origin: np.ndarray | None = None,
+    position: Sequence[float],
+    velocity: Sequence[float],
+    origin: Sequence[float] | None = None,
 ) -> Refusal | None:
     """A target the drive can follow: in travel, not too fast, and no jump.
 
     Parameters
     ----------
     params : DriveParams
-    position, velocity : ndarray, shape (2,)
+    position, velocity : sequence of float, shape (2,)
         The set-point, m and m/s (finite: the parser refuses the rest).
-    origin : ndarray, shape (2,), optional
+    origin : sequence of float, shape (2,), optional
         Where the target must be within the following-error limit of, m: the
         measured position for the first set-point of a motion, the stream's
         own extrapolation after it (live mode). None skips the check (a
         buffered set-point after another, see :func:`check_step`).
     """
-    if params.travel is not None:
-        for j, (lo, hi) in enumerate(params.travel):
+    travel = params.travel
+    if travel is not None:
+        for j in (0, 1):
+            lo, hi = travel[j]
             if not lo <= position[j] <= hi:
                 return Refusal(
                     "LIMIT", f"{_AXES[j]} {position[j]:.7f} outside [{lo:.4f}, {hi:.4f}]"
                 )
-    for j in range(2):
-        if abs(velocity[j]) > params.speed_limit:
-            return Refusal("SPEED", f"v{_AXES[j]} {velocity[j]:.6f} > {params.speed_limit:.6f}")
+    limit = params.speed_limit
+    for j in (0, 1):
+        if abs(velocity[j]) > limit:
+            return Refusal("SPEED", f"v{_AXES[j]} {velocity[j]:.6f} > {limit:.6f}")
     if origin is None:
         return None
-    for j in range(2):
+    for j in (0, 1):
         jump = abs(position[j] - origin[j])
         if jump > params.following_limit:
             return Refusal(
@@ -169,7 +173,7 @@ def check_target(
 
 
 def check_step(
-    params: DriveParams, t0: float, p0: np.ndarray, t1: float, p1: np.ndarray
+    params: DriveParams, t0: float, p0: Sequence[float], t1: float, p1: Sequence[float]
 ) -> Refusal | None:
     """Buffered set-points ``(t0, p0)`` then ``(t1, p1)``: a speed the motor may have.
 
@@ -177,9 +181,9 @@ def check_step(
     position rounding; ``t1 > t0`` is checked by the caller.
     """
     h = t1 - t0
-    for j in range(2):
+    allowed = params.speed_limit * h + _POSITION_RESOLUTION
+    for j in (0, 1):
         step = abs(p1[j] - p0[j])
-        allowed = params.speed_limit * h + _POSITION_RESOLUTION
         if step > allowed:
             return Refusal(
                 "SPEED",
@@ -194,12 +198,14 @@ class StopProfile:
     Parameters
     ----------
     params : DriveParams
-    position, velocity : ndarray, shape (2,)
+    position, velocity : sequence of float, shape (2,)
         The measured state the stop starts from, m and m/s (a drive knows its
         encoder, not the host's target; it starts from zero acceleration).
     """
 
-    def __init__(self, params: DriveParams, position: np.ndarray, velocity: np.ndarray) -> None:
+    def __init__(
+        self, params: DriveParams, position: Sequence[float], velocity: Sequence[float]
+    ) -> None:
         inp = InputParameter(2)
         inp.control_interface = ControlInterface.Velocity
         inp.current_position = [float(x) for x in position]
@@ -216,12 +222,12 @@ class StopProfile:
         except RuntimeError:
             res = Result.Error
         self.ok = res in (Result.Working, Result.Finished)
-        self._hold = np.array(position, dtype=float)
+        self._hold = (float(position[0]), float(position[1]))
         self.duration = self._traj.duration if self.ok else 0.0
 
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Position and velocity ``t`` s into the stop, m and m/s (at rest after it)."""
+    def at(self, t: float) -> tuple[tuple[float, float], tuple[float, float]]:
+        """Position and velocity ``t`` s into the stop, (2,) m and m/s (at rest after it)."""
         if not self.ok:
-            return self._hold, np.zeros(2)
+            return self._hold, (0.0, 0.0)
         p, v, _ = self._traj.at_time(min(max(t, 0.0), self.duration))
-        return np.array(p), np.array(v)
+        return (float(p[0]), float(p[1])), (float(v[0]), float(v[1]))

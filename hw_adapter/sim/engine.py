@@ -14,6 +14,12 @@ that fits no row, or whose arguments do not parse, gets ``ERR OP`` or
 Thread-safety: :meth:`SimController.feed` (bytes from the host) and
 :meth:`SimController.tick` (the clock) may run on different threads; one lock
 guards the state, and is taken before the twin's own lock.
+
+Cost: a controller handles about 3000 requests and 1000 cycles per second of a
+buffered motion, so its state is plain floats and tuples, not 2-vectors of
+NumPy (whose every operation costs a microsecond: the arithmetic is the same,
+operation for operation, and gives the same bits), and it reads its motor as a
+:class:`~hw_adapter.sim.twin.MotorSample`.
 """
 
 from __future__ import annotations
@@ -35,13 +41,12 @@ from hw_adapter.protocol import (
     Codec,
     DriveState,
     Fault,
-    Feedback,
     Kind,
     LineCodec,
     Op,
     Request,
     TrackingReport,
-    feedback_fields,
+    feedback_values,
     tracking_fields,
 )
 from hw_adapter.sim.commands import (
@@ -62,13 +67,16 @@ from hw_adapter.sim.drive import (
     check_target,
 )
 from hw_adapter.sim.replies import ReplyChannel, ReplyFault
-from hw_adapter.sim.twin import MotorPort, MotorReading
+from hw_adapter.sim.twin import MotorPort, MotorSample
 
 __all__ = ["COMMANDS", "SIM_COMMANDS", "Command", "SimController", "SimSnapshot"]
 
 log = logging.getLogger(__name__)
 
 _TOUCHING = (DriveState.ENABLED, DriveState.MOVING, DriveState.HOMING)
+Vec = tuple[float, float]
+"""A 2-vector (x, y) as plain floats."""
+_ZERO: Vec = (0.0, 0.0)
 HISTORY_LENGTH = 1000
 """State changes and faults a simulated controller remembers, at least (the oldest are
 dropped in blocks: a long-lived mock adapter would otherwise grow by about 12 per
@@ -159,8 +167,8 @@ class SimController:
         self._codec: Codec = self._codec_factory()
         self.lock = threading.RLock()
         self._replies = ReplyChannel(self.lock, self.now)
-        self._reading: MotorReading = port.read()
-        start = self._reading.position.copy()
+        self._sample: MotorSample = port.sample()  # the last measurement taken
+        start = (self._sample.x, self._sample.y)
         self.state = DriveState.DISABLED
         self.faults = Fault.NONE
         self.estop_input = False
@@ -169,15 +177,15 @@ class SimController:
         self.watchdog = self.default_watchdog
         self._now = self.now()
         self.last_rx = self._now
-        self._ref_p = start
-        self._ref_v = np.zeros(2)
-        self._ref_f = np.zeros(2)  # force feed-forward while MOVING, N
-        self._ref_df = np.zeros(2)  # its slope, N/s
-        self._hold = start.copy()
-        self._live: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._ref_p: Vec = start
+        self._ref_v: Vec = _ZERO
+        self._ref_f: Vec = _ZERO  # force feed-forward while MOVING, N
+        self._ref_df: Vec = _ZERO  # its slope, N/s
+        self._hold: Vec = start
+        self._live: tuple[float, Vec, Vec, Vec] | None = None
         self._queue_t: list[float] = []
-        self._queue_pv: list[tuple[np.ndarray, np.ndarray]] = []
-        self._queue_f: list[np.ndarray] = []  # the force feed-forward of each
+        self._queue_pv: list[tuple[Vec, Vec]] = []
+        self._queue_f: list[Vec] = []  # the force feed-forward of each
         self._queue_rx: list[float] = []  # when each arrived: a cycle sees only those before it
         self._ended_at: float | None = None  # when END arrived
         self._run_at: float | None = None
@@ -280,7 +288,7 @@ class SimController:
         self._ok(
             seq,
             "STATUS",
-            *feedback_fields(self._feedback(now)),
+            *self._feedback_fields(),
             "1" if self.homed else "0",
             f"{int(self._active()):X}",
             str(round(self.watchdog * 1e6)),
@@ -335,20 +343,23 @@ class SimController:
     ) -> None:
         if self._refused_for_setpoints(seq, StreamMode.LIVE) or self._refused_as_injected(seq):
             return
-        p, v = np.array([x, y]), np.array([vx, vy])
+        p, v = (x, y), (vx, vy)
+        start: Vec
         if self._live is not None and self.state is DriveState.MOVING:
             t_rx, p_last, v_last, _ = self._live  # the stream must continue where it was going
-            start = p_last + v_last * (now - t_rx)
+            dt = now - t_rx
+            start = (p_last[0] + v_last[0] * dt, p_last[1] + v_last[1] * dt)
         else:  # the first set-point of a motion must start where the motor is
-            start = self._measured().position
+            m = self._measured()
+            start = (m.x, m.y)
         refusal = check_target(self.params, p, v, start)
         if refusal is not None:
             self._refuse(seq, refusal)
             return
         self.last_rx = now  # only accepted set-points feed the watchdog
-        self._live = (now, p, v, np.array([fx, fy]))
+        self._live = (now, p, v, (fx, fy))
         self._start_moving()
-        self._reply(Kind.FB, seq, feedback_fields(self._feedback(now)))
+        self._reply(Kind.FB, seq, self._feedback_fields())
 
     def _sp(
         self,
@@ -365,29 +376,31 @@ class SimController:
         if self._refused_for_setpoints(seq, StreamMode.BUFFERED) or self._refused_as_injected(seq):
             return
         t = t_us * 1e-6
-        p, v = np.array([x, y]), np.array([vx, vy])
-        tau = self._tau(now)
-        if self._queue_t and t <= self._queue_t[-1]:
-            self._err(seq, "ORDER", f"{t_us} not after {round(self._queue_t[-1] * 1e6)}")
+        p, v = (x, y), (vx, vy)
+        tau = None if self._run_at is None else now - self._run_at
+        queue_t = self._queue_t
+        if queue_t and t <= queue_t[-1]:
+            self._err(seq, "ORDER", f"{t_us} not after {round(queue_t[-1] * 1e6)}")
             return
         if tau is not None and t < tau:
             self._err(seq, "LATE", f"{t_us} before {round(tau * 1e6)}")
             return
-        if self._queue_t:  # the step from the previous set-point must be one a motor can make
+        if queue_t:  # the step from the previous set-point must be one a motor can make
             refusal = check_target(self.params, p, v) or check_step(
-                self.params, self._queue_t[-1], self._queue_pv[-1][0], t, p
+                self.params, queue_t[-1], self._queue_pv[-1][0], t, p
             )
         else:  # the first set-point of a trajectory must start where the motor is
-            refusal = check_target(self.params, p, v, self._measured().position)
+            m = self._measured()
+            refusal = check_target(self.params, p, v, (m.x, m.y))
         if refusal is not None:
             self._refuse(seq, refusal)
             return
         self.last_rx = now
-        self._queue_t.append(t)
+        queue_t.append(t)
         self._queue_pv.append((p, v))
-        self._queue_f.append(np.array([fx, fy]))
+        self._queue_f.append((fx, fy))
         self._queue_rx.append(now)
-        self._reply(Kind.FB, seq, feedback_fields(self._feedback(now)))
+        self._reply(Kind.FB, seq, self._feedback_fields())
 
     def _run(self, seq: int, now: float, delay_us: int) -> None:
         if (
@@ -525,7 +538,7 @@ class SimController:
 
     def _start_moving(self) -> None:
         if self.state is not DriveState.MOVING:
-            self._ref_f, self._ref_df = np.zeros(2), np.zeros(2)
+            self._ref_f, self._ref_df = _ZERO, _ZERO
         if self.state is DriveState.ENABLED:
             self.port.reset_tracking()  # a motion starts: a new tracking window
         self._set_state(DriveState.MOVING)
@@ -545,10 +558,11 @@ class SimController:
     def _begin_stop(self, fault: Fault) -> None:
         """The drive's own controlled stop, from the measured state."""
         m = self._measured()
-        self._stop = StopProfile(self.params, m.position, m.velocity)
+        position, velocity = (m.x, m.y), (m.vx, m.vy)
+        self._stop = StopProfile(self.params, position, velocity)
         self._stop_at = self._now
-        self._ref_p, self._ref_v = m.position, m.velocity
-        self.port.command_position(m.position, m.velocity, at=m.t)  # at once, not next cycle
+        self._ref_p, self._ref_v = position, velocity
+        self.port.command_position(position, velocity, at=m.t)  # at once, not next cycle
         self._live = None
         self._run_at = None
         self._homing_until = None
@@ -572,21 +586,24 @@ class SimController:
 
     # Output -----------------------------------------------------------------
 
-    def _measured(self) -> MotorReading:
-        self._reading = self.port.read()
-        return self._reading
+    def _measured(self) -> MotorSample:
+        self._sample = self.port.sample()
+        return self._sample
 
-    def _feedback(self, now: float) -> Feedback:
-        m = self._measured()  # the last drive cycle's measurement, and its time
-        return Feedback(
-            t=m.t,
-            traj_t=self._tau(m.t),
-            position=m.position,
-            velocity=m.velocity,
-            state=self.state,
-            faults=self.faults,
-            queue=len(self._queue_t),
-            underruns=self.underruns,
+    def _feedback_fields(self) -> tuple[str, ...]:
+        """The ``FB`` payload: the last drive cycle's measurement, and its time."""
+        m = self._measured()
+        return feedback_values(
+            m.t,
+            None if self._run_at is None else m.t - self._run_at,
+            m.x,
+            m.y,
+            m.vx,
+            m.vy,
+            self.state,
+            self.faults,
+            len(self._queue_t),
+            self.underruns,
         )
 
     def tracking(self) -> TrackingReport:
@@ -611,9 +628,10 @@ class SimController:
         return None if self._run_at is None else now - self._run_at
 
     def _hold_here(self) -> None:
-        self._hold = self._measured().position.copy()
-        self._ref_p = self._hold.copy()
-        self._ref_v = np.zeros(2)
+        m = self._measured()
+        self._hold = (m.x, m.y)
+        self._ref_p = self._hold
+        self._ref_v = _ZERO
 
     def _clear_queue(self) -> None:
         self._queue_t.clear()
@@ -658,7 +676,7 @@ class SimController:
         """Set the reference of the state the drive is in, and command it."""
         st = self.state
         if st is DriveState.HOMING and self._homing_until is not None:
-            self._ref_p, self._ref_v = self._hold, np.zeros(2)
+            self._ref_p, self._ref_v = self._hold, _ZERO
             if now >= self._homing_until:
                 self._homing_until = None
                 self.homed = True
@@ -672,41 +690,43 @@ class SimController:
         elif st is DriveState.STOPPING and self._stop is not None:
             s = now - self._stop_at
             self._ref_p, self._ref_v = self._stop.at(s)
-            if s >= self._stop.duration and np.abs(self._reading.velocity).max() < 1e-3:
+            m = self._sample
+            if s >= self._stop.duration and max(abs(m.vx), abs(m.vy)) < 1e-3:
                 self._stop = None
                 self._set_state(DriveState.FAULT if self.faults else DriveState.DISABLED)
                 self._event("STOPPED", f"{int(self.faults):X}")
                 self.port.hold()
                 return
         elif st is DriveState.ENABLED:
-            self._ref_p, self._ref_v = self._hold, np.zeros(2)
-        if self.state in (DriveState.DISABLED, DriveState.FAULT):
+            self._ref_p, self._ref_v = self._hold, _ZERO
+        st = self.state
+        if st is DriveState.DISABLED or st is DriveState.FAULT:
             return
-        if self.state is DriveState.MOVING:
+        if st is DriveState.MOVING:
             self.port.command_position(
                 self._ref_p, self._ref_v, at=now, force=self._ref_f, force_rate=self._ref_df
             )
         else:
             self.port.command_position(self._ref_p, self._ref_v, at=now)
 
-    def _supervise(self, m: MotorReading) -> None:
+    def _supervise(self, m: MotorSample) -> None:
         """The drive's own protections, on the measured state."""
-        if self.state in (DriveState.DISABLED, DriveState.FAULT):
+        st = self.state
+        if st is DriveState.DISABLED or st is DriveState.FAULT:
             if m.failed and not self.faults & Fault.LIMIT:
                 self._fault(Fault.LIMIT, "mechanical_limit")
             return
         p = self.params
+        speed = max(abs(m.vx), abs(m.vy))
         if m.failed:
             self._trip(Fault.LIMIT, "mechanical_limit")
-        elif np.abs(m.velocity).max() > p.trip_velocity:
-            self._trip(Fault.DRIVE, f"overspeed_{np.abs(m.velocity).max():.3f}")
-        elif p.travel is not None and any(
-            not lo - p.following_limit <= m.position[j] <= hi + p.following_limit
-            for j, (lo, hi) in enumerate(p.travel)
-        ):
+        elif speed > p.trip_velocity:
+            self._trip(Fault.DRIVE, f"overspeed_{speed:.3f}")
+        elif p.travel is not None and _outside(p.travel, p.following_limit, m.x, m.y):
             self._trip(Fault.LIMIT, "travel_limit_switch")
         else:
-            err = float(np.abs(self._ref_p - m.position).max())  # both at this cycle's time
+            ref = self._ref_p  # both at this cycle's time
+            err = max(abs(ref[0] - m.x), abs(ref[1] - m.y))
             if err <= p.following_limit:
                 return
             if self.state is DriveState.STOPPING:
@@ -719,14 +739,16 @@ class SimController:
             return
         t_rx, p, v, f = self._live
         ahead = min(now - t_rx, 0.002)
-        self._ref_p = p + v * ahead
+        self._ref_p = (p[0] + v[0] * ahead, p[1] + v[1] * ahead)
         self._ref_v = v
-        self._ref_f, self._ref_df = f, np.zeros(2)
+        self._ref_f, self._ref_df = f, _ZERO
         self._hold = p
 
     def _buffered_reference(self, now: float) -> None:
-        tau = self._tau(now)
-        if tau is None or tau < 0:
+        if self._run_at is None:
+            return
+        tau = now - self._run_at
+        if tau < 0:
             return
         q = self._queue_t
         # Only set-points received by this cycle's time count (a cycle run late
@@ -743,21 +765,22 @@ class SimController:
         if k == 0:
             return  # tau before the first set-point: hold
         if k < n:
-            self._ref_p, self._ref_v = _hermite(
-                q[0], q[1], *self._queue_pv[0], *self._queue_pv[1], tau
-            )
+            t0, t1 = q[0], q[1]
+            self._ref_p, self._ref_v = _hermite(t0, t1, *self._queue_pv[0], *self._queue_pv[1], tau)
             # The force feed-forward: linear between the two set-points.
             f0, f1 = self._queue_f[0], self._queue_f[1]
-            self._ref_df = (f1 - f0) / (q[1] - q[0])
-            self._ref_f = f0 + self._ref_df * (tau - q[0])
+            h, dt = t1 - t0, tau - t0
+            dfx, dfy = (f1[0] - f0[0]) / h, (f1[1] - f0[1]) / h
+            self._ref_df = (dfx, dfy)
+            self._ref_f = (f0[0] + dfx * dt, f0[1] + dfy * dt)
             self._dry_since = None
             return
         p_last, _ = self._queue_pv[n - 1]
-        self._ref_p, self._ref_v = p_last, np.zeros(2)
-        self._ref_f, self._ref_df = np.zeros(2), np.zeros(2)
+        self._ref_p, self._ref_v = p_last, _ZERO
+        self._ref_f, self._ref_df = _ZERO, _ZERO
         ended = self._ended_at is not None and self._ended_at <= now and n == len(q)
         if ended:
-            self._hold = p_last.copy()
+            self._hold = p_last
             self._clear_queue()
             self._set_state(DriveState.ENABLED, "done")
             self._event("DONE")
@@ -791,7 +814,8 @@ class SimController:
     def snapshot(self) -> SimSnapshot:
         """The current state (a copy)."""
         with self.lock:
-            m = self._measured()
+            self._measured()
+            m = self.port.read()
             return SimSnapshot(
                 t=m.t,
                 state=self.state,
@@ -808,27 +832,35 @@ class SimController:
             )
 
 
-def _hermite(
-    t0: float,
-    t1: float,
-    p0: np.ndarray,
-    v0: np.ndarray,
-    p1: np.ndarray,
-    v1: np.ndarray,
-    t: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Cubic Hermite interpolation of positions and velocities at ``t`` in ``[t0, t1]``."""
+def _outside(
+    travel: tuple[tuple[float, float], tuple[float, float]], margin: float, x: float, y: float
+) -> bool:
+    """Whether ``(x, y)`` m is farther than ``margin`` m outside the ``travel`` limits."""
+    (x_lo, x_hi), (y_lo, y_hi) = travel
+    return not x_lo - margin <= x <= x_hi + margin or not y_lo - margin <= y <= y_hi + margin
+
+
+def _hermite(t0: float, t1: float, p0: Vec, v0: Vec, p1: Vec, v1: Vec, t: float) -> tuple[Vec, Vec]:
+    """Cubic Hermite interpolation of positions and velocities at ``t`` in ``[t0, t1]``.
+
+    Per axis, operation for operation what the same formula on 2-vectors of
+    NumPy computes (the same bits).
+    """
     h = t1 - t0
     s = (t - t0) / h
-    h00, h10, h01, h11 = (
-        2 * s**3 - 3 * s**2 + 1,
-        s**3 - 2 * s**2 + s,
-        -2 * s**3 + 3 * s**2,
-        s**3 - s**2,
+    s2, s3 = s**2, s**3
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+    d00, d10, d01, d11 = 6 * s2 - 6 * s, 3 * s2 - 4 * s + 1, -6 * s2 + 6 * s, 3 * s2 - 2 * s
+    a, b = h10 * h, h11 * h
+    (p0x, p0y), (v0x, v0y), (p1x, p1y), (v1x, v1y) = p0, v0, p1, v1
+    p = (
+        h00 * p0x + a * v0x + h01 * p1x + b * v1x,
+        h00 * p0y + a * v0y + h01 * p1y + b * v1y,
     )
-    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-    p = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
-    v = (d00 * p0 + d01 * p1) / h + d10 * v0 + d11 * v1
+    v = (
+        (d00 * p0x + d01 * p1x) / h + d10 * v0x + d11 * v1x,
+        (d00 * p0y + d01 * p1y) / h + d10 * v0y + d11 * v1y,
+    )
     return p, v
 
 

@@ -20,6 +20,7 @@ simulated CiA 402 drive) gets the port of its motor and uses nothing else::
     port.free()                   # power off, no brake (only friction acts)
     twin.advance(t)               # integrate up to time t (the clock's now by default)
     r = port.read()               # MotorReading at twin.time
+    s = port.sample()             # MotorSample: the same t, position, velocity, failed as floats
     r.position, r.velocity        # (2,) m, m/s: the measured motor centre
     r.force, r.saturated          # (2,) N applied, (2,) bool: clamped at the force limit
     r.following_error             # (2,) m, reference - measured (position mode)
@@ -92,9 +93,12 @@ DOP853 at rtol 1e-10 to 1e-12 m and keep the bodies' energy to 2e-11 of the
 kinetic energy; the work of applied forces matches the energy change to 3e-11.
 The state is the platform pose and twist; the motor centres are its inverse
 kinematics, so the mechanism never drifts open, and the quaternion is
-renormalised each step. One step costs about 10 us (a compiled kernel,
-:mod:`hw_adapter.sim._twin_kernel`, around the dynamics' own generated code);
-``benchmarks/bench_twin.py`` measures it.
+renormalised each step. One step costs about 8 us (a compiled kernel,
+:mod:`hw_adapter.sim._twin_kernel`, around the dynamics' own generated code),
+and a call into it about 4 us more (the compiled entry point of its one
+signature, found at construction: Numba's dispatcher, which types the dozen
+arrays of its arguments on every call, took 10 us more); ``benchmarks/bench_twin.py``
+measures it.
 
 A pose where a link cannot close, or a singular mass matrix, means the robot hit
 a mechanical limit: the twin then stops integrating, holds its last good state
@@ -109,6 +113,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -126,6 +131,7 @@ __all__ = [
     "LoopGains",
     "MotorPort",
     "MotorReading",
+    "MotorSample",
     "RobotTwin",
     "TwinFailure",
 ]
@@ -219,6 +225,33 @@ class MotorReading:
     failed: bool
 
 
+class MotorSample(NamedTuple):
+    """What a drive measures of its motor every cycle, as plain floats (:meth:`MotorPort.sample`).
+
+    The fields of :class:`MotorReading` a drive's cycle needs, without its
+    arrays: a controller reads its motor several times per cycle, and 2-vectors
+    of NumPy cost more than the arithmetic on them.
+
+    Attributes
+    ----------
+    t : float
+        Twin time of the measurement, s.
+    x, y : float
+        Motor centre in N, m.
+    vx, vy : float
+        Its velocity, m/s.
+    failed : bool
+        The twin stopped at a mechanical limit.
+    """
+
+    t: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+    failed: bool
+
+
 @dataclass(frozen=True)
 class TwinFailure:
     """Why the twin stopped integrating.
@@ -238,6 +271,9 @@ class TwinFailure:
     reason: str
     motors: tuple[float, ...]
 
+
+Pair = np.ndarray | Sequence[float]
+"""Two values (x, y): an array of shape (2,) or a sequence, as a port takes them."""
 
 _FAILURES = {kernel.UNREACHABLE: "unreachable", kernel.SINGULAR: "singular"}
 
@@ -312,6 +348,7 @@ class RobotTwin:
         self._b = m.reshape(6).copy()
         self._bdot = np.zeros(6)
         self._axes = np.zeros((6, kernel.N_AXIS_COLUMNS))
+        self._axes_flat = self._axes.reshape(-1)  # a view: one-index writes are the cheapest
         self._axes[:, kernel.A_MODE] = kernel.MODE_HELD
         self._hold = np.array([hold_stiffness, hold_damping], dtype=float)
         terms = robot.dynamic_terms(start)
@@ -340,11 +377,14 @@ class RobotTwin:
         self._modes = [AxisMode.HELD] * 6
         self._version = 0  # changes whenever a reading could
         self._readings: dict[int, tuple[int, MotorReading]] = {}
+        self._samples: tuple[int, tuple[MotorSample, ...]] = (-1, ())
         self._ws = kernel.make_workspace()
         self._ws.jac[:] = jac
         self._ws.g[:] = np.asarray(terms.gravity)
         self.failure: TwinFailure | None = None
+        self._advance: Callable[..., tuple[int, int]] = kernel.advance
         self._integrate(0)  # compiles or loads the kernel now, not in the first drive cycle
+        self._advance = kernel.entry_point(kernel.advance, self._kernel_args(0))
         self._ports = tuple(MotorPort(self, i) for i in range(3))
 
     # Time -------------------------------------------------------------------
@@ -370,8 +410,24 @@ class RobotTwin:
             self._k += n
             self._version += 1
 
+    def _kernel_args(self, n: int) -> tuple[object, ...]:
+        return (
+            n,
+            self.step,
+            self.time,
+            self._y,
+            self._axes,
+            self._gains,
+            self._hold,
+            self._dyn,
+            self._kin,
+            self._ws,
+            self._b,
+            self._bdot,
+        )
+
     def _integrate(self, n: int) -> None:
-        done, status = kernel.advance(
+        done, status = self._advance(
             n,
             self.step,
             self.time,
@@ -473,16 +529,17 @@ class RobotTwin:
         force_rate: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         with self.lock:
+            flat, modes, n = self._axes_flat, self._modes, kernel.N_AXIS_COLUMNS
             for j in range(2):
                 a = 2 * motor + j
-                if self._modes[a] is not AxisMode.POSITION:
+                if modes[a] is not AxisMode.POSITION:
                     self._set_mode(a, AxisMode.POSITION)
-                row = self._axes[a]
-                row[kernel.A_TARGET_P] = position[j]
-                row[kernel.A_TARGET_V] = velocity[j]
-                row[kernel.A_TARGET_T] = at
-                row[kernel.A_TARGET_F] = force[j]
-                row[kernel.A_TARGET_FDOT] = force_rate[j]
+                row = a * n
+                flat[row + kernel.A_TARGET_P] = position[j]
+                flat[row + kernel.A_TARGET_V] = velocity[j]
+                flat[row + kernel.A_TARGET_T] = at
+                flat[row + kernel.A_TARGET_F] = force[j]
+                flat[row + kernel.A_TARGET_FDOT] = force_rate[j]
 
     def _command_force(self, motor: int, force: tuple[float, float]) -> None:
         with self.lock:
@@ -534,6 +591,18 @@ class RobotTwin:
             self._readings[motor] = (self._version, reading)
             return reading
 
+    def _sample(self, motor: int) -> MotorSample:
+        with self.lock:
+            version, samples = self._samples
+            if version != self._version:  # the three at once: every drive reads its motor
+                t, failed = self.time, self.failure is not None
+                b, bd = self._b.tolist(), self._bdot.tolist()
+                samples = tuple(
+                    MotorSample(t, b[a], b[a + 1], bd[a], bd[a + 1], failed) for a in (0, 2, 4)
+                )
+                self._samples = (self._version, samples)
+            return samples[motor]
+
     def _tracking(self, motor: int, reset: bool) -> TrackingReport:
         with self.lock:
             rows = self._axes[2 * motor : 2 * motor + 2]
@@ -556,6 +625,11 @@ class RobotTwin:
 
 def _pair(name: str, value: object) -> tuple[float, float]:
     """Two finite floats from an array or sequence of two (plain floats: every cycle counts)."""
+    if type(value) is tuple and len(value) == 2:  # the controllers' own: checked only
+        fx, fy = value
+        # x - x is 0.0 for a finite float only (nan for inf and nan).
+        if type(fx) is float and type(fy) is float and fx - fx == 0.0 and fy - fy == 0.0:
+            return value
     try:
         x, y = value  # type: ignore[misc]
         fx, fy = float(x), float(y)  # type: ignore[has-type]
@@ -576,11 +650,11 @@ class MotorPort:
 
     def command_position(
         self,
-        position: np.ndarray,
-        velocity: np.ndarray | None = None,
+        position: Pair,
+        velocity: Pair | None = None,
         at: float | None = None,
-        force: np.ndarray | None = None,
-        force_rate: np.ndarray | None = None,
+        force: Pair | None = None,
+        force_rate: Pair | None = None,
     ) -> None:
         """Position mode: follow ``position + velocity (t - at)``.
 
@@ -611,7 +685,7 @@ class MotorPort:
         df = (0.0, 0.0) if force_rate is None else _pair("force_rate", force_rate)
         self.twin._command_position(self.index, p, v, t, f, df)
 
-    def command_force(self, force: np.ndarray) -> None:
+    def command_force(self, force: Pair) -> None:
         """Force mode: apply ``force`` (2,) N (clamped at the force limit)."""
         self.twin._command_force(self.index, _pair("force", force))
 
@@ -632,6 +706,10 @@ class MotorPort:
     def read(self) -> MotorReading:
         """The measured state at :attr:`RobotTwin.time` (call ``advance`` to move time)."""
         return self.twin._read(self.index)
+
+    def sample(self) -> MotorSample:
+        """Position, velocity and failure of :meth:`read`, as plain floats (a drive's cycle)."""
+        return self.twin._sample(self.index)
 
     def tracking(self) -> TrackingReport:
         """Tracking figures since the last :meth:`reset_tracking`."""
