@@ -14,8 +14,7 @@ import threading
 import time
 import tty
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from types import TracebackType
 
 import numpy as np
@@ -219,8 +218,12 @@ class SimRack:
         skipped instead, counted in ``skipped``. Returns whether cycles are
         still due.
         """
-        with self._tick_lock, self._cycles_on_this_thread():
-            behind = self._tick()
+        with self._tick_lock:
+            self._ticking = threading.get_ident()  # see _keep_up_locked
+            try:
+                behind = self._tick()
+            finally:
+                self._ticking = None
         if not behind:
             self._take_inbox(0.0, receiving=False)  # what arrived as the tick ended
         return behind
@@ -273,22 +276,18 @@ class SimRack:
         return done
 
     def _keep_up_locked(self) -> int:
-        with self._cycles_on_this_thread():
+        """Run the cycles due, marking the calling thread (holding the tick lock) as their runner.
+
+        What :meth:`deliver` gets from that thread, sent from inside a cycle (a
+        reply's receiver), is handled after the cycle, not inside it. (Inline,
+        not a context manager: it runs for every request.)
+        """
+        self._ticking = threading.get_ident()
+        try:
             before = self._cycle
             while self._tick():
                 pass
             return self._cycle - before
-
-    @contextmanager
-    def _cycles_on_this_thread(self) -> Iterator[None]:
-        """Mark the calling thread (holding the tick lock) as the one running cycles.
-
-        What :meth:`deliver` gets from that thread, sent from inside a cycle (a
-        reply's receiver), is handled after the cycle, not inside it.
-        """
-        self._ticking = threading.get_ident()
-        try:
-            yield
         finally:
             self._ticking = None
 
