@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -57,6 +58,31 @@ def test_feedback_round_trip_split_anywhere() -> None:
     assert isinstance(got, Feedback)
     np.testing.assert_allclose(got.position, fb.position)
     assert got.faults == fb.faults and got.state is DriveState.MOVING
+
+
+@given(st.lists(st.sampled_from([b"7 PING a*", b"\n", b"\r", b"x y", b"8 HELLO"]), max_size=12),
+       st.lists(st.integers(0, 400), max_size=6))  # fmt: skip
+@settings(max_examples=300, deadline=None, derandomize=True)
+def test_requests_split_anywhere_are_the_requests_of_the_whole(
+    words: list[bytes], cuts: list[int]
+) -> None:
+    """The controller's receive side: any chunking gives what the whole stream gives.
+
+    Independent of the codec's own line splitting: the expected requests come
+    from ``bytes.split`` of the whole stream, line by line.
+    """
+    body = b"".join(words)
+    stream = b"\n".join(
+        (c.rstrip(b"\r") + b"*%04X" % crc16(c.rstrip(b"\r")) if c.rstrip(b"\r") else c)
+        for c in body.split(b"\n")
+    )
+    expected = [LineCodec().decode_requests(line + b"\n") for line in stream.split(b"\n")]
+    want = [repr(x) for got in expected[:-1] for x in got]  # the last line is not ended
+    codec = LineCodec()
+    points = sorted({min(c, len(stream)) for c in cuts} | {0, len(stream)})
+    got = [repr(x) for a, b in itertools.pairwise(points)
+           for x in codec.decode_requests(stream[a:b])]  # fmt: skip
+    assert got == want
 
 
 @given(st.binary(max_size=300))

@@ -794,3 +794,24 @@ def test_a_controllers_history_keeps_the_latest_changes_and_stays_bounded() -> N
     assert sim.history[-2][1].startswith(DriveState.DISABLED.value)
     # The controllers that saw nothing kept their short histories.
     assert len(bench.rack.controllers[1].history) < 20
+
+
+@given(
+    st.lists(st.floats(-0.3, 0.3), min_size=8, max_size=8),
+    st.floats(1e-4, 0.01),
+    st.floats(0.0, 1.0),
+)
+@settings(max_examples=200, deadline=None, derandomize=True)
+def test_the_buffered_reference_is_the_cubic_hermite_of_its_two_setpoints(
+    values: list[float], h: float, s: float
+) -> None:
+    """The drive's interpolation between set-points against SciPy's cubic Hermite spline."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    x0, y0, vx0, vy0, x1, y1, vx1, vy1 = values
+    t0 = 0.25
+    t1, t = t0 + h, t0 + s * h
+    p, v = engine._hermite(t0, t1, (x0, y0), (vx0, vy0), (x1, y1), (vx1, vy1), t)
+    spline = CubicHermiteSpline([t0, t1], [[x0, y0], [x1, y1]], [[vx0, vy0], [vx1, vy1]])
+    np.testing.assert_allclose(p, spline(t), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v, spline(t, 1), rtol=0, atol=1e-9)  # m/s: a 1/h of rounding

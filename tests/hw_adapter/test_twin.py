@@ -212,6 +212,24 @@ def test_time_comes_from_the_clock_in_whole_periods_and_runs_are_repeatable() ->
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def test_a_sample_is_the_reading_in_floats_at_every_step() -> None:
+    twin, clock = twin_at(Robot.paper())
+    port = twin.motor(2)
+    port.command_position(port.read().position + np.array([0.004, 0.001]), (0.05, 0.0))
+    for k in range(1, 40):
+        run_to(twin, clock, k * STEP)
+        for i in range(3):
+            r, s = twin.motor(i).read(), twin.motor(i).sample()
+            assert (s.t, s.x, s.y, s.vx, s.vy, s.failed) == (
+                r.t,
+                *r.position.tolist(),
+                *r.velocity.tolist(),
+                r.failed,
+            )
+            assert all(type(v) is float for v in s[:5])
+    assert twin.motor(2).sample().vx != 0.0  # it moved
+
+
 def test_tracking_window_reports_peak_error_saturation_and_force() -> None:
     robot = Robot.paper()
     twin, clock = twin_at(robot)
