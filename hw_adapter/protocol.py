@@ -45,6 +45,7 @@ __all__ = [
     "TrackingReport",
     "crc16",
     "feedback_fields",
+    "feedback_values",
     "seq_diff",
     "tracking_fields",
 ]
@@ -364,6 +365,40 @@ class _Lines:
                 out.append(line)
 
 
+class _RequestLines:
+    """:class:`_Lines` for a controller's receive side, quicker on one whole line.
+
+    A host sends a request at a time, so ``data`` is usually exactly one line:
+    that is split without the buffer. Anything else goes through the buffer
+    as in :class:`_Lines` (same lines, same errors).
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+
+    def feed(self, data: bytes) -> list[bytes | ProtocolError]:
+        if not self._buf and type(data) is bytes and data.find(b"\n") == len(data) - 1:
+            line = data[:-1].rstrip(b"\r")  # one whole line (or nothing)
+            if len(line) > MAX_LINE:
+                return [ProtocolError(line, "line too long")]
+            return [line] if line else []
+        self._buf += data
+        out: list[bytes | ProtocolError] = []
+        while True:
+            i = self._buf.find(b"\n")
+            if i < 0:
+                if len(self._buf) > MAX_LINE:
+                    out.append(ProtocolError(bytes(self._buf), "line too long"))
+                    self._buf.clear()
+                return out
+            line = bytes(self._buf[:i]).rstrip(b"\r")
+            del self._buf[: i + 1]
+            if len(line) > MAX_LINE:
+                out.append(ProtocolError(line, "line too long"))
+            elif line:
+                out.append(line)
+
+
 def _checked(line: bytes) -> list[str]:
     star = line.rfind(b"*")
     if star < 0 or len(line) - star != 5:
@@ -419,6 +454,7 @@ class LineCodec(Codec):
 
     def __init__(self) -> None:
         self._lines = _Lines()
+        self._requests = _RequestLines()  # the controller side's (decode_requests)
 
     def encode(self, seq: int, request: Request) -> bytes:
         r"""``<seq> <OP> [arg ...]*<crc>\\n``."""
@@ -484,8 +520,13 @@ class LineCodec(Codec):
 
     def encode_reply(self, seq: int, kind: Kind, ack: int | None, fields: tuple[str, ...]) -> bytes:
         r"""``<seq> <KIND> <ack> [field ...]*<crc>\\n``."""
-        head = [str(seq % SEQ_MODULUS), kind.value, "-" if ack is None else str(ack)]
-        return _frame(" ".join(head + [str(x) for x in fields]))
+        head = f"{seq % SEQ_MODULUS} {kind.value} {'-' if ack is None else str(ack)}"
+        if not fields:
+            return _frame(head)
+        try:
+            return _frame(f"{head} {' '.join(fields)}")
+        except TypeError:  # a field that is not text yet
+            return _frame(f"{head} {' '.join(str(x) for x in fields)}")
 
     def decode_requests(
         self, data: bytes
@@ -497,7 +538,7 @@ class LineCodec(Codec):
         sequence number to answer, as a :class:`ProtocolError`.
         """
         out: list[tuple[int, Request] | BadRequest | ProtocolError] = []
-        for line in self._lines.feed(data):
+        for line in self._requests.feed(data):
             if isinstance(line, ProtocolError):
                 out.append(line)
                 continue
@@ -511,28 +552,62 @@ class LineCodec(Codec):
             except ProtocolError as exc:
                 out.append(exc)
                 continue
-            try:
-                op = Op(f[1])
-            except ValueError:
+            op = _OPS.get(f[1])
+            if op is None:
                 out.append(BadRequest(seq, "OP", f"unknown operation {f[1][:32]!r}"))
                 continue
             out.append((seq, Request(op, tuple(f[2:]))))
         return out
 
 
+_OPS = {op.value: op for op in Op}
+"""Each operation by its text (what ``Op(text)`` finds, without the enum's call)."""
+
+
 def feedback_fields(fb: Feedback) -> tuple[str, ...]:
     """The ``FB`` payload fields of ``fb`` (controller side)."""
+    return feedback_values(
+        fb.t,
+        fb.traj_t,
+        fb.position[0],
+        fb.position[1],
+        fb.velocity[0],
+        fb.velocity[1],
+        fb.state,
+        fb.faults,
+        fb.queue,
+        fb.underruns,
+    )
+
+
+def feedback_values(
+    t: float,
+    traj_t: float | None,
+    x: float,
+    y: float,
+    vx: float,
+    vy: float,
+    state: DriveState,
+    faults: Fault,
+    queue: int,
+    underruns: int,
+) -> tuple[str, ...]:
+    """The ``FB`` payload fields of the values of a :class:`Feedback` (controller side).
+
+    What :func:`feedback_fields` writes, without building a :class:`Feedback`
+    first (a simulated controller answers 1000 set-points a second).
+    """
     return (
-        str(round(fb.t * 1e6)),
-        "-" if fb.traj_t is None else str(round(fb.traj_t * 1e6)),
-        f"{fb.position[0]:.7f}",
-        f"{fb.position[1]:.7f}",
-        f"{fb.velocity[0]:.6f}",
-        f"{fb.velocity[1]:.6f}",
-        fb.state.value,
-        f"{int(fb.faults):X}",
-        str(fb.queue),
-        str(fb.underruns),
+        str(round(t * 1e6)),
+        "-" if traj_t is None else str(round(traj_t * 1e6)),
+        f"{x:.7f}",
+        f"{y:.7f}",
+        f"{vx:.6f}",
+        f"{vy:.6f}",
+        state.value,
+        f"{int(faults):X}",
+        str(queue),
+        str(underruns),
     )
 
 
