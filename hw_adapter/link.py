@@ -27,8 +27,9 @@ import collections
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import cast
+from typing import TypeVar, cast
 
 from hw_adapter.errors import CommandRejectedError, ProtocolError, ReplyTimeoutError, TransportError
 from hw_adapter.protocol import (
@@ -49,6 +50,8 @@ from hw_adapter.transport import Transport
 __all__ = ["SETPOINT_OPS", "Link", "LinkStats", "SetpointRefusal"]
 
 log = logging.getLogger(__name__)
+
+_P = TypeVar("_P", bound="_Posted")
 
 SETPOINT_OPS: frozenset[Op] = frozenset({Op.LSP, Op.SP})
 """The set-point commands, answered by ``FB``. :class:`~hw_adapter.protocol.Op` is a
@@ -123,11 +126,22 @@ class LinkStats:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-class _Pending:
-    __slots__ = ("deadline", "event", "op", "reply", "seq")
+class _Posted:
+    """A frame sent without waiting (:meth:`Link.post`): nothing to wake when it is answered."""
+
+    __slots__ = ("deadline", "op", "seq")
 
     def __init__(self, seq: int, op: Op, deadline: float) -> None:
         self.seq, self.op, self.deadline = seq, op, deadline
+
+
+class _Pending(_Posted):
+    """A request its sender waits for (:meth:`Link.request`): the reply wakes it."""
+
+    __slots__ = ("event", "reply")
+
+    def __init__(self, seq: int, op: Op, deadline: float) -> None:
+        super().__init__(seq, op, deadline)
         self.event = threading.Event()
         self.reply: Frame | None = None
 
@@ -167,7 +181,7 @@ class Link:
         self._rx_lock = threading.Lock()
         self._seq = 0
         self._waiting: dict[int, _Pending] = {}
-        self._posted: collections.OrderedDict[int, _Pending] = collections.OrderedDict()
+        self._posted: collections.OrderedDict[int, _Posted] = collections.OrderedDict()
         self._last_rx_seq: int | None = None
         self._recent: collections.deque[int] = collections.deque()
         self._recent_set: set[int] = set()
@@ -246,19 +260,23 @@ class Link:
             self._events.append((now, frame.payload))
             log.info("%s: event %s %s", self.name, frame.payload.name, frame.payload.fields)
             return
-        assert frame.ack is not None
-        pending = self._waiting.get(frame.ack) or self._posted.get(frame.ack)
+        ack = frame.ack
+        assert ack is not None
+        pending: _Posted | None = self._waiting.get(ack) or self._posted.get(ack)
         if pending is None:
             self.stats.late += 1
             return
-        if (frame.kind is Kind.FB) != (pending.op in SETPOINT_OPS) and frame.kind is not Kind.ERR:
+        kind = frame.kind
+        setpoint = pending.op in SETPOINT_OPS
+        if (kind is Kind.FB) != setpoint and kind is not Kind.ERR:
             self.stats.mismatched += 1
             return
-        self._waiting.pop(frame.ack, None)
-        self._posted.pop(frame.ack, None)
-        pending.reply = frame
-        pending.event.set()
-        if frame.kind is Kind.ERR and pending.op in SETPOINT_OPS:
+        self._waiting.pop(ack, None)
+        self._posted.pop(ack, None)
+        if isinstance(pending, _Pending):
+            pending.reply = frame
+            pending.event.set()
+        if kind is Kind.ERR and setpoint:
             self.stats.setpoint_errors += 1
             if self._refusal is None:
                 code, detail = cast(tuple[str, str], frame.payload)
@@ -300,12 +318,18 @@ class Link:
         if not self._open:
             raise TransportError(self.name, "link not open")
 
-    def _send(self, request: Request, pending_map: dict[int, _Pending], timeout: float) -> _Pending:
+    def _send(
+        self,
+        request: Request,
+        pending_map: dict[int, _P],
+        make: Callable[[int, Op, float], _P],
+        timeout: float,
+    ) -> _P:
         self.check()
         with self._tx_lock:
             seq = self._seq
-            self._seq = (self._seq + 1) % SEQ_MODULUS
-            p = _Pending(seq, request.op, time.monotonic() + timeout)
+            self._seq = (seq + 1) % SEQ_MODULUS
+            p = make(seq, request.op, time.monotonic() + timeout)
             with self._rx_lock:
                 pending_map[seq] = p
             self.send_bytes(self.codec.encode(seq, request))
@@ -337,7 +361,7 @@ class Link:
         ReplyTimeoutError, CommandRejectedError, TransportError
         """
         wait = self.reply_timeout if timeout is None else timeout
-        p = self._send(Request(op, args), self._waiting, wait)
+        p = self._send(Request(op, args), self._waiting, _Pending, wait)
         p.event.wait(wait)
         with self._rx_lock:
             self._waiting.pop(p.seq, None)
@@ -358,15 +382,17 @@ class Link:
             The frame's sequence number.
         """
         self._expire(time.monotonic())
-        return self._send(Request(op, args), self._posted, self.setpoint_reply_timeout).seq
+        posted = self._posted
+        return self._send(Request(op, args), posted, _Posted, self.setpoint_reply_timeout).seq
 
     def _expire(self, now: float) -> None:
+        posted = self._posted
         with self._rx_lock:
-            while self._posted:
-                seq, p = next(iter(self._posted.items()))
-                if p.deadline > now:
+            while posted:
+                seq = next(iter(posted))
+                if posted[seq].deadline > now:
                     break
-                del self._posted[seq]
+                del posted[seq]
                 self.stats.unanswered += 1
 
     # Views ------------------------------------------------------------------

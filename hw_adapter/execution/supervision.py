@@ -10,8 +10,9 @@ call these once per cycle; the tests call them with synthetic feedback.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -242,15 +243,18 @@ def judge(
     """
     timeout = config.feedback_timeout
     oldest = timeout if stale_after is None else stale_after
-    if fb is not None and fb.received.min() < watch.started_at:
+    # Three motors: plain floats (identical IEEE arithmetic, numpy's NaN rules)
+    # cost a fraction of numpy's per-call overhead on arrays this small.
+    received = fb.received.tolist() if fb is not None else None
+    if received is not None and _min3(received) < watch.started_at:
         fb = None  # from before this execution (a status request): not evidence of life
-    if fb is None:
+    if fb is None or received is None:
         if now - watch.started_at > timeout:
             return Verdict(
                 StopRequest(EndReason.FEEDBACK_LOST, "no feedback since the start"), None, watch
             )
         return Verdict(None, None, watch)
-    age = fb.age(now, since=watch.resumed_at)
+    age = float(now - max(_min3(received), watch.resumed_at))  # fb.age(now, watch.resumed_at)
     if age > timeout:
         return Verdict(
             StopRequest(
@@ -263,29 +267,35 @@ def judge(
     fault = drive_fault(fb)
     if fault is not None:
         return Verdict(fault, None, watch)
-    newest = float(fb.received.max())
+    newest = _max3(received)
     if watch.last_at is not None and newest <= watch.last_at:
         return Verdict(None, None, watch)  # judged already
-    offsets = clock_offsets(fb, watch)
-    at = measured_at(fb, offsets)
-    newest_measured = np.fmax(np.asarray(watch.measured_until), at)
-    watch = replace(
-        watch,
-        offsets=tuple(offsets),
-        offsets_at=tuple(fb.received),
-        measured_until=tuple(newest_measured),
-    )
-    known = np.maximum(newest_measured, watch.resumed_at)
-    if now - known.min() > oldest:
+    measured = fb.measured.tolist()
+    offsets = _offsets(received, measured, watch.offsets, watch.offsets_at)
+    stale = _staleness(received, measured, offsets)
+    at = [r - d for r, d in zip(received, stale, strict=True)]
+    newest_measured = tuple(_fmax(u, a) for u, a in zip(watch.measured_until, at, strict=True))
+    resumed_at = watch.resumed_at
+    known = [_maximum(u, resumed_at) for u in newest_measured]
+    if now - _min3(known) > oldest:
         # What the host knows of a motor is older than the timeout. Named after
         # what made it old: the frame's time on its way (a controller whose
         # clock is behind, a simulator held up; compared with where the motors
         # should be now it would be a following error of speed x delay), or
         # the silence since it came.
-        i = int(np.argmin(known))
-        on_the_way = float(staleness(fb, offsets)[i])
-        silence = now - max(float(fb.received[i]), watch.resumed_at)
+        i = _argmin3(known)
+        on_the_way = stale[i]
+        silence = now - max(received[i], resumed_at)
         reason = EndReason.FEEDBACK_STALE if on_the_way > silence else EndReason.FEEDBACK_LOST
+        watch = FeedbackWatch(
+            watch.started_at,
+            resumed_at,
+            watch.last_at,
+            watch.over_since,
+            tuple(offsets),
+            tuple(received),
+            newest_measured,
+        )
         return Verdict(
             StopRequest(
                 reason,
@@ -297,10 +307,20 @@ def judge(
         )
     assert reference is not None
     if callable(reference):
-        reference = reference(at)
-    dist = np.linalg.norm(fb.positions - reference, axis=1)
-    motor = int(np.argmax(dist))
-    tracking = Tracking(newest, fb.positions, float(dist[motor]), motor)
+        reference = reference(np.array(at))
+    ref = reference.tolist() if isinstance(reference, np.ndarray) else reference
+    pos = fb.positions.tolist()
+    # np.linalg.norm(fb.positions - reference, axis=1) and its np.argmax
+    motor, error = 0, math.nan
+    for m, ((x, y), (rx, ry)) in enumerate(zip(pos, ref, strict=True)):
+        dx, dy = x - rx, y - ry
+        d = math.sqrt(dx * dx + dy * dy)
+        if d != d:  # NaN: argmax takes the first
+            motor, error = m, d
+            break
+        if m == 0 or d > error:
+            motor, error = m, d
+    tracking = Tracking(newest, fb.positions, error, motor)
     over_since = watch.over_since
     stop = None
     if tracking.error > config.following_error_limit:
@@ -315,7 +335,88 @@ def judge(
             )
     else:
         over_since = None
-    return Verdict(stop, tracking, replace(watch, last_at=newest, over_since=over_since))
+    watch = FeedbackWatch(
+        watch.started_at,
+        resumed_at,
+        newest,
+        over_since,
+        tuple(offsets),
+        tuple(received),
+        newest_measured,
+    )
+    return Verdict(stop, tracking, watch)
+
+
+# numpy's elementwise rules on floats, NaN and ties included (see the tests).
+
+
+def _maximum(a: float, b: float) -> float:
+    """``np.maximum``: NaN propagates; ``b`` on a tie."""
+    return a if a > b or a != a else b
+
+
+def _minimum(a: float, b: float) -> float:
+    """``np.minimum``: NaN propagates; ``b`` on a tie."""
+    return a if a < b or a != a else b
+
+
+def _fmin(a: float, b: float) -> float:
+    """``np.fmin``: NaN ignored where the other is a number; ``a`` on a tie."""
+    return a if a <= b or b != b else b
+
+
+def _fmax(a: float, b: float) -> float:
+    """``np.fmax``: NaN ignored where the other is a number; ``a`` on a tie."""
+    return a if a >= b or b != b else b
+
+
+def _min3(v: Sequence[float]) -> float:
+    """``ndarray.min`` of three (NaN propagates)."""
+    return _minimum(_minimum(v[0], v[1]), v[2])
+
+
+def _max3(v: Sequence[float]) -> float:
+    """``ndarray.max`` of three (NaN propagates)."""
+    return _maximum(_maximum(v[0], v[1]), v[2])
+
+
+def _argmin3(v: Sequence[float]) -> int:
+    """``np.argmin`` of three: the first smallest (the first NaN if any)."""
+    best = 0
+    for i in (1, 2):
+        if v[best] != v[best]:
+            break
+        if v[i] < v[best] or v[i] != v[i]:
+            best = i
+    return best
+
+
+def _offsets(
+    received: Sequence[float],
+    measured: Sequence[float],
+    prev: Sequence[float],
+    prev_at: Sequence[float],
+) -> list[float]:
+    """:func:`clock_offsets` on plain floats."""
+    out = []
+    for r, m, p, pa in zip(received, measured, prev, prev_at, strict=True):
+        seen = r - m
+        if p != p:
+            out.append(seen)
+        else:
+            out.append(_fmin(p + CLOCK_DRIFT * _maximum(r - pa, 0.0), seen))
+    return out
+
+
+def _staleness(
+    received: Sequence[float], measured: Sequence[float], offsets: Sequence[float]
+) -> list[float]:
+    """:func:`staleness` on plain floats."""
+    out = []
+    for r, m, o in zip(received, measured, offsets, strict=True):
+        d = r - m - o
+        out.append(0.0 if d != d else _maximum(d, 0.0))
+    return out
 
 
 def live_reference(
@@ -369,10 +470,14 @@ def clock_offsets(fb: RobotFeedback, watch: FeedbackWatch) -> np.ndarray:
     ndarray, shape (3,)
         s; NaN for a controller without a clock of its own.
     """
-    seen = fb.received - fb.measured
-    prev = np.asarray(watch.offsets, dtype=float)
-    grown = prev + CLOCK_DRIFT * np.maximum(fb.received - np.asarray(watch.offsets_at), 0.0)
-    return np.where(np.isnan(prev), seen, np.fmin(grown, seen))
+    return np.array(
+        _offsets(
+            fb.received.tolist(),
+            fb.measured.tolist(),
+            np.asarray(watch.offsets, dtype=float).tolist(),
+            np.asarray(watch.offsets_at, dtype=float).tolist(),
+        )
+    )
 
 
 def staleness(fb: RobotFeedback, offsets: np.ndarray) -> np.ndarray:
@@ -380,7 +485,11 @@ def staleness(fb: RobotFeedback, offsets: np.ndarray) -> np.ndarray:
 
     0 for a controller without a clock of its own (nothing to tell by).
     """
-    return np.clip(np.nan_to_num(fb.received - fb.measured - offsets, nan=0.0), 0.0, None)
+    return np.array(
+        _staleness(
+            fb.received.tolist(), fb.measured.tolist(), np.asarray(offsets, dtype=float).tolist()
+        )
+    )
 
 
 def measured_at(fb: RobotFeedback, offsets: np.ndarray) -> np.ndarray:
@@ -414,11 +523,22 @@ def buffered_reference(
     last : ndarray of int, shape (3,)
         Updated.
     """
-    tau = fb.traj_t
-    seen = np.where(
-        np.isfinite(tau), np.clip(np.round(np.nan_to_num(tau) / dt), 0, len(positions) - 1), last
-    ).astype(int)
-    return positions[seen, np.arange(3)], seen
+    seen = _samples(fb.traj_t.tolist(), len(positions), dt, last.tolist())
+    return positions[seen, _MOTOR_INDEX], np.array(seen)
+
+
+_MOTOR_INDEX = np.arange(3)
+
+
+def _samples(tau: Sequence[float], n: int, dt: float, last: Sequence[int]) -> list[int]:
+    """:func:`buffered_reference`'s samples: ``clip(round(tau / dt), 0, n - 1)``, or ``last``.
+
+    Python's ``round`` of a float is numpy's (to the nearest, ties to even).
+    """
+    return [
+        min(max(round(t / dt), 0), n - 1) if math.isfinite(t) else int(k)
+        for t, k in zip(tau, last, strict=True)
+    ]
 
 
 def host_stall(last_send: float | None, now: float, watchdog: float) -> StopRequest | None:
