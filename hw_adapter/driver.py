@@ -21,7 +21,7 @@ import numpy as np
 from hw_adapter.controller import Controller, StreamMode
 from hw_adapter.errors import CommandRejectedError, HardwareError
 from hw_adapter.link import LinkStats, SetpointRefusal
-from hw_adapter.protocol import DriveState, Event, Fault, StatusReport
+from hw_adapter.protocol import DriveState, Event, Fault, Feedback, StatusReport
 
 __all__ = ["RobotDriver", "RobotFeedback", "RobotStatus", "StopWait"]
 
@@ -143,6 +143,7 @@ class RobotDriver:
             raise ValueError(f"the robot has three motors, got {len(controllers)} controllers")
         self.controllers = tuple(controllers)
         self.connected = False
+        self._last: tuple[list[tuple[Feedback, float]], RobotFeedback] | None = None
 
     # Lifecycle --------------------------------------------------------------
 
@@ -300,12 +301,21 @@ class RobotDriver:
             self.controllers[i].poll()
 
     def feedback(self) -> RobotFeedback | None:
-        """The newest feedback of the three, or None until each has answered once."""
+        """The newest feedback of the three, or None until each has answered once.
+
+        The same object again while no controller's feedback changed (the
+        real-time loops ask more than once a cycle).
+        """
         fbs = [c.feedback() for c in self.controllers]
         if any(f is None for f in fbs):
             return None
         pairs = [f for f in fbs if f is not None]
-        return RobotFeedback(
+        last = self._last
+        if last is not None and all(
+            f is g and at == bt for (f, at), (g, bt) in zip(pairs, last[0], strict=True)
+        ):
+            return last[1]
+        fb = RobotFeedback(
             positions=np.array([f.position for f, _ in pairs]),
             velocities=np.array([f.velocity for f, _ in pairs]),
             received=np.array([at for _, at in pairs]),
@@ -320,6 +330,8 @@ class RobotDriver:
                 ]
             ),
         )
+        self._last = (pairs, fb)
+        return fb
 
     def take_refusals(self) -> tuple[SetpointRefusal | None, ...]:
         """Each controller's first refused set-point since the last call; never waits.

@@ -328,6 +328,11 @@ class Codec(ABC):
 
 
 def _fmt(value: object) -> str:
+    t = type(value)
+    if t is float:  # the common case first (set-point arguments)
+        return f"{value:.7f}"
+    if t is int or t is str:
+        return str(value)
     if isinstance(value, bool):
         return "1" if value else "0"
     if isinstance(value, float | np.floating):
@@ -337,31 +342,36 @@ def _fmt(value: object) -> str:
 
 def _frame(body: str) -> bytes:
     raw = body.encode("ascii")
-    return raw + b"*%04X\n" % crc16(raw)
+    return raw + b"*%04X\n" % binascii.crc_hqx(raw, 0xFFFF)
 
 
 class _Lines:
     """Splits a byte stream into lines, bounding their length."""
 
     def __init__(self) -> None:
-        self._buf = bytearray()
+        self._buf = b""
 
     def feed(self, data: bytes) -> list[bytes | ProtocolError]:
-        self._buf += data
+        buf = self._buf + data if self._buf else bytes(data)
+        if b"\n" not in buf:
+            if len(buf) > MAX_LINE:
+                self._buf = b""
+                return [ProtocolError(buf, "line too long")]
+            self._buf = buf
+            return []
+        *lines, rest = buf.split(b"\n")
         out: list[bytes | ProtocolError] = []
-        while True:
-            i = self._buf.find(b"\n")
-            if i < 0:
-                if len(self._buf) > MAX_LINE:
-                    out.append(ProtocolError(bytes(self._buf), "line too long"))
-                    self._buf.clear()
-                return out
-            line = bytes(self._buf[:i]).rstrip(b"\r")
-            del self._buf[: i + 1]
+        for raw in lines:
+            line = raw.rstrip(b"\r")
             if len(line) > MAX_LINE:
                 out.append(ProtocolError(line, "line too long"))
             elif line:
                 out.append(line)
+        if len(rest) > MAX_LINE:
+            out.append(ProtocolError(rest, "line too long"))
+            rest = b""
+        self._buf = rest
+        return out
 
 
 def _checked(line: bytes) -> list[str]:
@@ -381,6 +391,21 @@ def _checked(line: bytes) -> list[str]:
         raise ProtocolError(line, "not ASCII") from None
 
 
+_KINDS: dict[str, Kind] = {k.value: k for k in Kind}
+_STATES: dict[str, DriveState] = {s.value: s for s in DriveState}
+_FAULTS: dict[str, Fault] = {}
+"""``<faults>`` fields seen, parsed (a few distinct values; bounded)."""
+
+
+def _faults(field: str) -> Fault:
+    faults = _FAULTS.get(field)
+    if faults is None:
+        faults = Fault(int(field, 16))
+        if len(_FAULTS) < 256:
+            _FAULTS[field] = faults
+    return faults
+
+
 def _feedback(f: list[str]) -> Feedback:
     # <t_us> <traj_us|-> <x> <y> <vx> <vy> <state> <faults> <queue> <underruns>
     return Feedback(
@@ -388,8 +413,8 @@ def _feedback(f: list[str]) -> Feedback:
         traj_t=None if f[1] == "-" else int(f[1]) * 1e-6,
         position=np.array([float(f[2]), float(f[3])]),
         velocity=np.array([float(f[4]), float(f[5])]),
-        state=DriveState(f[6]),
-        faults=Fault(int(f[7], 16)),
+        state=_STATES.get(f[6]) or DriveState(f[6]),
+        faults=_faults(f[7]),
         queue=int(f[8]),
         underruns=int(f[9]),
     )
@@ -422,8 +447,11 @@ class LineCodec(Codec):
 
     def encode(self, seq: int, request: Request) -> bytes:
         r"""``<seq> <OP> [arg ...]*<crc>\\n``."""
-        parts = [str(seq % SEQ_MODULUS), request.op.value, *(_fmt(a) for a in request.args)]
-        return _frame(" ".join(parts))
+        head = f"{seq % SEQ_MODULUS} {request.op.value}"
+        args = request.args
+        if not args:
+            return _frame(head)
+        return _frame(head + " " + " ".join([_fmt(a) for a in args]))
 
     def decode(self, data: bytes) -> list[Frame | ProtocolError]:
         """Frames completed by ``data`` (see :meth:`Codec.decode`)."""
@@ -446,10 +474,9 @@ class LineCodec(Codec):
         if len(f) < 3:
             raise ProtocolError(line, "too few fields")
         seq = int(f[0])
-        try:
-            kind = Kind(f[1])
-        except ValueError:
-            raise ProtocolError(line, f"unknown kind {f[1]!r}") from None
+        kind = _KINDS.get(f[1])
+        if kind is None:
+            raise ProtocolError(line, f"unknown kind {f[1]!r}")
         ack = None if f[2] == "-" else int(f[2])
         rest = f[3:]
         payload: object

@@ -59,6 +59,16 @@ STOP_MARGIN = 0.5
 """Extra time, beyond its length and the settle timeout, a queued stop may take, s."""
 
 
+def _arrived_since(fb: RobotFeedback, t: float) -> bool:
+    """``fb.received.min() >= t``: every controller's feedback arrived at ``t`` or later."""
+    return all(r >= t for r in fb.received.tolist())
+
+
+def _arrived_before(fb: RobotFeedback, t: float) -> bool:
+    """``fb.received.min() < t``: some controller's feedback arrived before ``t``."""
+    return any(r < t for r in fb.received.tolist())
+
+
 def run_buffered(run: ExecutionRun) -> None:
     """Queue the approach (if any) and the plan ahead of the controllers until a verdict."""
     _BufferedLoop(run).execute()
@@ -109,12 +119,12 @@ class _BufferedLoop:
         run = self.run
         while self.sent < target:
             j = self.sent
-            self.sending = self.setpoint(j)
+            self.sending = s = self.setpoint(j)
             seqs = run.driver.send_buffered(
                 j * self.dt, self.positions[j], self.velocities[j], self.forces[j]
             )
             del self.log[j:]  # what a cut dropped was replaced
-            self.log.append(replace(self.sending, seqs=seqs))
+            self.log.append(SentSetpoint(seqs, s.t, s.plan_t, s.part))
             if record:
                 self.record(j)
             self.sent += 1
@@ -214,18 +224,19 @@ class _BufferedLoop:
     def progress(self, fb: RobotFeedback) -> None:
         """Plan progress (and the end of the approach) from the controllers' trajectory times."""
         run = self.run
-        if not np.isfinite(fb.traj_t).all():
+        traj_t = fb.traj_t.tolist()
+        if not all(math.isfinite(t) for t in traj_t):
             return
-        j = int(fb.traj_t.min() / self.dt)
+        j = int(min(traj_t) / self.dt)
         if run.state is ExecutionState.APPROACHING and j >= self.approach_n:
             run.set_state(ExecutionState.RUNNING)
         n_plan = len(run.track)
-        run.plan_index = int(np.clip(j - self.approach_n, 0, n_plan - 1))
+        run.plan_index = min(max(j - self.approach_n, 0), n_plan - 1)
 
     def verdict_at_end(self, fb: RobotFeedback | None, tau_host: float) -> bool:
         """Everything queued was executed: completed, stopped, or not settled; True when ended."""
         run = self.run
-        if not self.ended or fb is None or fb.received.min() < self.t_run:
+        if not self.ended or fb is None or _arrived_before(fb, self.t_run):
             return False
         if not all(s is DriveState.ENABLED for s in fb.states):
             return False
@@ -285,7 +296,7 @@ class _BufferedLoop:
             last_cycle = now
             tau_host = now - self.t_run
             fb = driver.feedback()
-            if fb is not None and fb.received.min() >= run.started_at:
+            if fb is not None and _arrived_since(fb, run.started_at):
                 run.underruns = fb.underruns - self.underruns_before
             estop = run.estop_request
             if estop is not None:  # the manager sent ESTOP to the controllers
@@ -324,7 +335,7 @@ class _BufferedLoop:
                 if self.begin_stop(rejected, now, tau_host):  # refused as it was sent
                     return
             fb = driver.feedback()
-            if fb is not None and fb.received.min() >= run.started_at:
+            if fb is not None and _arrived_since(fb, run.started_at):
                 run.underruns = fb.underruns - self.underruns_before
                 self.progress(fb)
             run.flush()
