@@ -340,6 +340,21 @@ def _fmt(value: object) -> str:
     return str(value)
 
 
+_SPECS: dict[type, str] = {float: "%.7f", int: "%d", str: "%s"}
+"""``%`` conversions giving what :func:`_fmt` gives for arguments of exactly these types."""
+
+_LAYOUTS: dict[tuple[object, ...], str] = {}
+"""Request layouts by operation and argument types (a few; bounded)."""
+
+
+def _layout(op: Op, args: tuple[object, ...]) -> str | None:
+    """The ``%`` format of ``<seq> <OP> [arg ...]`` for such ``args``; None if one has no spec."""
+    specs = [_SPECS.get(type(a)) for a in args]
+    if any(spec is None for spec in specs):
+        return None
+    return " ".join(["%d", op.value.replace("%", "%%"), *(spec or "" for spec in specs)])
+
+
 def _frame(body: str) -> bytes:
     raw = body.encode("ascii")
     return raw + b"*%04X\n" % binascii.crc_hqx(raw, 0xFFFF)
@@ -447,11 +462,17 @@ class LineCodec(Codec):
 
     def encode(self, seq: int, request: Request) -> bytes:
         r"""``<seq> <OP> [arg ...]*<crc>\\n``."""
-        head = f"{seq % SEQ_MODULUS} {request.op.value}"
-        args = request.args
-        if not args:
-            return _frame(head)
-        return _frame(head + " " + " ".join([_fmt(a) for a in args]))
+        op, args = request.op, request.args
+        key = (op, *[type(a) for a in args])
+        layout = _LAYOUTS.get(key)
+        if layout is None:
+            layout = _layout(op, args)
+            if layout is None:  # an argument _fmt formats otherwise (bool, numpy scalar, ...)
+                body = " ".join([str(seq % SEQ_MODULUS), op.value, *(_fmt(a) for a in args)])
+                return _frame(body)
+            if len(_LAYOUTS) < 256:
+                _LAYOUTS[key] = layout
+        return _frame(layout % (seq % SEQ_MODULUS, *args))
 
     def decode(self, data: bytes) -> list[Frame | ProtocolError]:
         """Frames completed by ``data`` (see :meth:`Codec.decode`)."""
