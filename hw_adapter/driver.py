@@ -143,7 +143,7 @@ class RobotDriver:
             raise ValueError(f"the robot has three motors, got {len(controllers)} controllers")
         self.controllers = tuple(controllers)
         self.connected = False
-        self._last: tuple[list[tuple[Feedback, float]], RobotFeedback] | None = None
+        self._last: tuple[tuple[tuple[Feedback, float], ...], RobotFeedback] | None = None
 
     # Lifecycle --------------------------------------------------------------
 
@@ -306,31 +306,40 @@ class RobotDriver:
         The same object again while no controller's feedback changed (the
         real-time loops ask more than once a cycle).
         """
-        fbs = [c.feedback() for c in self.controllers]
-        if any(f is None for f in fbs):
+        c0, c1, c2 = self.controllers
+        p0, p1, p2 = c0.feedback(), c1.feedback(), c2.feedback()
+        if p0 is None or p1 is None or p2 is None:
             return None
-        pairs = [f for f in fbs if f is not None]
+        (f0, a0), (f1, a1), (f2, a2) = p0, p1, p2
         last = self._last
-        if last is not None and all(
-            f is g and at == bt for (f, at), (g, bt) in zip(pairs, last[0], strict=True)
-        ):
-            return last[1]
+        if last is not None:
+            (g0, b0), (g1, b1), (g2, b2) = last[0]
+            if f0 is g0 and f1 is g1 and f2 is g2 and a0 == b0 and a1 == b1 and a2 == b2:
+                return last[1]
+        nan = np.nan
         fb = RobotFeedback(
-            positions=np.array([f.position for f, _ in pairs]),
-            velocities=np.array([f.velocity for f, _ in pairs]),
-            received=np.array([at for _, at in pairs]),
-            traj_t=np.array([np.nan if f.traj_t is None else f.traj_t for f, _ in pairs]),
-            states=tuple(f.state for f, _ in pairs),
-            faults=tuple(f.faults for f, _ in pairs),
-            underruns=sum(f.underruns for f, _ in pairs),
+            positions=np.array((f0.position, f1.position, f2.position)),
+            velocities=np.array((f0.velocity, f1.velocity, f2.velocity)),
+            received=np.array((a0, a1, a2)),
+            traj_t=np.array(
+                (
+                    nan if f0.traj_t is None else f0.traj_t,
+                    nan if f1.traj_t is None else f1.traj_t,
+                    nan if f2.traj_t is None else f2.traj_t,
+                )
+            ),
+            states=(f0.state, f1.state, f2.state),
+            faults=(f0.faults, f1.faults, f2.faults),
+            underruns=f0.underruns + f1.underruns + f2.underruns,
             measured=np.array(
-                [
-                    f.t if c.feedback_clock else np.nan
-                    for c, (f, _) in zip(self.controllers, pairs, strict=True)
-                ]
+                (
+                    f0.t if c0.feedback_clock else nan,
+                    f1.t if c1.feedback_clock else nan,
+                    f2.t if c2.feedback_clock else nan,
+                )
             ),
         )
-        self._last = (pairs, fb)
+        self._last = ((p0, p1, p2), fb)
         return fb
 
     def take_refusals(self) -> tuple[SetpointRefusal | None, ...]:

@@ -36,10 +36,10 @@ from hw_adapter.execution.refusals import SentSetpoint
 from hw_adapter.execution.supervision import (
     RestHold,
     StopRequest,
-    buffered_reference,
     cut_index,
     host_stall,
     judge,
+    reference_samples,
     underrun,
     unsettled,
 )
@@ -96,7 +96,7 @@ class _BufferedLoop:
         self.stopping: StopRequest | None = None
         self.stop_deadline = math.inf
         self.rest_since: float | None = None  # host trajectory time the wait for rest began
-        self.last_j = np.zeros(3, dtype=int)
+        self.last_j = [0, 0, 0]  # the sample each controller was last seen at
         self.underruns_before = 0
         self.t_run = 0.0
         self.last_send: float | None = None
@@ -163,9 +163,12 @@ class _BufferedLoop:
         sc = run.cfg.safety
         ref = None
         if request is None and fb is not None:
-            # Against what the controllers were given, not the whole plan.
-            queued = self.positions[: self.sent]
-            ref, self.last_j = buffered_reference(fb, queued, self.dt, self.last_j)
+            # Against what the controllers were given, not the whole plan
+            # (buffered_reference of the entries sent, as rows of plain floats).
+            seen = reference_samples(fb, self.sent, self.dt, self.last_j)
+            p = self.positions
+            ref = [p[seen[0], 0].tolist(), p[seen[1], 1].tolist(), p[seen[2], 2].tolist()]
+            self.last_j = seen
         if request is None:
             request = run.refusal(self.log)
         if request is None:

@@ -48,6 +48,7 @@ __all__ = [
     "live_reference",
     "measured_at",
     "moving_motors",
+    "reference_samples",
     "settled",
     "staleness",
     "stop_reason_for",
@@ -197,7 +198,7 @@ def drive_fault(fb: RobotFeedback) -> StopRequest | None:
 
 def judge(
     fb: RobotFeedback | None,
-    reference: np.ndarray | Callable[[np.ndarray], np.ndarray] | None,
+    reference: np.ndarray | Sequence[Sequence[float]] | Callable[[np.ndarray], np.ndarray] | None,
     now: float,
     config: SafetyConfig,
     watch: FeedbackWatch,
@@ -218,7 +219,7 @@ def judge(
     ----------
     fb : RobotFeedback or None
         The newest feedback of the three controllers (None until each answered).
-    reference : ndarray, shape (3, 2), callable, or None
+    reference : ndarray, shape (3, 2), sequence of 3 (x, y), callable, or None
         Where the motors should be for this feedback, m (see
         :func:`buffered_reference`); or a function of the host times each
         motor was measured, shape (3,) s, that returns it (see
@@ -270,13 +271,28 @@ def judge(
     newest = _max3(received)
     if watch.last_at is not None and newest <= watch.last_at:
         return Verdict(None, None, watch)  # judged already
-    measured = fb.measured.tolist()
-    offsets = _offsets(received, measured, watch.offsets, watch.offsets_at)
-    stale = _staleness(received, measured, offsets)
-    at = [r - d for r, d in zip(received, stale, strict=True)]
-    newest_measured = tuple(_fmax(u, a) for u, a in zip(watch.measured_until, at, strict=True))
+    # clock_offsets, staleness, measured_at and the newest knowledge, in one pass
     resumed_at = watch.resumed_at
-    known = [_maximum(u, resumed_at) for u in newest_measured]
+    offsets, stale, at, newest_measured, known = [], [], [], [], []
+    for r, m, p, pa, u in zip(
+        received,
+        fb.measured.tolist(),
+        watch.offsets,
+        watch.offsets_at,
+        watch.measured_until,
+        strict=True,
+    ):
+        seen = r - m
+        o = seen if p != p else _fmin(p + CLOCK_DRIFT * _maximum(r - pa, 0.0), seen)
+        d = seen - o
+        s = 0.0 if d != d else _maximum(d, 0.0)
+        a = r - s
+        nm = _fmax(u, a)
+        offsets.append(o)
+        stale.append(s)
+        at.append(a)
+        newest_measured.append(nm)
+        known.append(_maximum(nm, resumed_at))
     if now - _min3(known) > oldest:
         # What the host knows of a motor is older than the timeout. Named after
         # what made it old: the frame's time on its way (a controller whose
@@ -294,7 +310,7 @@ def judge(
             watch.over_since,
             tuple(offsets),
             tuple(received),
-            newest_measured,
+            tuple(newest_measured),
         )
         return Verdict(
             StopRequest(
@@ -342,7 +358,7 @@ def judge(
         over_since,
         tuple(offsets),
         tuple(received),
-        newest_measured,
+        tuple(newest_measured),
     )
     return Verdict(stop, tracking, watch)
 
@@ -523,21 +539,36 @@ def buffered_reference(
     last : ndarray of int, shape (3,)
         Updated.
     """
-    seen = _samples(fb.traj_t.tolist(), len(positions), dt, last.tolist())
+    seen = reference_samples(fb, len(positions), dt, last)
     return positions[seen, _MOTOR_INDEX], np.array(seen)
 
 
 _MOTOR_INDEX = np.arange(3)
 
 
-def _samples(tau: Sequence[float], n: int, dt: float, last: Sequence[int]) -> list[int]:
-    """:func:`buffered_reference`'s samples: ``clip(round(tau / dt), 0, n - 1)``, or ``last``.
+def reference_samples(
+    fb: RobotFeedback, n: int, dt: float, last: Sequence[int] | np.ndarray
+) -> list[int]:
+    """The samples :func:`buffered_reference` takes: ``clip(round(traj_t / dt), 0, n - 1)``.
 
-    Python's ``round`` of a float is numpy's (to the nearest, ties to even).
+    Or, for a controller reporting no trajectory time, the one in ``last``.
+    (Python's ``round`` of a float is numpy's: to the nearest, ties to even.)
+
+    Parameters
+    ----------
+    fb : RobotFeedback
+    n : int
+        Set-points queued.
+    dt : float
+        s.
+    last : sequence of 3 int
+        The sample each controller was last seen at.
     """
+    tau = fb.traj_t.tolist()
+    prev = last.tolist() if isinstance(last, np.ndarray) else last
     return [
         min(max(round(t / dt), 0), n - 1) if math.isfinite(t) else int(k)
-        for t, k in zip(tau, last, strict=True)
+        for t, k in zip(tau, prev, strict=True)
     ]
 
 
