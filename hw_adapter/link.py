@@ -239,22 +239,23 @@ class Link:
 
     def _accept(self, frame: Frame, now: float) -> None:
         stale = False
+        stats = self.stats
         s = frame.seq
         if s in self._recent_set:
-            self.stats.duplicates += 1
+            stats.duplicates += 1
             return
         if self._last_rx_seq is not None:
             d = seq_diff(s, self._last_rx_seq)
             if d < 0:
-                self.stats.out_of_order += 1
+                stats.out_of_order += 1
                 stale = True
             else:
-                self.stats.gaps += d - 1
+                stats.gaps += d - 1
                 self._last_rx_seq = s
         else:
             self._last_rx_seq = s
         self._remember(s)
-        self.stats.received += 1
+        stats.received += 1
         if frame.kind is Kind.EVT:
             assert isinstance(frame.payload, Event)
             self._events.append((now, frame.payload))

@@ -367,6 +367,11 @@ class _Lines:
         self._buf = b""
 
     def feed(self, data: bytes) -> list[bytes | ProtocolError]:
+        if not self._buf and data.find(b"\n") == len(data) - 1:  # one whole line (the usual)
+            line = bytes(data[:-1]).rstrip(b"\r")
+            if len(line) > MAX_LINE:
+                return [ProtocolError(line, "line too long")]
+            return [line] if line else []
         buf = self._buf + data if self._buf else bytes(data)
         if b"\n" not in buf:
             if len(buf) > MAX_LINE:
