@@ -326,7 +326,8 @@ class Link:
         make: Callable[[int, Op, float], _P],
         timeout: float,
     ) -> _P:
-        self.check()
+        if self._error is not None or not self._open:
+            self.check()  # raises
         with self._tx_lock:
             seq = self._seq
             self._seq = (seq + 1) % SEQ_MODULUS
