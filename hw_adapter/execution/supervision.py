@@ -285,7 +285,7 @@ def judge(
         seen = r - m
         o = seen if p != p else _fmin(p + CLOCK_DRIFT * _maximum(r - pa, 0.0), seen)
         d = seen - o
-        s = 0.0 if d != d else _maximum(d, 0.0)
+        s = _stale(d)
         a = r - s
         nm = _fmax(u, a)
         offsets.append(o)
@@ -386,6 +386,16 @@ def _fmax(a: float, b: float) -> float:
     return a if a >= b or b != b else b
 
 
+_FLOAT_MAX = float(np.finfo(float).max)
+
+
+def _stale(d: float) -> float:
+    """``np.clip(np.nan_to_num(d, nan=0.0), 0.0, None)``: NaN 0, inf the largest float."""
+    if d != d:
+        return 0.0
+    return _FLOAT_MAX if d == math.inf else _maximum(d, 0.0)
+
+
 def _min3(v: Sequence[float]) -> float:
     """``ndarray.min`` of three (NaN propagates)."""
     return _minimum(_minimum(v[0], v[1]), v[2])
@@ -430,8 +440,7 @@ def _staleness(
     """:func:`staleness` on plain floats."""
     out = []
     for r, m, o in zip(received, measured, offsets, strict=True):
-        d = r - m - o
-        out.append(0.0 if d != d else _maximum(d, 0.0))
+        out.append(_stale(r - m - o))
     return out
 
 

@@ -762,3 +762,80 @@ def test_an_estop_named_after_it_latched_keeps_what_it_escalated() -> None:
     run.finish(EndReason.FOLLOWING_ERROR, "motor 1: 12 mm")
     assert run.reason is EndReason.ESTOP
     assert run.detail == "e-stop: light curtain (during a stop for following_error: motor 1: 12 mm)"
+
+
+# The plain-float arithmetic against numpy's formulation ---------------------------
+
+SPECIAL = (0.0, -0.0, np.nan, np.inf, -np.inf, 1e-3, 2e-3)
+
+
+def _draw(rng: np.random.Generator, n: int, scale: float = 1e-2) -> np.ndarray:
+    """``n`` values: a quarter special (NaN, inf, signed zeros, ties), the rest random."""
+    out = rng.uniform(-scale, scale, n)
+    special = rng.random(n) < 0.25
+    out[special] = rng.choice(SPECIAL, int(special.sum()))
+    return out
+
+
+def _bits(a: np.ndarray) -> bytes:
+    """The values' bits: the sign of zero counts; every NaN is one (a NaN's sign is no value)."""
+    a = np.array(a, dtype=float)
+    a[np.isnan(a)] = np.nan
+    return a.tobytes()
+
+
+def test_the_placement_of_measurements_is_numpys_to_the_bit() -> None:
+    """clock_offsets, staleness and measured_at (plain floats, one motor at a time) give
+    exactly what the numpy expressions they stand for give, NaN, inf and -0.0 included."""
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        received = START + rng.choice([0.0, 1e-3, 0.01], 3) + _draw(rng, 3, 1e-3)
+        with np.errstate(invalid="ignore"):
+            measured = received - _draw(rng, 3)
+        w = watch(offsets=tuple(_draw(rng, 3)), offsets_at=tuple(START + _draw(rng, 3, 0.1)))
+        fb = feedback(received=received, measured=measured)
+        prev, prev_at = np.asarray(w.offsets), np.asarray(w.offsets_at)
+        with np.errstate(invalid="ignore"):
+            seen = received - measured
+            grown = prev + CLOCK_DRIFT * np.maximum(received - prev_at, 0.0)
+            expected = np.where(np.isnan(prev), seen, np.fmin(grown, seen))
+            offsets = clock_offsets(fb, w)
+            assert _bits(offsets) == _bits(expected)
+            stale = np.clip(np.nan_to_num(received - measured - offsets, nan=0.0), 0.0, None)
+        assert _bits(staleness(fb, offsets)) == _bits(stale)
+        assert _bits(measured_at(fb, offsets)) == _bits(received - stale)
+
+
+def test_the_buffered_reference_is_numpys_indexing() -> None:
+    rng = np.random.default_rng(8)
+    dt = 1e-3
+    for _ in range(2000):
+        positions = rng.uniform(-0.1, 0.1, (int(rng.integers(1, 40)), 3, 2))
+        tau = rng.choice([np.nan, np.inf, -0.004, 0.0105, 0.0115, 0.012, 1.0], 3)
+        last = rng.integers(0, len(positions), 3)
+        fb = feedback(traj_t=tau)
+        with np.errstate(invalid="ignore", over="ignore"):
+            k = np.clip(np.round(np.nan_to_num(tau) / dt), 0, len(positions) - 1)
+        seen = np.where(np.isfinite(tau), k, last).astype(int)
+        ref, got = buffered_reference(fb, positions, dt, last)
+        assert got.tolist() == seen.tolist()
+        assert _bits(ref) == _bits(positions[seen, np.arange(3)])
+
+
+def test_the_tracking_error_is_numpys_norm_and_argmax() -> None:
+    """judge's following error (plain floats) is ``np.linalg.norm(..., axis=1)`` and its
+    ``argmax`` (the first largest; the first NaN), to the bit."""
+    rng = np.random.default_rng(9)
+    for _ in range(3000):
+        positions = AT + _draw(rng, 6).reshape(3, 2)
+        reference = AT + _draw(rng, 6).reshape(3, 2)
+        if rng.random() < 0.2:  # ties
+            positions[1] = positions[0] - AT[0] + AT[1]
+            reference[1] = reference[0] - AT[0] + AT[1]
+        v = judge(feedback(positions=positions), reference, START + 0.011, CFG, watch())
+        with np.errstate(invalid="ignore"):
+            dist = np.linalg.norm(positions - reference, axis=1)
+        motor = int(np.argmax(dist))
+        assert v.tracking is not None
+        assert v.tracking.motor == motor
+        assert _bits(np.array([v.tracking.error])) == _bits(dist[motor : motor + 1])
