@@ -427,20 +427,7 @@ class RobotTwin:
         )
 
     def _integrate(self, n: int) -> None:
-        done, status = self._advance(
-            n,
-            self.step,
-            self.time,
-            self._y,
-            self._axes,
-            self._gains,
-            self._hold,
-            self._dyn,
-            self._kin,
-            self._ws,
-            self._b,
-            self._bdot,
-        )
+        done, status = self._advance(*self._kernel_args(n))
         if status != kernel.OK:
             self._fail(self.time + done * self.step, _FAILURES[int(status)])
 
