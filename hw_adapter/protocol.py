@@ -395,40 +395,6 @@ class _Lines:
         return out
 
 
-class _RequestLines:
-    """:class:`_Lines` for a controller's receive side, quicker on one whole line.
-
-    A host sends a request at a time, so ``data`` is usually exactly one line:
-    that is split without the buffer. Anything else goes through the buffer
-    as in :class:`_Lines` (same lines, same errors).
-    """
-
-    def __init__(self) -> None:
-        self._buf = bytearray()
-
-    def feed(self, data: bytes) -> list[bytes | ProtocolError]:
-        if not self._buf and type(data) is bytes and data.find(b"\n") == len(data) - 1:
-            line = data[:-1].rstrip(b"\r")  # one whole line (or nothing)
-            if len(line) > MAX_LINE:
-                return [ProtocolError(line, "line too long")]
-            return [line] if line else []
-        self._buf += data
-        out: list[bytes | ProtocolError] = []
-        while True:
-            i = self._buf.find(b"\n")
-            if i < 0:
-                if len(self._buf) > MAX_LINE:
-                    out.append(ProtocolError(bytes(self._buf), "line too long"))
-                    self._buf.clear()
-                return out
-            line = bytes(self._buf[:i]).rstrip(b"\r")
-            del self._buf[: i + 1]
-            if len(line) > MAX_LINE:
-                out.append(ProtocolError(line, "line too long"))
-            elif line:
-                out.append(line)
-
-
 def _checked(line: bytes) -> list[str]:
     star = line.rfind(b"*")
     if star < 0 or len(line) - star != 5:
@@ -499,7 +465,7 @@ class LineCodec(Codec):
 
     def __init__(self) -> None:
         self._lines = _Lines()
-        self._requests = _RequestLines()  # the controller side's (decode_requests)
+        self._requests = _Lines()  # the controller side's (decode_requests)
 
     def encode(self, seq: int, request: Request) -> bytes:
         r"""``<seq> <OP> [arg ...]*<crc>\\n``."""
