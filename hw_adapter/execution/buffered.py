@@ -64,11 +64,6 @@ def _arrived_since(fb: RobotFeedback, t: float) -> bool:
     return all(r >= t for r in fb.received.tolist())
 
 
-def _arrived_before(fb: RobotFeedback, t: float) -> bool:
-    """``fb.received.min() < t``: some controller's feedback arrived before ``t``."""
-    return any(r < t for r in fb.received.tolist())
-
-
 def run_buffered(run: ExecutionRun) -> None:
     """Queue the approach (if any) and the plan ahead of the controllers until a verdict."""
     _BufferedLoop(run).execute()
@@ -239,7 +234,7 @@ class _BufferedLoop:
     def verdict_at_end(self, fb: RobotFeedback | None, tau_host: float) -> bool:
         """Everything queued was executed: completed, stopped, or not settled; True when ended."""
         run = self.run
-        if not self.ended or fb is None or _arrived_before(fb, self.t_run):
+        if not self.ended or fb is None or not _arrived_since(fb, self.t_run):
             return False
         if not all(s is DriveState.ENABLED for s in fb.states):
             return False
