@@ -12,6 +12,7 @@ import enum
 import logging
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from types import TracebackType
 
 import numpy as np
@@ -43,6 +44,10 @@ class StreamMode(enum.StrEnum):
     """One set-point per host cycle, applied on arrival."""
     BUFFERED = "BUFFERED"
     """Time-stamped set-points queued ahead, executed on the controller's clock."""
+
+
+def _acknowledged() -> None:
+    """What :meth:`Controller.send_run` returns when the acknowledgement came already."""
 
 
 def _us(seconds: float) -> int:
@@ -158,6 +163,37 @@ class Controller(ABC):
     def run(self, delay: float) -> None:
         """Start executing the queue ``delay`` s from now (trajectory time 0 then)."""
 
+    def send_barrier(self) -> Callable[[], None]:
+        """Send a request answered only after everything sent before it; wait later.
+
+        :class:`~hw_adapter.driver.RobotDriver` waits on the three before a
+        RUN, so that each RUN reaches a controller that has taken in its
+        queue's fill (a busy controller would see its RUN late, and start late).
+        This default has nothing to wait for.
+
+        Returns
+        -------
+        callable
+            Waits for the answer.
+        """
+        return _acknowledged
+
+    def send_run(self, delay: float) -> Callable[[], None]:
+        """:meth:`run` in two halves: send now, wait for the acknowledgement later.
+
+        :class:`~hw_adapter.driver.RobotDriver` sends all three before waiting
+        for any, so that controllers which start ``delay`` after a RUN arrives
+        start together. This default waits at once (a controller whose start is
+        scheduled on a shared clock, such as a CANopen bus's SYNC, needs no more).
+
+        Returns
+        -------
+        callable
+            Waits for the acknowledgement; raises what :meth:`run` raises.
+        """
+        self.run(delay)
+        return _acknowledged
+
     @abstractmethod
     def cut(self, t: float) -> None:
         """Drop queued set-points at trajectory times >= ``t``, s."""
@@ -214,10 +250,14 @@ class ProtocolController(Controller):
         Longest homing, s.
     poll_interval : float
         Status polling period while waiting for homing or a stop, s.
+    barrier_timeout : float
+        Longest wait for the answer to :meth:`send_barrier`, s: the time a
+        controller may take to take in a queue's fill.
     """
 
     home_timeout = 10.0
     poll_interval = 0.01
+    barrier_timeout = 2.0
     feedback_clock = True  # FB <t_us> is the controller's clock (docs/protocol.md)
 
     def __init__(self, transport: Transport, name: str = "controller", codec: Codec | None = None):
@@ -318,6 +358,24 @@ class ProtocolController(Controller):
     def run(self, delay: float) -> None:
         """See :meth:`Controller.run`."""
         self.link.request(Op.RUN, _us(delay))
+
+    def send_barrier(self) -> Callable[[], None]:
+        """See :meth:`Controller.send_barrier`: a ``PING``, answered in order."""
+        reply = self.link.ask(Op.PING, "barrier", timeout=self.barrier_timeout)
+
+        def acknowledged() -> None:
+            reply()
+
+        return acknowledged
+
+    def send_run(self, delay: float) -> Callable[[], None]:
+        """See :meth:`Controller.send_run`: the controller starts ``delay`` after RUN arrives."""
+        reply = self.link.ask(Op.RUN, _us(delay))
+
+        def acknowledged() -> None:
+            reply()
+
+        return acknowledged
 
     def cut(self, t: float) -> None:
         """See :meth:`Controller.cut`."""

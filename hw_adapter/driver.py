@@ -282,8 +282,21 @@ class RobotDriver:
         )
 
     def run(self, delay: float) -> None:
-        """Start the three queues ``delay`` s from now (the delay absorbs the send skew)."""
-        self._all(lambda c: c.run(delay))
+        """Start the three queues together, ``delay`` s from now.
+
+        A controller starts its queue ``delay`` after its RUN arrives, and
+        handles its requests in order. So first every controller is asked a
+        request answered after its queue's fill (:meth:`Controller.send_barrier`),
+        and once the three have answered, the three RUNs are sent back to back
+        before any acknowledgement is waited for: they reach controllers with
+        nothing left to take in, as far apart as they were sent (microseconds).
+        Sent one by one, each after the previous acknowledgement, to simulated
+        controllers over loopback TCP still taking in 350 ms of set-points, the
+        three queues started 25-55 ms apart, and a plan at the force limits did
+        not track. Every answer is waited for; the first error is raised then.
+        """
+        _answered([c.send_barrier() for c in self.controllers])
+        _answered([c.send_run(delay) for c in self.controllers])
 
     def cut(self, t: float) -> None:
         """Drop queued set-points from trajectory time ``t`` (s) on all three."""
@@ -384,3 +397,15 @@ class RobotDriver:
                 break
             time.sleep(poll)
         return StopWait(tuple(sorted(failed)), tuple(sorted(pending)))
+
+
+def _answered(waits: list[Callable[[], None]]) -> None:
+    """Call every wait; then raise the first :class:`HardwareError` one raised, if any."""
+    first: HardwareError | None = None
+    for wait in waits:
+        try:
+            wait()
+        except HardwareError as exc:
+            first = first or exc
+    if first is not None:
+        raise first

@@ -362,18 +362,49 @@ class Link:
         ------
         ReplyTimeoutError, CommandRejectedError, TransportError
         """
+        return self.ask(op, *args, timeout=timeout)()
+
+    def ask(self, op: Op, *args: object, timeout: float | None = None) -> Callable[[], Frame]:
+        """Send a request now; wait for its reply later: :meth:`request` in two halves.
+
+        Several controllers can be sent a request back to back this way, and
+        their replies waited for afterwards.
+
+        Parameters
+        ----------
+        op : Op
+        *args
+            Arguments in protocol units.
+        timeout : float, optional
+            s from now; :attr:`reply_timeout` by default.
+
+        Returns
+        -------
+        callable
+            Waits for the reply (until ``timeout`` s after the send) and returns
+            it, as :meth:`request` does (and raises what it raises). Call it once.
+
+        Raises
+        ------
+        TransportError
+            The request could not be sent.
+        """
         wait = self.reply_timeout if timeout is None else timeout
         p = self._send(Request(op, args), self._waiting, _Pending, wait)
-        p.event.wait(wait)
-        with self._rx_lock:
-            self._waiting.pop(p.seq, None)
-        if p.reply is None:
-            self.check()
-            raise ReplyTimeoutError(self.name, op.value, p.seq, wait)
-        if p.reply.kind is Kind.ERR:
-            code, detail = cast(tuple[str, str], p.reply.payload)
-            raise CommandRejectedError(self.name, op.value, code, detail)
-        return p.reply
+
+        def reply() -> Frame:
+            p.event.wait(max(0.0, p.deadline - time.monotonic()))
+            with self._rx_lock:
+                self._waiting.pop(p.seq, None)
+            if p.reply is None:
+                self.check()
+                raise ReplyTimeoutError(self.name, op.value, p.seq, wait)
+            if p.reply.kind is Kind.ERR:
+                code, detail = cast(tuple[str, str], p.reply.payload)
+                raise CommandRejectedError(self.name, op.value, code, detail)
+            return p.reply
+
+        return reply
 
     def post(self, op: Op, *args: object) -> int:
         """Send without waiting (``LSP``, ``SP``, ``STATUS``); the reply updates :meth:`latest`.

@@ -267,3 +267,48 @@ def test_kill_9_leaves_the_sim_stopped_by_its_watchdog_and_the_execution_aborted
     started = [line.split()[1] for line in out.splitlines() if line.startswith("started")]
     assert len(started) == 1 and "\nended " in out, out
     assert JsonlRecorder(record).final_state(started[0]) is not None
+
+
+FULL_FORCE_WAYPOINTS = [([0.0, 0.0, 0.13], 0.0), ([0.05, 0.03, 0.13], 8.0), ([0.0, 0.0, 0.13], 0.0),
+                        ([-0.05, -0.03, 0.13], -8.0), ([0.0, 0.0, 0.13], 0.0)]  # fmt: skip
+"""Position (m) and yaw (degrees) of the moves the under-load benchmark plans."""
+
+
+@pytest.mark.slow
+def test_a_plan_at_the_force_limits_tracks_on_the_simulator_process(tcp_sim) -> None:
+    """Three executions of a plan that uses the motors' 13 N, over TCP, each within 2 mm.
+
+    A regression test: the queues used to start as far apart as the three
+    RUN acknowledgements came, one after the other, from controllers still
+    taking in 350 ms of set-points (25-55 ms apart), and the plan faulted on
+    following error (11-20 mm) in one to three of three executions, where the
+    in-process simulator tracked it to 0.5 mm. The host runs in this process,
+    at the adapter's real-time priority where permitted.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from hw_adapter.drivers import connect
+    from hw_adapter.execution import ExecutionConfig, ExecutionManager
+    from hw_adapter.recorder import InMemoryRecorder
+    from hw_adapter.safety import SafetyConfig
+    from planner import Limits, Pose, plan_path
+    from planner.robot import Robot
+
+    robot = Robot.paper()
+    poses = [
+        Pose(np.array(p), Rotation.from_euler("z", yaw, degrees=True).as_matrix())
+        for p, yaw in FULL_FORCE_WAYPOINTS
+    ]
+    limits = Limits()
+    plan = plan_path(robot, poses, limits)
+    # The feedback watchdog as in start_adapter (the suite's load); the following-error
+    # supervision is the default's.
+    config = ExecutionConfig(safety=SafetyConfig(feedback_timeout=0.2), realtime_priority=50)
+    driver = connect(",".join(tcp_sim))
+    manager = ExecutionManager(driver, robot, limits, InMemoryRecorder(), config)
+    with manager:
+        manager.home()
+        for approach in (True, False, False):
+            st = manager.wait(manager.start(plan, approach=approach), plan.duration + RUN_S)
+            assert (st.state.value, st.reason.value) == ("completed", "completed"), st.detail
+            assert st.max_tracking_error < 2e-3, st.max_tracking_error
