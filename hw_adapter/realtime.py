@@ -15,9 +15,17 @@ import threading
 from collections.abc import Callable
 from typing import TypeVar
 
-__all__ = ["set_fifo", "started_at_priority"]
+__all__ = ["SWITCH_INTERVAL", "set_fifo", "started_at_priority"]
 
 T = TypeVar("T")
+
+SWITCH_INTERVAL = 5e-4
+"""The interpreter switch interval of the adapter and of the simulator process, s
+(Python's default is 5 ms).
+
+A real-time thread waits at most about this long for the interpreter lock when
+another thread of its process (telemetry, recording, a simulator's clock) holds it.
+"""
 
 
 def set_fifo(priority: int | None) -> str | None:

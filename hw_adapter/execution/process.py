@@ -51,6 +51,7 @@ from hw_adapter.execution.channel import AdapterInfo
 from hw_adapter.execution.client import AdapterClient
 from hw_adapter.execution.manager import ExecutionManager
 from hw_adapter.execution.server import AdapterServer
+from hw_adapter.realtime import SWITCH_INTERVAL
 
 __all__ = [
     "ADAPTER_START_S",
@@ -80,14 +81,6 @@ minute of one core on a quiet machine and several on a loaded one.
 
 START_NOTICE_S = 10.0
 """After this long a starting adapter's wait is logged once (why it takes long), s."""
-
-SWITCH_INTERVAL = 5e-4
-"""The adapter's interpreter switch interval, s (Python's default is 5 ms).
-
-The real-time thread waits at most about this long for the interpreter lock
-when another thread of the adapter (telemetry, recording, the in-process
-simulator) holds it.
-"""
 
 
 def default_address(key: str) -> str:
@@ -163,7 +156,7 @@ def run_adapter(
         Unix socket to listen on.
     info : AdapterInfo
     home : bool
-        Home the controllers once opened (the in-process simulator: its
+        Home the controllers once opened (the mock's simulator: its
         position is known).
     linger : float or None
         See :class:`AdapterServer`.
