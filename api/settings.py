@@ -127,8 +127,9 @@ class Settings(BaseSettings):
     controller: str = Field(
         "mock",
         description="Where executions run, a controller URL (docs/hw_adapter.md): 'mock' "
-        "(the simulator in-process; 'sim' is the same); three line-protocol controllers "
-        "as comma-separated tcp://host:port or serial:///dev/ttyX addresses (one per "
+        "(the simulator, in a child process of the adapter; 'sim' is the same); three "
+        "line-protocol controllers as comma-separated tcp://host:port or serial:///dev/ttyX "
+        "addresses (one per "
         "motor, in motor order); or CiA 402 drives on a CAN bus, "
         "canopen://<python-can interface>/<channel>?nodes=1,2,3[&bitrate=1000000]"
         "[&mode=ip|csp][&rate_hz=250][&counts_per_m=1e7][&simulate=1] (ip, buffered, by default).",

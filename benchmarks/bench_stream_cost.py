@@ -1,7 +1,8 @@
 """What streaming to the default controller costs: CPU per s of motion, and the look-ahead kept.
 
 The default controller (``make run``'s ``mock``) is the three simulated
-line-protocol controllers in the adapter's own interpreter. A buffered
+line-protocol controllers in a child process of the adapter, on loopback TCP.
+In the adapter's own interpreter (``mock_driver``, as before), a buffered
 execution keeps real time only while the execution loop and the simulator
 together need less than one core: what they need beyond it is taken from the
 look-ahead, until the queues run dry (``host_stall``).
@@ -12,9 +13,11 @@ look-ahead, until the queues run dry (``host_stall``).
    twin, handling the requests) and the rest (the loop, supervision, the links).
    The baseline is real time itself: 1000 ms of CPU per second of motion is one
    core, the most an interpreter can give.
-2. On the wall clock (the simulator's clock thread beside the loop, as in the
-   service's adapter), one buffered execution of the same plan: how it ended and
-   the smallest look-ahead left (queued set-points ahead of trajectory time).
+2. On the wall clock, buffered executions of the same plan on the mock (the
+   simulator in its child process) and on the in-process simulator: how each
+   ended, the smallest look-ahead left (queued set-points ahead of trajectory
+   time) and the CPU of this process (the host's side, and with the in-process
+   simulator its cycles too) per second.
 
     python benchmarks/bench_stream_cost.py [--repeats 3] [--loops 3]
 
@@ -33,6 +36,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
+from hw_adapter.driver import RobotDriver
+from hw_adapter.drivers import connect
 from hw_adapter.execution import ExecutionConfig, ExecutionManager, buffered
 from hw_adapter.mock import mock_driver
 from hw_adapter.recorder import InMemoryRecorder
@@ -106,15 +111,13 @@ def virtual_cost(plan) -> tuple[float, float, str]:
     return 1e3 * meter.loop / motion, 1e3 * meter.rack / motion, st.reason.value
 
 
-def wall_run(plan) -> list[tuple[str, str, float, float]]:
-    """Buffered executions on the in-process mock, wall clock: the approach to the plan's
-    start from home, then the plan; per run its name, end, smallest look-ahead left and
-    wall time from the request to the end (approval included), s; the look-ahead NaN
-    when the run never started."""
+def wall_run(plan, driver: RobotDriver) -> list[tuple[str, str, float, float, float]]:
+    """Buffered executions on ``driver``, wall clock: the approach to the plan's start from
+    home, then the plan; per run its name, end, smallest look-ahead left, wall time from
+    the request to the end (approval included), s, and this process's CPU over it, ms per
+    s; the look-ahead NaN when the run never started."""
     robot = Robot.paper()
-    m = ExecutionManager(
-        mock_driver(robot), robot, DEMO_LIMITS, InMemoryRecorder(), ExecutionConfig()
-    )
+    m = ExecutionManager(driver, robot, DEMO_LIMITS, InMemoryRecorder(), ExecutionConfig())
     out = []
     with ExitStack() as stack, m:
         m.home()
@@ -122,14 +125,16 @@ def wall_run(plan) -> list[tuple[str, str, float, float]]:
         meter.install(stack)
         for name, approach in (("approach and plan", True), ("plan", False)):
             meter.margins.clear()
-            t0 = time.monotonic()
+            t0, c0 = time.monotonic(), time.process_time()
             try:
                 st = m.wait(m.start(plan, approach=approach), plan.duration + 60)
             except Exception as exc:  # refused: the first run did not end where the plan starts
-                out.append((name, f"refused: {exc}"[:90], float("nan"), float("nan")))
+                out.append((name, f"refused: {exc}"[:90], *[float("nan")] * 3))
                 break
             margin = min(meter.margins) if meter.margins else float("nan")
-            out.append((name, st.reason.value, margin, time.monotonic() - t0))
+            wall = time.monotonic() - t0
+            cpu = 1e3 * (time.process_time() - c0) / wall
+            out.append((name, st.reason.value, margin, wall, cpu))
     return out
 
 
@@ -151,10 +156,18 @@ def main() -> None:
         f"    simulator cycles {rack:.0f} ms/s ({rack / 1e3:.2f}), "
         f"loop, supervision and links {loop - rack:.0f} ms/s ({(loop - rack) / 1e3:.2f})"
     )
-    print("wall clock, in-process mock (the service's default controller):")
-    for name, end, margin, seconds in wall_run(plan):
-        left = f"{margin * 1e3:.0f} ms of {cfg.lookahead * 1e3:.0f}"
-        print(f"  {name}: {end}; smallest look-ahead left {left}, {seconds:.2f} s from the request")
+    robot = Robot.paper()
+    for title, driver in (
+        ("the mock (the service's default): the simulator in a child process", connect("mock")),
+        ("the simulator in this process (mock_driver)", mock_driver(robot)),
+    ):
+        print(f"wall clock, {title}:")
+        for name, end, margin, seconds, cpu in wall_run(plan, driver):
+            left = f"{margin * 1e3:.0f} ms of {cfg.lookahead * 1e3:.0f}"
+            print(
+                f"  {name}: {end}; smallest look-ahead left {left}, {seconds:.2f} s from the "
+                f"request; this process {cpu:.0f} ms CPU per s"
+            )
 
 
 if __name__ == "__main__":

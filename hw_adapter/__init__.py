@@ -38,6 +38,7 @@ from hw_adapter.errors import (
     Refusal,
     ReplyTimeoutError,
     ResetRefusedError,
+    SimProcessError,
     TransportError,
     UnknownExecutionError,
 )
@@ -50,7 +51,7 @@ from hw_adapter.execution import (
     ExecutionStatus,
     approve,
 )
-from hw_adapter.mock import MockController, mock_driver
+from hw_adapter.mock import MockController, SimProcess, mock_driver, mock_process_driver
 from hw_adapter.recorder import (
     ExecutionEvent,
     ExecutionRecorder,
@@ -105,6 +106,8 @@ __all__ = [
     "SafetyConfig",
     "SerialTransport",
     "SetpointBatch",
+    "SimProcess",
+    "SimProcessError",
     "StreamMode",
     "TcpTransport",
     "Ticker",
@@ -115,5 +118,6 @@ __all__ = [
     "connect",
     "driver_for",
     "mock_driver",
+    "mock_process_driver",
     "parse_controller_url",
 ]

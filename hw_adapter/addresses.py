@@ -2,7 +2,7 @@
 
 ::
 
-    mock                                     the simulator in-process ("sim" is the same)
+    mock                                     the simulator, in a child process ("sim" is the same)
     tcp://HOST:PORT,tcp://HOST:PORT,...      three line-protocol controllers, motor 0, 1, 2
     serial:///dev/ttyX,serial:///dev/ttyY,...
     canopen://INTERFACE/CHANNEL?nodes=1,2,3[&bitrate=1000000][&mode=ip|csp][&rate_hz=250]
@@ -107,7 +107,7 @@ class _Address:
 
 @dataclass(frozen=True)
 class MockAddress(_Address):
-    """The in-process simulator behind the line protocol."""
+    """The simulator behind the line protocol (in a child process: ``mock_process_driver``)."""
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,8 @@
 :mod:`hw_adapter.addresses` names, not yet connected (``with driver:`` or
 :meth:`~hw_adapter.execution.ExecutionManager.open` connects it):
 
-* ``mock``: the simulator in-process (:func:`~hw_adapter.mock.mock_driver`);
+* ``mock``: the simulator in a child process on loopback TCP
+  (:func:`~hw_adapter.mock.mock_process_driver`);
 * ``tcp://...`` / ``serial://...``: three
   :class:`~hw_adapter.controller.ProtocolController` over TCP or serial;
 * ``canopen://...``: three :class:`~hw_adapter.canopen.controller.Cia402Controller`
@@ -24,7 +25,7 @@ from hw_adapter.addresses import (
 )
 from hw_adapter.controller import Controller, ProtocolController
 from hw_adapter.driver import RobotDriver
-from hw_adapter.mock import mock_driver
+from hw_adapter.mock import mock_process_driver
 from hw_adapter.transport import SerialTransport, TcpTransport, Transport
 from planner.model.limits import Limits
 from planner.robot import Robot
@@ -76,4 +77,4 @@ def driver_for(
         from hw_adapter.canopen.connect import canopen_driver
 
         return canopen_driver(address, robot, limits or Limits())
-    return mock_driver(robot)
+    return mock_process_driver(robot)

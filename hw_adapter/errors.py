@@ -29,6 +29,7 @@ __all__ = [
     "Refusal",
     "ReplyTimeoutError",
     "ResetRefusedError",
+    "SimProcessError",
     "TransportError",
     "UnknownExecutionError",
 ]
@@ -71,6 +72,21 @@ class TransportError(HardwareError, ConnectionError):
     def __init__(self, controller: str, message: str) -> None:
         super().__init__(f"{controller or 'link'}: {message}")
         self.controller = controller
+
+
+class SimProcessError(HardwareError):
+    """The simulated controllers' process did not start (it ended, or was not ready in time).
+
+    Attributes
+    ----------
+    detail : str
+    """
+
+    controller = "simulator"
+
+    def __init__(self, detail: str) -> None:
+        super().__init__(f"simulator process: {detail}")
+        self.detail = detail
 
 
 class ProtocolError(HardwareError, ValueError):

@@ -1,24 +1,52 @@
-"""The in-process controllers of the default service: the simulator over a loopback pipe.
+"""The simulated controllers of the default service: in a process of their own, or in-process.
 
-A :class:`MockController` is a :class:`~hw_adapter.controller.ProtocolController`
-whose transport is an in-process pipe to a simulated controller, so the mock
-exercises the same protocol, link checks and safety code as real hardware, and
-moves the robot's digital twin (:class:`~hw_adapter.sim.twin.RobotTwin`): its
-coupled dynamics under each axis's force limit.
+The mock exercises the same protocol, link checks and safety code as real
+hardware, and moves the robot's digital twin
+(:class:`~hw_adapter.sim.twin.RobotTwin`): its coupled dynamics under each
+axis's force limit.
+
+* :func:`mock_process_driver` (the controller URL ``mock``): the three simulated
+  controllers run in a child process (``python -m hw_adapter.sim``) on loopback
+  TCP, as hardware runs beside its host. The simulation (the drives' 1 kHz
+  cycles, the twin, handling every request) costs more CPU than the execution
+  loop that streams to it; in the loop's interpreter the two needed about one
+  core together on a two-core EPYC, and a buffered motion lost its look-ahead
+  (``benchmarks/bench_stream_cost.py``, docs/hw_adapter.md "The mock in its own
+  process"). The child ends with its parent (``--lifeline``: its standard input
+  closes, even when the parent is killed).
+* :func:`mock_driver`: a :class:`MockController` per motor, whose transport is an
+  in-process pipe to a simulated controller (tests, virtual time, any robot).
 """
 
 from __future__ import annotations
+
+import atexit
+import logging
+import queue
+import subprocess
+import sys
+import threading
 
 import numpy as np
 
 from hw_adapter.controller import ProtocolController
 from hw_adapter.driver import RobotDriver
+from hw_adapter.errors import SimProcessError
 from hw_adapter.sim.drive import DriveParams
 from hw_adapter.sim.engine import SimController
 from hw_adapter.sim.rack import SimRack
+from hw_adapter.transport import Receiver, TcpTransport
 from planner.robot import Robot
 
-__all__ = ["MockController", "mock_driver"]
+__all__ = [
+    "MockController",
+    "SimProcess",
+    "SimProcessController",
+    "mock_driver",
+    "mock_process_driver",
+]
+
+log = logging.getLogger(__name__)
 
 
 class MockController(ProtocolController):
@@ -72,3 +100,162 @@ def mock_driver(
     m = motors if motors is not None else robot.inverse_kinematics(robot.home_pose())
     rack = SimRack.for_robot(np.asarray(m), params, robot=robot)
     return RobotDriver([MockController(rack, i) for i in range(3)])
+
+
+START_TIMEOUT = 300.0
+"""Longest wait for the simulator process to be ready, s: it imports the planner and
+loads the twin's compiled kernel (~3 s on a two-core EPYC; its first start in a
+checkout compiles the kernel, about a minute there)."""
+
+
+class SimProcess:
+    """The three simulated controllers in a child process, listening on loopback TCP.
+
+    Started by the first :meth:`start` (the first controller connecting), and
+    kept while this process lives: the simulated robot stays where it is
+    between connections, as hardware does.
+
+    Parameters
+    ----------
+    motors : ndarray, shape (3, 2)
+        Power-up motor centres, m.
+    variant : str
+        Joint order of the paper's robot the twin is (``Robot.paper(variant)``).
+    start_timeout : float
+        Longest wait for the process to say it is ready, s.
+
+    Attributes
+    ----------
+    process : subprocess.Popen or None
+        None until started.
+
+    Notes
+    -----
+    Its standard input is a pipe only this process writes to: it closes when
+    this process ends, however (``kill -9`` too), and the simulator then ends
+    (``--lifeline``). :meth:`close` (also run at exit) ends it at once.
+    """
+
+    def __init__(
+        self, motors: np.ndarray, variant: str, start_timeout: float = START_TIMEOUT
+    ) -> None:
+        m = np.asarray(motors, dtype=float).reshape(3, 2)
+        self.command = [
+            sys.executable, "-m", "hw_adapter.sim", "--tcp", "127.0.0.1:0", "--lifeline",
+            "--variant", variant, "--motors", ";".join(f"{x!r},{y!r}" for x, y in m.tolist()),
+        ]  # fmt: skip
+        self.start_timeout = start_timeout
+        self.process: subprocess.Popen[str] | None = None
+        self._addresses: list[tuple[str, int]] = []
+        self._lock = threading.Lock()
+
+    def start(self) -> list[tuple[str, int]]:
+        """Start the process unless it runs; host and port of each controller, in motor order.
+
+        Raises
+        ------
+        SimProcessError
+            It ended (before it was ready, or since), or was not ready in time.
+        """
+        with self._lock:
+            if self.process is None:
+                self._spawn()
+            assert self.process is not None
+            code = self.process.poll()
+            if code is not None:
+                raise SimProcessError(f"ended (exit code {code})")
+            return list(self._addresses)
+
+    def _spawn(self) -> None:
+        self.process = subprocess.Popen(
+            self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        )
+        atexit.register(self.close)
+        lines: queue.Queue[str | None] = queue.Queue()
+        threading.Thread(
+            target=_read_lines, args=(self.process, lines), name="sim-process-out", daemon=True
+        ).start()
+        while True:
+            try:
+                line = lines.get(timeout=self.start_timeout)
+            except queue.Empty:
+                self.close()
+                raise SimProcessError(f"not ready within {self.start_timeout:g} s") from None
+            if line is None:
+                code = self.process.wait()
+                raise SimProcessError(f"ended (exit code {code}) before it was ready")
+            if line == "ready":
+                break
+            _, address = line.split()
+            host, _, port = address.removeprefix("tcp://").rpartition(":")
+            self._addresses.append((host, int(port)))
+        log.info("simulator process %d: %s", self.process.pid, self._addresses)
+
+    def close(self) -> None:
+        """End the process (idempotent)."""
+        p = self.process
+        if p is None:
+            return
+        if p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        if p.stdin is not None:
+            p.stdin.close()
+
+
+def _read_lines(process: subprocess.Popen[str], lines: queue.Queue[str | None]) -> None:
+    """Hand ``process``'s output to ``lines`` line by line; None at its end."""
+    assert process.stdout is not None
+    for line in process.stdout:
+        lines.put(line.strip())
+    lines.put(None)
+
+
+class _SimProcessTransport(TcpTransport):
+    """TCP to controller ``index`` of a :class:`SimProcess`, which opening starts."""
+
+    def __init__(self, sim: SimProcess, index: int) -> None:
+        super().__init__("127.0.0.1", 0)
+        self.sim, self.index = sim, index
+        self.name = f"mock/motor{index}"
+
+    def open(self, receiver: Receiver) -> None:
+        """Start the simulator process (the first to open), then connect."""
+        self.host, self.port = self.sim.start()[self.index]
+        self.name = f"tcp://{self.host}:{self.port}"
+        super().open(receiver)
+
+
+class SimProcessController(ProtocolController):
+    """Controller ``index`` of a :class:`SimProcess` (started when the first connects).
+
+    Attributes
+    ----------
+    sim_process : SimProcess
+    """
+
+    def __init__(self, sim: SimProcess, index: int) -> None:
+        self.sim_process = sim
+        super().__init__(_SimProcessTransport(sim, index), f"motor{index}")
+
+
+def mock_process_driver(robot: Robot | None = None) -> RobotDriver:
+    """Three simulated controllers in a child process, at (and homing to) the home pose.
+
+    Nothing starts until the driver connects.
+
+    Parameters
+    ----------
+    robot : Robot, optional
+        ``Robot.paper()`` by default. The twin is the paper's robot in this
+        robot's joint order (``Robot.paper(robot.params.joint_order)``); for
+        another robot use :func:`mock_driver`.
+    """
+    robot = robot or Robot.paper()
+    motors = np.asarray(robot.inverse_kinematics(robot.home_pose()))
+    sim = SimProcess(motors, robot.params.joint_order.value)
+    return RobotDriver([SimProcessController(sim, i) for i in range(3)])

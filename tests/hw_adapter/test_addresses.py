@@ -20,7 +20,7 @@ from hw_adapter.canopen.controller import Cia402Controller
 from hw_adapter.canopen.layout import CycleMode
 from hw_adapter.canopen.objects import AxisRef
 from hw_adapter.controller import ProtocolController, StreamMode
-from hw_adapter.mock import MockController
+from hw_adapter.mock import SimProcessController
 
 
 @pytest.mark.parametrize("url", ["mock", "sim", " mock "])
@@ -127,7 +127,7 @@ def test_a_bus_beyond_70_percent_is_refused_with_the_figure():
 @pytest.mark.parametrize(
     ("url", "kind"),
     [
-        ("mock", MockController),
+        ("mock", SimProcessController),
         ("tcp://127.0.0.1:1,127.0.0.1:2,127.0.0.1:3", ProtocolController),
         ("canopen://virtual/connect-kind?nodes=1,2,3&simulate=1", Cia402Controller),
     ],
