@@ -405,6 +405,15 @@ components:
           - type: 'null'
           description: Largest tracking error so far, m.
           title: Max Tracking Error
+        min_lookahead:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'Buffered mode: the least time of queued set-points left ahead of trajectory time
+            during the execution, by the host''s clock, s (lookahead_s at best; near 0 the queues nearly
+            ran dry: the host fell behind, as before a host_stall). null in live mode, before the queues
+            started, and for executions recorded before this field.'
+          title: Min Lookahead
         payload:
           anyOf:
           - $ref: '#/components/schemas/PayloadModel'

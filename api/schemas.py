@@ -675,6 +675,14 @@ class ExecutionResource(BaseModel):
     )
     max_tracking_error: float | None = Field(description="Largest tracking error so far, m.")
     underruns: int | None = Field(description="Buffered-mode underruns the controllers reported.")
+    min_lookahead: float | None = Field(
+        None,
+        description="Buffered mode: the least time of queued set-points left ahead of "
+        "trajectory time during the execution, by the host's clock, s (lookahead_s at best; "
+        "near 0 the queues nearly ran dry: the host fell behind, as before a host_stall). "
+        "null in live mode, before the queues started, and for executions recorded before "
+        "this field.",
+    )
     timing: TimingModel | None
     links: ExecutionLinks
 

@@ -66,6 +66,7 @@ def resource(row: ExecutionRow, live: ExecutionStatus | None = None) -> Executio
         tracking: float | None = live.tracking_error
         worst: float | None = live.max_tracking_error
         underruns: int | None = live.underruns
+        min_lookahead: float | None = live.min_lookahead
         timing = live.timing.to_dict()
     else:
         state, reason, detail = row.state, row.reason, row.detail
@@ -78,6 +79,7 @@ def resource(row: ExecutionRow, live: ExecutionStatus | None = None) -> Executio
         tracking = None
         worst = row.max_tracking_error
         underruns = summary.get("underruns")
+        min_lookahead = summary.get("min_lookahead")
     return ExecutionResource(
         id=eid,
         plan_id=row.plan_id,
@@ -95,6 +97,7 @@ def resource(row: ExecutionRow, live: ExecutionStatus | None = None) -> Executio
         tracking_error=finite_or_none(tracking),
         max_tracking_error=finite_or_none(worst),
         underruns=underruns,
+        min_lookahead=finite_or_none(min_lookahead),
         timing=None if not timing else TimingModel(**jsonable(timing)),
         links=links,
     )

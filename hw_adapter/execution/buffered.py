@@ -293,6 +293,10 @@ class _BufferedLoop:
                 run.watch = replace(run.watch, resumed_at=now)  # the host itself did not run
             last_cycle = now
             tau_host = now - self.t_run
+            if self.sent < self.n:  # queue left ahead of the clock, before this cycle's sends
+                left = (self.sent - 1) * self.dt - tau_host
+                if run.min_lookahead is None or left < run.min_lookahead:
+                    run.min_lookahead = left
             fb = driver.feedback()
             if fb is not None and _arrived_since(fb, run.started_at):
                 run.underruns = fb.underruns - self.underruns_before

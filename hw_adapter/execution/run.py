@@ -117,6 +117,7 @@ class ExecutionRun:
         self.err = 0.0
         self.max_err = 0.0
         self.underruns = 0
+        self.min_lookahead: float | None = None  # buffered: see ExecutionStatus
         self.started_at = 0.0
         self.watch = FeedbackWatch(0.0, 0.0)
         self.recording = Recording(config.record_interval)
@@ -244,6 +245,7 @@ class ExecutionRun:
             max_tracking_error=self.max_err,
             timing=self.ticker.stats(),
             underruns=self.underruns,
+            min_lookahead=self.min_lookahead,
             link=[s.to_dict() for s in self.driver.stats()],
             recorded=self.done.is_set(),
         )
@@ -493,6 +495,7 @@ class ExecutionRun:
             "timing": self.ticker.stats().to_dict(),
             "max_tracking_error": self.max_err,
             "underruns": self.underruns,
+            "min_lookahead": self.min_lookahead,
             "link": [s.to_dict() for s in self.driver.stats()],
         }
         self.writer.put(Finish(final, self.reason, self.detail, summary))

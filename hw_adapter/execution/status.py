@@ -36,6 +36,11 @@ class ExecutionStatus:
     timing : PeriodStats
     underruns : int
         Buffered-queue underruns during this execution (summed over the controllers).
+    min_lookahead : float or None
+        Buffered mode: the least time of queued set-points left ahead of trajectory
+        time, by the host's clock, at the start of any cycle, s (``lookahead`` at
+        best; near 0 the queues nearly ran dry: the host fell behind). None in live
+        mode and before the queues started.
     link : list of dict
         Link counters of the three controllers.
     recorded : bool
@@ -57,6 +62,7 @@ class ExecutionStatus:
     underruns: int
     link: list[dict[str, int]]
     recorded: bool = False
+    min_lookahead: float | None = None
 
     @property
     def finished(self) -> bool:

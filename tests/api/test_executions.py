@@ -207,6 +207,9 @@ def test_execute_a_real_plan_to_completed(client, plans) -> None:
     assert done["finished_at"] is not None
     assert 0 < done["max_tracking_error"] < 0.01  # the following-error limit
     assert done["timing"]["cycles"] > 0
+    # Buffered (the default): the look-ahead kept, at most the configured one (and the
+    # start delay); a wall-clock run, so only its bounds are asserted.
+    assert 0 < done["min_lookahead"] <= 0.35 + 0.02
 
     tracking = client.get(f"/v1/executions/{eid}/tracking", headers=auth(READER))
     assert tracking.status_code == 200

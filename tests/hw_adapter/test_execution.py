@@ -130,6 +130,12 @@ def test_full_plan_ends_at_the_last_setpoint(make, plan, mode) -> None:
     dt = 1.0 / m.config.rate_hz
     assert st.timing.missed == 0 and st.timing.max < EPS, st.timing
     assert st.timing.longest_gap == pytest.approx(dt, abs=EPS)
+    if mode == "buffered":  # never late: the look-ahead kept, less a cycle's rounding
+        cfg = m.config
+        assert cfg.lookahead - 2 * dt <= st.min_lookahead <= cfg.lookahead + cfg.start_delay
+        assert r.summary["min_lookahead"] == st.min_lookahead
+    else:
+        assert st.min_lookahead is None
     _, err = r.tracking_error()
     assert len(err) > 100
     # Buffered, the drives follow their queues on their own clock; live, every
@@ -168,6 +174,9 @@ def test_buffered_rides_through_a_host_stall_of_200_ms(make, clock, plan) -> Non
     assert st.state is ExecutionState.COMPLETED, st.detail
     assert st.underruns == 0
     assert st.timing.longest_gap == pytest.approx(0.2, abs=EPS)  # the stall, and no other
+    # The stall came out of the look-ahead, and it is shown.
+    dt = 1.0 / m.config.rate_hz
+    assert st.min_lookahead == pytest.approx(m.config.lookahead - 0.2, abs=2 * dt)
     assert not any(s.snapshot().faults for s in rack.controllers)  # no drive fault either
     # The drives' clocks ran on through the stall: the queues, not the host, moved them.
     _, err = rec.executions[eid].tracking_error()
