@@ -603,7 +603,7 @@ async function executionsView(plan, box) {
     const colourOf = (k) => (page.total - 1 - k) % EXECUTION_COLOURS.length;
     const table = h("table.executions", { id: "execution-table" },
       h("caption", { text: `${page.total} execution${page.total === 1 ? "" : "s"}, newest first; choose one to see its tracking` }),
-      h("thead", {}, h("tr", {}, ["", "Started", "State", "Reason", "Progress", "Max tracking error"].map((t) => h("th", { scope: "col", text: t })))),
+      h("thead", {}, h("tr", {}, ["", "Started", "State", "Reason", "Progress", "Max tracking error", "Least look-ahead"].map((t) => h("th", { scope: "col", text: t })))),
       h("tbody", {}, page.items.map((e, k) => {
         const row = h("tr", { "data-execution": e.id, "data-state": e.state, tabindex: 0, "aria-selected": String(e.id === selected) },
           h("td", {}, h(`span.swatch.swatch-${colourOf(k)}`, { "aria-hidden": "true", "data-colour": EXECUTION_COLOURS[colourOf(k)] })),
@@ -611,7 +611,8 @@ async function executionsView(plan, box) {
           h("td", {}, badge(e.state)),
           h("td", { text: e.reason ? `${e.reason.replaceAll("_", " ")}${e.detail ? ` (${e.detail})` : ""}` : "—" }),
           h("td.num", { text: pct(e.progress) }),
-          h("td.num", { text: e.max_tracking_error === null ? "—" : `${num(e.max_tracking_error * 1e3, 3)} mm` }));
+          h("td.num", { text: e.max_tracking_error === null ? "—" : `${num(e.max_tracking_error * 1e3, 3)} mm` }),
+          h("td.num.lookahead", { text: e.min_lookahead == null ? "—" : `${num(e.min_lookahead * 1e3, 0)} ms` }));
         const choose = () => { selected = e.id; load(true); };
         row.addEventListener("click", choose);
         row.addEventListener("keydown", (ev) => { if (ev.key === "Enter" || ev.key === " ") { ev.preventDefault(); choose(); } });
