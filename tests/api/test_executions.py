@@ -79,12 +79,15 @@ def loaded_plan() -> Plan:
 
 
 def exec_settings(url: str, **overrides: Any) -> Settings:
-    # A watchdog a little wider than the default: the machine is shared (as in
-    # tests/hw_adapter/test_execution.py).
+    # Watchdogs wider than the defaults: the machine is shared (as in
+    # tests/hw_adapter/test_execution.py); the feedback watchdog as in
+    # tests/system/test_hw_process.py, since the mock's simulator is a process of
+    # its own (a stall of it beside other real-time work ended a run feedback_lost
+    # at 100 ms). The watchdogs themselves are tested on virtual time.
     values: dict[str, Any] = {
         "planning_processes": 1,
         "controller_watchdog_s": 0.035,
-        "feedback_timeout_s": 0.1,
+        "feedback_timeout_s": 0.2,
     }
     values.update(overrides)
     return settings_for(url, **values)
