@@ -411,8 +411,10 @@ components:
           - type: 'null'
           description: 'Buffered mode: the least time of queued set-points left ahead of trajectory time
             during the execution, by the host''s clock, s (lookahead_s at best; near 0 the queues nearly
-            ran dry: the host fell behind, as before a host_stall). null in live mode, before the queues
-            started, and for executions recorded before this field.'
+            ran dry: the host fell behind, as before a host_stall). Measured until the motion''s end is
+            queued; null in live mode, before the queues started, when the whole motion was queued before
+            it started (shorter than lookahead_s: no queue could run dry), and for executions recorded
+            before this field.'
           title: Min Lookahead
         payload:
           anyOf:

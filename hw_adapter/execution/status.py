@@ -39,8 +39,10 @@ class ExecutionStatus:
     min_lookahead : float or None
         Buffered mode: the least time of queued set-points left ahead of trajectory
         time, by the host's clock, at the start of any cycle, s (``lookahead`` at
-        best; near 0 the queues nearly ran dry: the host fell behind). None in live
-        mode and before the queues started.
+        best; near 0 the queues nearly ran dry: the host fell behind), measured
+        until the motion's end is queued. None in live mode, before the queues
+        started, and when the whole motion was queued before it started (shorter
+        than the look-ahead: no queue could run dry).
     link : list of dict
         Link counters of the three controllers.
     recorded : bool

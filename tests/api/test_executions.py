@@ -210,9 +210,10 @@ def test_execute_a_real_plan_to_completed(client, plans) -> None:
     assert done["finished_at"] is not None
     assert 0 < done["max_tracking_error"] < 0.01  # the following-error limit
     assert done["timing"]["cycles"] > 0
-    # Buffered (the default): the look-ahead kept, at most the configured one (and the
-    # start delay); a wall-clock run, so only its bounds are asserted.
-    assert 0 < done["min_lookahead"] <= 0.35 + 0.02
+    # Buffered (the default), but the whole 0.24 s plan was queued before it started:
+    # no queue could run dry, and no least look-ahead is shown (virtual-time tests
+    # check its value on longer plans: tests/hw_adapter/test_execution.py).
+    assert short_plan().duration < 0.35 and done["min_lookahead"] is None
 
     tracking = client.get(f"/v1/executions/{eid}/tracking", headers=auth(READER))
     assert tracking.status_code == 200

@@ -77,6 +77,8 @@ def test_an_adapter_whose_server_was_killed_finishes_the_motion_then_ends(tmp_pa
         assert wait_gone(pid, duration + GRACE_S + EXIT_SLACK_S), f"adapter {pid} still runs"
         row = _recorded(url, eid)
         assert row is not None and (row.state, row.reason) == ("completed", "completed"), row
+        # Stored with its end: the least look-ahead the 4.5 s motion kept (350 ms configured).
+        assert 0 < row.summary["min_lookahead"] <= 0.37, row.summary
         assert not Path(server.adapter_socket).exists()
         text = log.read_text()
         assert f"adapter[{pid}]" in text and "no service connected for" in text, text[-3000:]
