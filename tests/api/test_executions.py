@@ -79,12 +79,15 @@ def loaded_plan() -> Plan:
 
 
 def exec_settings(url: str, **overrides: Any) -> Settings:
-    # A watchdog a little wider than the default: the machine is shared (as in
-    # tests/hw_adapter/test_execution.py).
+    # Watchdogs wider than the defaults: the machine is shared (as in
+    # tests/hw_adapter/test_execution.py); the feedback watchdog as in
+    # tests/system/test_hw_process.py, since the mock's simulator is a process of
+    # its own (a stall of it beside other real-time work ended a run feedback_lost
+    # at 100 ms). The watchdogs themselves are tested on virtual time.
     values: dict[str, Any] = {
         "planning_processes": 1,
         "controller_watchdog_s": 0.035,
-        "feedback_timeout_s": 0.1,
+        "feedback_timeout_s": 0.2,
     }
     values.update(overrides)
     return settings_for(url, **values)
@@ -207,6 +210,10 @@ def test_execute_a_real_plan_to_completed(client, plans) -> None:
     assert done["finished_at"] is not None
     assert 0 < done["max_tracking_error"] < 0.01  # the following-error limit
     assert done["timing"]["cycles"] > 0
+    # Buffered (the default), but the whole 0.24 s plan was queued before it started:
+    # no queue could run dry, and no least look-ahead is shown (virtual-time tests
+    # check its value on longer plans: tests/hw_adapter/test_execution.py).
+    assert short_plan().duration < 0.35 and done["min_lookahead"] is None
 
     tracking = client.get(f"/v1/executions/{eid}/tracking", headers=auth(READER))
     assert tracking.status_code == 200
