@@ -47,7 +47,7 @@ class StreamMode(enum.StrEnum):
 
 
 def _acknowledged() -> None:
-    """What :meth:`Controller.send_run` returns when the acknowledgement came already."""
+    """The wait of a request already answered, or of none: returns at once."""
 
 
 def _us(seconds: float) -> int:
