@@ -163,7 +163,7 @@ class Controller(ABC):
     def run(self, delay: float) -> None:
         """Start executing the queue ``delay`` s from now (trajectory time 0 then)."""
 
-    def send_barrier(self) -> Callable[[], None]:
+    def send_barrier(self) -> Callable[[], object]:
         """Send a request answered only after everything sent before it; wait later.
 
         :class:`~hw_adapter.driver.RobotDriver` waits on the three before a
@@ -174,11 +174,11 @@ class Controller(ABC):
         Returns
         -------
         callable
-            Waits for the answer.
+            Waits for the answer (its return value is the reply, if any).
         """
         return _acknowledged
 
-    def send_run(self, delay: float) -> Callable[[], None]:
+    def send_run(self, delay: float) -> Callable[[], object]:
         """:meth:`run` in two halves: send now, wait for the acknowledgement later.
 
         :class:`~hw_adapter.driver.RobotDriver` sends all three before waiting
@@ -359,23 +359,13 @@ class ProtocolController(Controller):
         """See :meth:`Controller.run`."""
         self.link.request(Op.RUN, _us(delay))
 
-    def send_barrier(self) -> Callable[[], None]:
+    def send_barrier(self) -> Callable[[], object]:
         """See :meth:`Controller.send_barrier`: a ``PING``, answered in order."""
-        reply = self.link.ask(Op.PING, "barrier", timeout=self.barrier_timeout)
+        return self.link.ask(Op.PING, "barrier", timeout=self.barrier_timeout)
 
-        def acknowledged() -> None:
-            reply()
-
-        return acknowledged
-
-    def send_run(self, delay: float) -> Callable[[], None]:
+    def send_run(self, delay: float) -> Callable[[], object]:
         """See :meth:`Controller.send_run`: the controller starts ``delay`` after RUN arrives."""
-        reply = self.link.ask(Op.RUN, _us(delay))
-
-        def acknowledged() -> None:
-            reply()
-
-        return acknowledged
+        return self.link.ask(Op.RUN, _us(delay))
 
     def cut(self, t: float) -> None:
         """See :meth:`Controller.cut`."""

@@ -399,7 +399,7 @@ class RobotDriver:
         return StopWait(tuple(sorted(failed)), tuple(sorted(pending)))
 
 
-def _answered(waits: list[Callable[[], None]]) -> None:
+def _answered(waits: list[Callable[[], object]]) -> None:
     """Call every wait; then raise the first :class:`HardwareError` one raised, if any."""
     first: HardwareError | None = None
     for wait in waits:
