@@ -23,13 +23,6 @@ from hw_adapter.sim.drive import DriveParams
 from hw_adapter.sim.rack import SimRack
 
 
-def _home_motors(variant: str) -> np.ndarray:
-    from planner import Robot
-
-    robot = Robot.paper(variant)
-    return np.asarray(robot.inverse_kinematics(robot.home_pose())).reshape(3, 2)
-
-
 def _watch_lifeline(done: threading.Event) -> None:
     """Set ``done`` when standard input reaches its end (its writer is gone)."""
     fd = sys.stdin.fileno()
@@ -94,13 +87,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     _keep_time(args.rt)
-    if args.motors:
-        motors = np.array([[float(v) for v in m.split(",")] for m in args.motors.split(";")])
-    else:
-        motors = _home_motors(args.variant)
     from planner import Robot
 
     robot = Robot.paper(args.variant)
+    if args.motors:
+        motors = np.array([[float(v) for v in m.split(",")] for m in args.motors.split(";")])
+    else:
+        motors = np.asarray(robot.inverse_kinematics(robot.home_pose())).reshape(3, 2)
     rack = SimRack.for_robot(motors, DriveParams(force_limit=args.force_limit), robot=robot)
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
