@@ -29,6 +29,7 @@ import threading
 
 import numpy as np
 
+from hw_adapter.addresses import parse_line_endpoint
 from hw_adapter.controller import ProtocolController
 from hw_adapter.driver import RobotDriver
 from hw_adapter.errors import SimProcessError
@@ -186,9 +187,9 @@ class SimProcess:
                 raise SimProcessError(f"ended (exit code {code}) before it was ready")
             if line == "ready":
                 break
-            _, address = line.split()
-            host, _, port = address.removeprefix("tcp://").rpartition(":")
-            self._addresses.append((host, int(port)))
+            _, address = line.split()  # "<name> tcp://host:port", as for PLANAR_CONTROLLER
+            endpoint = parse_line_endpoint(address)
+            self._addresses.append((endpoint.host, endpoint.port))
         log.info("simulator process %d: %s", self.process.pid, self._addresses)
 
     def close(self) -> None:
