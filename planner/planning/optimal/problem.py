@@ -33,9 +33,9 @@ on ``X``. So one built problem serves every :class:`Limits`, every move and
 every via node: it is keyed by the robot's parameters, the IK mode, ``N``, the
 number of via points and which optional limits exist (a ``None`` limit drops
 its rows). IPOPT approximates the Hessian of the Lagrangian by its
-limited-memory update (:data:`IPOPT_OPTIONS`); CasADi's exact Hessian, compiled
-too, took 2.5 times the CPU on 24 moves (``benchmarks/bench_optimal.py
---hessians``, ``docs/planning.md``).
+limited-memory update (:data:`IPOPT_OPTIONS`, its terms as rows of the factored
+system); CasADi's exact Hessian, compiled too, took 2.5 times the CPU on 24
+moves (``benchmarks/bench_optimal.py --hessians``, ``docs/planning.md``).
 """
 
 from __future__ import annotations
@@ -599,4 +599,10 @@ IPOPT_OPTIONS: dict[str, object] = {
     "tol": 1e-8,
     "acceptable_tol": 1e-6,
     "hessian_approximation": "limited-memory",
+    # The limited-memory terms as extra rows of the one factored KKT system instead
+    # of Sherman-Morrison back-solves (about 11 per iteration), and MUMPS ordered by
+    # AMD: the same iterates for 20 % less CPU on 24 moves, 35-43 % on the three
+    # benchmark moves; the jerk problem's too ("IPOPT's linear algebra", docs/planning.md).
+    "limited_memory_aug_solver": "extended",
+    "mumps_pivot_order": 0,
 }
