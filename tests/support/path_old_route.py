@@ -28,9 +28,9 @@ from planner.model.limits import Limits
 from planner.plan.paths import PathDerivatives, SE3Path
 from planner.planning import path_check
 from planner.planning.path_check import PathCheck
-from planner.planning.toppra import constraints
+from planner.planning.toppra import constraints, forms
 from planner.planning.toppra import planner as toppra_planner
-from planner.planning.toppra.constraints import GridTerms, MotorForceConstraint
+from planner.planning.toppra.constraints import GridTerms
 from planner.robot import Robot
 
 __all__ = ["OldMotorForceConstraint", "old_check_path", "old_motor_path_rates", "old_path_route"]
@@ -62,13 +62,15 @@ def old_path_route() -> Iterator[None]:
     with (
         mock.patch.object(toppra_planner, "check_path", old_check_path),
         mock.patch.object(constraints, "motor_path_rates", old_motor_path_rates),
-        mock.patch.object(toppra_planner, "MotorForceConstraint", OldMotorForceConstraint),
+        mock.patch.object(forms, "MotorForceConstraint", OldMotorForceConstraint),
     ):
         yield
 
 
-class OldMotorForceConstraint(MotorForceConstraint):
-    """:class:`MotorForceConstraint` in toppra's per-grid-point form: ``F = (I, -I)`` at each point.
+class OldMotorForceConstraint(forms.MotorForceConstraint):
+    """:class:`~planner.planning.toppra.forms.MotorForceConstraint` in toppra's per-point form.
+
+    ``F = (I, -I)`` at each grid point.
 
     The form it had before the rows were given once for the whole grid
     (toppra's seidel wrapper then forms each grid point's rows by its own product).

@@ -19,10 +19,14 @@ speed bound there is applied here.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import toppra.algorithm as ta
 
 from planner.errors import Infeasibility
+
+if TYPE_CHECKING:  # toppra is imported where a path is timed (planner.planning.toppra.forms)
+    import toppra.algorithm as ta
 
 __all__ = ["boundary_infeasibility"]
 

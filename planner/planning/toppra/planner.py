@@ -33,7 +33,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import toppra.algorithm as ta
 
 from planner.errors import (
     Infeasibility,
@@ -52,14 +51,7 @@ from planner.plan.validate import certified_plan
 from planner.planning.jerk import refuse_jerk
 from planner.planning.path_check import PathCheck, check_path
 from planner.planning.toppra.boundary import boundary_infeasibility
-from planner.planning.toppra.constraints import (
-    GridTerms,
-    MotorForceConstraint,
-    SpeedBoundConstraint,
-    ToppraPath,
-    grid_terms,
-    speed_bounds,
-)
+from planner.planning.toppra.constraints import GridTerms, grid_terms, speed_bounds
 from planner.robot import Robot
 
 __all__ = ["PathTiming", "plan_path", "time_path", "time_waypoints", "validated_path_plan"]
@@ -152,8 +144,13 @@ def time_path(
     terms = grid_terms(robot, path.evaluate(grid))
     x_max = speed_bounds(terms, limits)
     t1 = _time.perf_counter()
-    constraints = [SpeedBoundConstraint(x_max), MotorForceConstraint(terms, limits, x_max)]
-    algo = ta.TOPPRA(constraints, ToppraPath(path.length), gridpoints=grid, solver_wrapper="seidel")
+    # toppra is imported here, on the first path timed, not with the planner (forms).
+    from planner.planning.toppra import forms
+
+    speed = forms.SpeedBoundConstraint(x_max)
+    algo = forms.reachability(
+        [speed, forms.MotorForceConstraint(terms, limits, x_max)], path.length, grid
+    )
     _, sd, _, k_sets = algo.compute_parameterization(start_speed, end_speed, return_data=True)
     t2 = _time.perf_counter()
     if sd is None:
