@@ -20,7 +20,8 @@ from planner import Limits, Pose, Robot, plan_path
 before = [m for m in ("toppra", "matplotlib") if m in sys.modules]
 robot = Robot.paper()
 home = robot.home_pose()
-plan = plan_path(robot, [home, Pose(home.position + np.array([0.02, 0, 0]), home.rotation)], Limits())
+goal = Pose(home.position + np.array([0.02, 0, 0]), home.rotation)
+plan = plan_path(robot, [home, goal], Limits())
 print(json.dumps({"before": before, "after": "toppra" in sys.modules, "method": plan.method}))
 """
 
