@@ -10,7 +10,9 @@ controller's own numbers reveal what the link did to its frames:
   answers its own request if that is waiting, but never replaces newer
   feedback;
 * an ``ack`` naming no waiting request (it timed out, or was never sent): a late
-  reply, discarded (``late``);
+  reply (``late``), discarded, except the reply to a set-point that outlived
+  its :attr:`Link.setpoint_reply_timeout`: that one still answers its
+  set-point (an ``ERR`` is still a refusal, an ``FB`` still feedback);
 * a reply whose kind does not fit its request: ``mismatched``, discarded.
 
 Errors raised on the receive thread (a broken link) are kept and resurface in
@@ -105,7 +107,9 @@ class LinkStats:
     duplicates, out_of_order, late, mismatched : int
         See the module docstring.
     unanswered : int
-        Set-point frames whose reply never came within the reply timeout.
+        Set-point frames whose reply did not come within
+        :attr:`Link.setpoint_reply_timeout` (a reply that comes later counts
+        ``late`` too, and still answers its set-point).
     setpoint_errors : int
         Set-points the controller answered with ``ERR``.
     """
@@ -164,8 +168,13 @@ class Link:
         Default wait for the reply to a request, s.
     setpoint_reply_timeout : float
         After this long without its ``FB``, a set-point counts as unanswered, s.
+        It is kept as overdue (the last :attr:`recent_window` of them), so
+        that its reply, if it comes later, still answers it: a controller
+        taking in a long fill, or a slow line, answers late, and a refusal
+        must never be lost.
     recent_window : int
-        How many controller sequence numbers are remembered to detect duplicates.
+        How many controller sequence numbers are remembered to detect
+        duplicates, and how many overdue set-points are kept.
     """
 
     reply_timeout = 0.25
@@ -182,6 +191,7 @@ class Link:
         self._seq = 0
         self._waiting: dict[int, _Pending] = {}
         self._posted: collections.OrderedDict[int, _Posted] = collections.OrderedDict()
+        self._overdue: collections.OrderedDict[int, _Posted] = collections.OrderedDict()
         self._last_rx_seq: int | None = None
         self._recent: collections.deque[int] = collections.deque()
         self._recent_set: set[int] = set()
@@ -200,6 +210,7 @@ class Link:
         self._error = None
         self._last_rx_seq = None
         self._recent.clear()
+        self._overdue.clear()
         self._recent_set.clear()
         self._latest = None
         self._refusal = None
@@ -266,7 +277,10 @@ class Link:
         pending: _Posted | None = self._waiting.get(ack) or self._posted.get(ack)
         if pending is None:
             self.stats.late += 1
-            return
+            # A set-point past its timeout is still answered by its reply.
+            pending = self._overdue.pop(ack, None)
+            if pending is None:
+                return
         kind = frame.kind
         setpoint = pending.op in SETPOINT_OPS
         if (kind is Kind.FB) != setpoint and kind is not Kind.ERR:
@@ -425,7 +439,10 @@ class Link:
                 seq = next(iter(posted))
                 if posted[seq].deadline > now:
                     break
-                del posted[seq]
+                overdue = self._overdue
+                overdue[seq] = posted.pop(seq)
+                if len(overdue) > self.recent_window:
+                    overdue.popitem(last=False)
                 self.stats.unanswered += 1
 
     # Views ------------------------------------------------------------------
