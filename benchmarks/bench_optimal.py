@@ -10,7 +10,7 @@ In one process:
   of the built problem (the strictest baseline: no build in it).
 * ``plan_time_optimal`` on the issue's three benchmark moves: **cold** (the
   first plan in a fresh process, each move in its own child process, imports
-  excluded) and **warm** (median of repeats), as ratios to the baseline (warm
+  excluded: toppra's too, which the first path timing imports, timed apart) and **warm** (median of repeats), as ratios to the baseline (warm
   also as a ratio of CPU times, which a loaded machine skews less), and
   how the model was evaluated (``compiled C`` once a library of the problem
   is on disk, else ``SX``: the default compiles it in the background for the
@@ -139,26 +139,32 @@ def _plan(
     return time.perf_counter() - t0, plan
 
 
-def cold_time(name: str) -> tuple[float, str]:
-    """The first plan of ``name`` in a fresh process (imports excluded), s, and its model.
+def cold_time(name: str) -> tuple[float, str, float]:
+    """The first plan of ``name`` in a fresh process (imports excluded), s, its model,
+    and the time toppra's import took in that process, s.
 
     The model is how the child evaluated the problem: ``compiled C`` when a
     library of it was on disk (``planner.planning.optimal.compiled``), else ``SX``.
+    ``planner`` no longer imports toppra (``planner.planning.toppra.forms``): the
+    first path timing does. The child imports it before the plan, timed on its
+    own, so that "imports excluded" means what it did when the target was set;
+    a script's first plan pays both.
     """
     code = (
-        "import sys; sys.path.insert(0, 'benchmarks'); sys.path.insert(0, '.');"
+        "import sys, time; sys.path.insert(0, 'benchmarks'); sys.path.insert(0, '.');"
         "import bench_optimal as b; from planner import Robot;"
-        f"t, p = b._plan(Robot.paper(), {name!r}); print(t, repr(p.stats['model']), p.method)"
+        "t0 = time.perf_counter(); import toppra.algorithm; imp = time.perf_counter() - t0;"
+        f"t, p = b._plan(Robot.paper(), {name!r}); print(t, imp, repr(p.stats['model']), p.method)"
     )
     top = Path(__file__).resolve().parents[1]
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=top, capture_output=True, text=True, check=True
     )
-    wall, rest = out.stdout.split(maxsplit=1)
+    wall, imported, rest = out.stdout.split(maxsplit=2)
     model, method = rest.rsplit("'", 1)
     if method.strip() != "optimal":
         print(f"  (cold {name}: {method.strip()})")
-    return float(wall), model.strip("'")
+    return float(wall), model.strip("'"), float(imported)
 
 
 def warm_time(
@@ -207,8 +213,11 @@ def against_baseline(robot: Robot, cold: bool = True) -> None:
         line = (f"plan_time_optimal {name:20s}: warm {wall * 1e3:7.1f} ms = {wall / base:5.1f}x "
                 f"(<= 5x, goal 2x; CPU time {cpu[0] / base_cpu[0]:5.1f}x)")  # fmt: skip
         if cold:
-            first, model = cold_time(name)
-            line += f"; cold {first * 1e3:7.1f} ms = {first / base:5.1f}x (<= 20x, {model})"
+            first, model, toppra_import = cold_time(name)
+            line += (
+                f"; cold {first * 1e3:7.1f} ms = {first / base:5.1f}x (<= 20x, {model};"
+                f" toppra's import before it {toppra_import * 1e3:.0f} ms)"
+            )
         s = plan.stats
         print(f"{line}; {plan.method}, duration {plan.duration:.5f} s "
               f"(path {s['path_duration']:.5f}), {s.get('iterations')} + "
