@@ -10,7 +10,8 @@ In one process:
   of the built problem (the strictest baseline: no build in it).
 * ``plan_time_optimal`` on the issue's three benchmark moves: **cold** (the
   first plan in a fresh process, each move in its own child process, imports
-  excluded: toppra's too, which the first path timing imports, timed apart) and **warm** (median of repeats), as ratios to the baseline (warm
+  excluded: toppra's too, which the first path timing imports, timed apart)
+  and **warm** (median of repeats), as ratios to the baseline (warm
   also as a ratio of CPU times, which a loaded machine skews less), and
   how the model was evaluated (``compiled C`` once a library of the problem
   is on disk, else ``SX``: the default compiles it in the background for the
