@@ -281,21 +281,31 @@ class RobotDriver:
             for i, c in enumerate(self.controllers)
         )
 
-    def run(self, delay: float) -> None:
-        """Start the three queues together, ``delay`` s from now.
+    def barrier(self) -> None:
+        """Wait until each of the three has taken in everything sent to it.
 
-        A controller starts its queue ``delay`` after its RUN arrives, and
-        handles its requests in order. So first every controller is asked a
-        request answered after its queue's fill (:meth:`Controller.send_barrier`),
-        and once the three have answered, the three RUNs are sent back to back
-        before any acknowledgement is waited for: they reach controllers with
-        nothing left to take in, as far apart as they were sent (microseconds).
-        Sent one by one, each after the previous acknowledgement, to simulated
-        controllers over loopback TCP still taking in 350 ms of set-points, the
-        three queues started 25-55 ms apart, and a plan at the force limits did
-        not track. Every answer is waited for; the first error is raised then.
+        Every controller is asked a request it answers after what came before
+        it (:meth:`Controller.send_barrier`): once the three have answered, the
+        replies to the queue's fill have all arrived, refusals included
+        (:meth:`take_refusals`), and the controllers have nothing left to take
+        in. Call it before :meth:`run`. Every answer is waited for; the first
+        error is raised then.
         """
         _answered([c.send_barrier() for c in self.controllers])
+
+    def run(self, delay: float) -> None:
+        """Start the three queues together, ``delay`` s from now (after :meth:`barrier`).
+
+        A controller starts its queue ``delay`` after its RUN arrives, and
+        handles its requests in order. After the barrier the three RUNs are
+        sent back to back before any acknowledgement is waited for: they reach
+        controllers with nothing left to take in, as far apart as they were
+        sent (microseconds). Sent one by one, each after the previous
+        acknowledgement, to simulated controllers over loopback TCP still
+        taking in 350 ms of set-points, the three queues started 25-55 ms
+        apart, and a plan at the force limits did not track. Every answer is
+        waited for; the first error is raised then.
+        """
         _answered([c.send_run(delay) for c in self.controllers])
 
     def cut(self, t: float) -> None:

@@ -270,6 +270,11 @@ class _BufferedLoop:
         run.set_state(ExecutionState.APPROACHING if self.approach_n else ExecutionState.RUNNING)
         try:
             self.send_up_to(min(self.n, self.ahead), record=False)
+            driver.barrier()  # every reply to the fill is in, refusals too
+            refused = run.refusal(self.log)
+            if refused is not None:  # a queue with a hole is never started
+                run.hand_over(refused, why="refused before RUN: nothing moved")
+                return
             self.t_run = time.monotonic()
             driver.run(cfg.start_delay)
         except HardwareError as exc:

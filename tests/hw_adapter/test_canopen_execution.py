@@ -592,6 +592,7 @@ def tracking_on_virtual_time(query: str, plan, mode: StreamMode) -> float:
                 p, v, f = track.positions[j], track.velocities[j], track.forces[j]
                 driver.send_buffered(j * track.dt, p, v, f)
             driver.end()
+            driver.barrier()
             driver.run(2 * bus.period)
             rig.step(len(track) + 25)
             assert all(c._ipq.underruns == 0 for c in rig.controllers)

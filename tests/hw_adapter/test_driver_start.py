@@ -1,4 +1,4 @@
-"""Starting the three queues together: :meth:`RobotDriver.run`.
+"""Starting the three queues together: :meth:`RobotDriver.barrier`, then :meth:`RobotDriver.run`.
 
 A line-protocol controller starts its queue a delay after its RUN arrives and
 handles requests in order, so the driver first has every controller answer a
@@ -64,6 +64,7 @@ def _phases(log: list[tuple[str, int]]) -> list[str]:
 
 def test_every_fill_is_taken_in_before_any_run_and_the_runs_go_out_before_any_reply() -> None:
     driver, log = _driver()
+    driver.barrier()
     driver.run(0.02)
     assert _phases(log) == ["barrier sent", "barrier answered", "run sent", "run answered"]
     assert [m for what, m in log if what == "run sent"] == [0, 1, 2]
@@ -72,6 +73,7 @@ def test_every_fill_is_taken_in_before_any_run_and_the_runs_go_out_before_any_re
 
 def test_a_refused_run_is_raised_after_every_acknowledgement_was_waited_for() -> None:
     driver, log = _driver({1: "run", 2: "run"})
+    driver.barrier()
     with pytest.raises(CommandRejectedError) as err:
         driver.run(0.02)
     assert err.value.controller == "motor1"  # the first refusal
@@ -81,7 +83,7 @@ def test_a_refused_run_is_raised_after_every_acknowledgement_was_waited_for() ->
 def test_no_run_is_sent_when_a_controller_does_not_confirm_its_fill() -> None:
     driver, log = _driver({2: "barrier"})
     with pytest.raises(CommandRejectedError):
-        driver.run(0.02)
+        driver.barrier()
     assert not [entry for entry in log if entry[0].startswith("run")]
     assert [m for what, m in log if what == "barrier answered"] == [0, 1, 2]
 

@@ -779,6 +779,32 @@ def test_a_refused_setpoint_stops_the_motion_naming_it(make, clock, plan, mode) 
         assert np.abs(snap.velocity).max() < 1e-3
 
 
+def test_a_setpoint_refused_in_the_fill_means_no_queue_is_started(make, clock, plan) -> None:
+    """Motor 1 refuses the first set-point of the buffered fill (``SIM REFUSE 1 JUMP``).
+
+    The driver's barrier waits for every reply to the fill, the refusal among them,
+    before RUN: the motion ends ``setpoint_refused`` naming that set-point, no RUN is
+    sent to any controller, and no motor moves. (Before, the three queues started and
+    the first cycle stopped them, one of them with a hole in its queue.)
+    """
+    m, rack, transports, rec = make(config=BUFFERED, record_bytes=True)
+    m.driver.controllers[1].sim("REFUSE", 1, "JUMP")
+    before = [sim.snapshot().position.copy() for sim in rack.controllers]
+    eid, st = execute(m, plan)
+    assert st.state is ExecutionState.ABORTED, st.detail
+    assert st.reason is EndReason.SETPOINT_REFUSED, st.detail
+    assert "motor 1: controller motor1 refused set-point SP at plan t = 0.0000 s" in st.detail
+    stops = [e.detail for e in rec.executions[eid].events if e.kind == "stop"]
+    assert any(d.startswith("refused before RUN: nothing moved") for d in stops), stops
+    for tr in transports:
+        assert "RUN" not in [op for op, _ in setpoint_frames(tr)]
+    clock.sleep(0.05)
+    for sim, p0 in zip(rack.controllers, before, strict=True):
+        snap = sim.snapshot()
+        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-5:]
+        np.testing.assert_allclose(snap.position, p0, atol=1e-12)
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_a_controller_refusing_the_stop_too_gets_its_own_stop(make, clock, plan, mode) -> None:
     """Motor 1 refuses every set-point from mid-plan on, the host's stop's too: the
