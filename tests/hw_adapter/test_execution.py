@@ -779,6 +779,28 @@ def test_a_refused_setpoint_stops_the_motion_naming_it(make, clock, plan, mode) 
         assert np.abs(snap.velocity).max() < 1e-3
 
 
+def test_a_stop_before_trajectory_time_0_is_the_hosts_own_stop(make, clock, plan) -> None:
+    """A stop asked in the loop's first cycle, before the queues start (``start_delay``).
+
+    The cut keeps the first set-point (the start) and the host's stop is queued from
+    it: the motion ends ``stop_requested`` under the host's control, with no failed cut
+    and no controller's own stop. (Before, the cut was at -9 ms, which the controllers
+    refused, and their own stops ended the motion.) The stop ramps down the plan's
+    first acceleration like any stop, so the motors move a little (0.55 mm here).
+    """
+    m, rack, _, rec = make(config=BUFFERED)
+    before = [sim.snapshot().position.copy() for sim in rack.controllers]
+    eid, st = execute(m, plan, once_at(0, m.stop))
+    assert st.state is ExecutionState.STOPPED and st.reason is EndReason.STOP_REQUESTED, st.detail
+    stops = [e.detail for e in rec.executions[eid].events if e.kind == "stop"]
+    assert not any("cut failed" in d or "own stop" in d for d in stops), stops
+    clock.sleep(0.05)
+    for sim, p0 in zip(rack.controllers, before, strict=True):
+        snap = sim.snapshot()
+        assert snap.state is DriveState.DISABLED and not snap.faults, sim.history[-5:]
+        assert np.linalg.norm(snap.position - p0) < 1e-3
+
+
 def test_a_setpoint_refused_in_the_fill_means_no_queue_is_started(make, clock, plan) -> None:
     """Motor 1 refuses the first set-point of the buffered fill (``SIM REFUSE 1 JUMP``).
 
