@@ -184,10 +184,7 @@ class _BufferedLoop:
         if request.reason is EndReason.FEEDBACK_LOST:
             run.hand_over(request, why="a controller does not answer (a cut needs every answer)")
             return True
-        # Before trajectory time 0 (the start delay) the cut would be at a negative
-        # time, which a controller refuses: the first set-point (the start, at rest)
-        # stays, and the stop is queued from it.
-        jc = max(1, cut_index(tau_host, run.driver.feedback(), self.dt))
+        jc = cut_index(tau_host, run.driver.feedback(), self.dt)
         if jc < self.sent:
             try:
                 run.driver.cut(jc * self.dt)

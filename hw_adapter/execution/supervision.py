@@ -613,6 +613,11 @@ def underrun(underruns: int, lookahead: float) -> StopRequest | None:
 def cut_index(tau_host: float, fb: RobotFeedback | None, dt: float) -> int:
     """Buffered stop: the first queued sample to drop, just ahead of every controller.
 
+    Never the first sample (index 0): before trajectory time 0 (within the start
+    delay of RUN) the cut would come at a negative time, which a controller
+    refuses; the first set-point (the start, at rest) stays, and the stop is
+    queued from it.
+
     Parameters
     ----------
     tau_host : float
@@ -625,7 +630,7 @@ def cut_index(tau_host: float, fb: RobotFeedback | None, dt: float) -> int:
     tau = tau_host
     if fb is not None and np.isfinite(fb.traj_t).all():
         tau = max(tau, float(fb.traj_t.max()))
-    return int(np.ceil((tau + CUT_MARGIN) / dt - 1e-9))
+    return max(1, int(np.ceil((tau + CUT_MARGIN) / dt - 1e-9)))
 
 
 def settled(fb: RobotFeedback | None, target: np.ndarray, tolerance: float) -> bool:

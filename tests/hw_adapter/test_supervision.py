@@ -426,6 +426,8 @@ def test_a_cut_lands_just_ahead_of_the_furthest_controller() -> None:
     assert cut_index(0.1, ahead, dt) == 210
     partial = feedback(traj_t=(0.1, np.nan, 0.3))
     assert cut_index(0.1, partial, dt) == 110  # not every controller reports: the host's time
+    # Before trajectory time 0 (the start delay): the first set-point stays.
+    assert cut_index(-0.01, None, dt) == 1
 
 
 def test_settled_needs_position_and_rest() -> None:
