@@ -147,10 +147,11 @@ def time_path(
     # toppra is imported here, on the first path timed, not with the planner (forms).
     from planner.planning.toppra import forms
 
-    speed = forms.SpeedBoundConstraint(x_max)
-    algo = forms.reachability(
-        [speed, forms.MotorForceConstraint(terms, limits, x_max)], path.length, grid
-    )
+    constraints = [
+        forms.SpeedBoundConstraint(x_max),
+        forms.MotorForceConstraint(terms, limits, x_max),
+    ]
+    algo = forms.reachability(constraints, path.length, grid)
     _, sd, _, k_sets = algo.compute_parameterization(start_speed, end_speed, return_data=True)
     t2 = _time.perf_counter()
     if sd is None:
