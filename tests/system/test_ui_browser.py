@@ -330,7 +330,7 @@ def test_plan_page_shows_executions_and_tracking_error(server, page):
     # the least look-ahead of the (buffered) execution, in ms, at most the configured 350;
     # "—" when the whole motion was queued before it started
     least = row.locator("td.lookahead").inner_text()
-    assert least == "—" or 0 < float(least.removesuffix(" ms")) <= 370, least
+    assert least == "—" or (least.endswith(" ms") and 0 < float(least[:-3]) <= 370), least
     paths = page.locator("#tracking-plot path.series")
     assert paths.count() >= 1
     assert len(paths.first.get_attribute("d").split("L")) > 5
