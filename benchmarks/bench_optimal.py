@@ -33,6 +33,9 @@ In one process:
   duration, iterations, CPU per plan and per iteration, the model's CPU and the
   regularized iterations; with ``--ipopt-log DIR`` instead, IPOPT's record of
   each variant's last solve on the three moves (factorizations per iteration);
+* with ``--floor``: each move's fine problem solved again from its own solution
+  (primal and dual), in CPU time against the baseline's: the floor of any
+  warm start (:mod:`solve_floor`);
 * with ``--sizes``: the solve on interval counts from 20 to 200 (a sample by
   default, every size with ``--all-sizes``): method, duration and its excess
   over the 200-interval solution; and the default refined to 160 intervals.
@@ -41,7 +44,7 @@ Ratios only: the machine's absolute times vary.
 
 Run: ``.venv/bin/python benchmarks/bench_optimal.py [--sizes | --all-sizes] [--no-cold]
 [--compile] [--random N] [--no-baseline] [--ipopt-variants JSON]
-[--hessians JSON [--ipopt-log DIR] [--intervals N]]``.
+[--hessians JSON [--ipopt-log DIR] [--intervals N]] [--floor]``.
 """
 
 from __future__ import annotations
@@ -62,6 +65,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hessian_variants import HessianVariant, breakdown, compare
+from solve_floor import floor
 
 from planner import Plan, Pose, Robot
 from planner.errors import PlanningError
@@ -394,12 +398,22 @@ def main() -> int:
     parser.add_argument(
         "--intervals", type=int, default=DEFAULT_INTERVALS, help="fine size of --hessians"
     )
+    parser.add_argument(
+        "--floor",
+        action="store_true",
+        help="each move's fine problem solved again from its own solution (solve_floor.py)",
+    )
     args = parser.parse_args()
     if args.compile:
         os.environ[CODEGEN_ENV] = "1"  # the children inherit it (and find the libraries)
     robot = Robot.paper()
     if not args.no_baseline:
         against_baseline(robot, cold=not args.no_cold)
+    if args.floor:
+        base_cpu: list[float] = []
+        baseline_time(cpu=base_cpu)
+        print(f"the fine problem from its own solution (baseline {base_cpu[0] * 1e3:.1f} ms CPU):")
+        floor(robot, dict(MOVES), base_cpu[0])
     if args.hessians:
         variants = [HessianVariant.parse(v) for v in json.loads(args.hessians)]
         if args.ipopt_log:
