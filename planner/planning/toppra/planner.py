@@ -210,8 +210,12 @@ def plan_path(
 
     Raises
     ------
+    UnreachablePoseError
+        A waypoint is outside the work volume (``failed_indices`` are the
+        waypoints' indices; each failure names the constraint and by how much).
     PathOutsideWorkVolumeError
-        The path leaves the work volume (which constraint, where, by how much).
+        The path between reachable waypoints leaves the work volume (which
+        constraint, where, by how much).
     InfeasiblePlanError
         No timing satisfies the limits (which constraint binds, where, and the
         smallest feasible limit where it can be computed). A boundary speed
@@ -294,6 +298,9 @@ def time_waypoints(
     refuse_jerk("plan_path", limits)
     started = _time.perf_counter()
     poses = _as_waypoints(waypoints)
+    # A waypoint out of reach is named as such, not by where the path first
+    # leaves the work volume on its way there (a fraction of a millimetre).
+    robot.inverse_kinematics(poses)
     path = make_path(
         poses,
         rotation_scale=robot.params.platform_radius,

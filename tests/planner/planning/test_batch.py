@@ -47,7 +47,7 @@ def pool() -> Iterator[PlanPool]:
 def _check_outcomes(outcomes: list) -> None:
     assert [o.name for o in outcomes] == ["ok", "off the table", "too weak", "back"]
     assert [o.ok for o in outcomes] == [True, False, False, True]
-    assert outcomes[1].error_type == "PathOutsideWorkVolumeError"
+    assert outcomes[1].error_type == "UnreachablePoseError"  # the waypoint itself
     assert "table" in outcomes[1].error
     assert outcomes[2].error_type == "InfeasiblePlanError"
     # The same plans as serial calls, bit for bit.

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from planner import Pose, Robot
-from planner.errors import InfeasiblePlanError, PathOutsideWorkVolumeError, PlanningError
+from planner.errors import (
+    InfeasiblePlanError,
+    PathOutsideWorkVolumeError,
+    PlanningError,
+    UnreachablePoseError,
+)
 from planner.model.limits import Limits
 from planner.model.pose import rotation_about
 from planner.planning.toppra.planner import plan_path
@@ -106,26 +111,52 @@ def test_force_limit_below_gravity_load_explains_smallest_feasible() -> None:
     plan_path(robot, [a, b], Limits(force=reason.smallest_feasible))
 
 
-def test_path_off_the_table_names_waypoint_and_constraint() -> None:
+def test_a_waypoint_off_the_table_is_named_with_its_own_violation() -> None:
+    # Not where the path first crosses the edge on its way there (0.37 mm past it
+    # at s = 0.208 m, as plan_path used to say), but the waypoint itself.
     robot = Robot.paper()
     a = Pose(np.array([0.0, 0.0, 0.14]), np.eye(3))
-    b = Pose(np.array([0.3, 0.0, 0.14]), np.eye(3))
-    with pytest.raises(PathOutsideWorkVolumeError) as info:
+    b = Pose(np.array([0.4, 0.0, 0.14]), np.eye(3))
+    with pytest.raises(UnreachablePoseError) as info:
         plan_path(robot, [a, b])
     err = info.value
-    assert err.violation.constraint.value == "table"
-    assert err.waypoint == 1
-    assert 0.2 < err.s < 0.3
-    assert "motor 0" in str(err)
+    assert err.failed_indices == (1,)
+    violation = err.failures[0].violations[0]
+    assert violation.constraint.value == "table" and "motor 0" in str(err)
+    # The motor is past the edge by about the distance the platform is past the
+    # last reachable x at this height (0.21 m, found by bisection without the planner).
+    lo, hi = 0.0, 0.4
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        reachable = robot.solve_inverse(Pose(np.array([mid, 0.0, 0.14]), np.eye(3))).reachable
+        lo, hi = (mid, hi) if bool(np.all(reachable)) else (lo, mid)
+    assert abs(violation.margin) == pytest.approx(0.4 - lo, rel=0.1)
 
 
 def test_singularity_margin_blocks_the_path() -> None:
+    # Both waypoints are reachable (the IK holds no singularity margin), but the
+    # start is within the direct-singularity margin: the path check refuses it.
+    robot = Robot.paper()
+    a = Pose.from_quaternion(
+        np.array([0.0476, -0.0584, 0.0931]), np.array([0.1082, -0.1508, -0.1468, 0.9716])
+    )
+    b = Pose.from_quaternion(
+        np.array([-0.0499, 0.1078, 0.1495]), np.array([-0.0084, 0.1291, 0.0669, 0.9893])
+    )
+    assert np.all(robot.solve_inverse(Pose.stack([a, b])).reachable)
+    with pytest.raises(PathOutsideWorkVolumeError) as info:
+        plan_path(robot, [a, b], Limits(singularity_margin=0.02))
+    assert info.value.violation.constraint.value == "direct_singularity"
+    assert info.value.waypoint == 0
+
+
+def test_a_goal_beyond_the_cone_limit_is_named_as_the_waypoint() -> None:
     robot = Robot.paper()
     a = Pose(np.array([0.0, 0.0, 0.14]), np.eye(3))
     b = Pose(np.array([0.0, 0.0, 0.14]), rotation_about([0, 0, 1.0], math.radians(89)))
-    with pytest.raises(PathOutsideWorkVolumeError) as info:
-        plan_path(robot, [a, b], Limits(singularity_margin=0.02))
-    assert info.value.violation.constraint.value in ("direct_singularity", "cone_limit")
+    with pytest.raises(UnreachablePoseError, match="pose 1: link 0: cone_limit") as info:
+        plan_path(robot, [a, b])
+    assert info.value.failed_indices == (1,)
 
 
 def test_bad_requests() -> None:

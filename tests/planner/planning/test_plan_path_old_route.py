@@ -9,8 +9,9 @@ of ``bench_planning``'s five moves, moves through a via pose (a spline;
 blended, between moving ends), both joint orders, a move within 0.2 mm of the
 table edge and an acceleration-limited one whose grid is refined agree in
 every sample column, the time law, the certificate and the statistics (but
-wall times) to 1e-12, and the refusals (force, a boundary speed, work volume,
-singularity margin) name the same constraint, place and amount.
+wall times) to 1e-12, and the refusals (force, a boundary speed, the
+singularity margin at a waypoint and on the way) name the same constraint,
+place and amount.
 """
 
 from __future__ import annotations
@@ -106,15 +107,38 @@ REFUSED: dict[str, tuple[Callable[[], object], type[PlanningError]]] = {
         lambda: plan_path(ROBOT, BENCH_MOVES["translation 0.2 m"], start_speed=3.0),
         InfeasiblePlanError,
     ),
-    "off the table": (
-        lambda: plan_path(ROBOT, _move([0.0, 0.0, 0.14], [0.3, 0.0, 0.14])),
-        PathOutsideWorkVolumeError,
-    ),
-    "singularity margin": (
+    # Reachable waypoints (a waypoint out of reach is refused before the path
+    # check, by the IK): the start within the singularity margin, and a path
+    # that enters it on its way (0.19 of 0.20 m), from seeded random poses.
+    "singularity margin at the start": (
         lambda: plan_path(
             ROBOT,
-            _move([0.0, 0.0, 0.14], [0.0, 0.0, 0.14], np.radians(89)),
-            Limits(singularity_margin=0.02),
+            [
+                Pose.from_quaternion(
+                    np.array([0.0476, -0.0584, 0.0931]),
+                    np.array([0.1082, -0.1508, -0.1468, 0.9716]),
+                ),
+                Pose.from_quaternion(
+                    np.array([-0.0499, 0.1078, 0.1495]),
+                    np.array([-0.0084, 0.1291, 0.0669, 0.9893]),
+                ),
+            ],
+        ),
+        PathOutsideWorkVolumeError,
+    ),
+    "singularity margin on the way": (
+        lambda: plan_path(
+            ROBOT,
+            [
+                Pose.from_quaternion(
+                    np.array([-0.0047, 0.0958, 0.1176]),
+                    np.array([-0.1635, -0.0012, 0.2848, 0.9446]),
+                ),
+                Pose.from_quaternion(
+                    np.array([-0.1135, 0.0535, 0.0948]),
+                    np.array([0.1785, 0.1265, -0.2664, 0.9387]),
+                ),
+            ],
         ),
         PathOutsideWorkVolumeError,
     ),
