@@ -2,11 +2,15 @@
 
 :func:`plan_jerk_limited` solves :mod:`planner.planning.optimal.jerk_problem`
 (constant platform jerks per interval, accelerations continuous at the nodes,
-the motor jerk bounded at every check point). It is started from the
+the motor jerk bounded at every check point). It is started first from the
+jerk-free optimal plan's motion (its node states, its constant accelerations
+joined into continuous piecewise-linear ones), slowed down until it meets the
+velocity, force and jerk limits with room; then, if that solve fails or is
+rejected (or there is no jerk-free optimum, or there are via poses), from the
 jerk-free path plan's geometric path timed by a septic smooth step
 ``s(t) = L sigma(t / T)`` (``sigma``'s first three derivatives vanish at both
 ends, so the guess starts and ends at rest with zero acceleration), slowed
-down until the guess meets the velocity, force and jerk limits with room.
+down in the same way.
 The solution is integrated into a :class:`~planner.plan.jerk_law.JerkMotion`,
 built into a plan and validated independently (the validator bounds the motor
 jerk in continuous time and refuses any acceleration step).
@@ -21,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,6 +36,7 @@ from planner.errors import PlanRejectedError
 from planner.model import so3
 from planner.model.limits import Limits
 from planner.model.pose import Pose
+from planner.plan.control_law import ControlMotion
 from planner.plan.jerk_law import JerkMotion
 from planner.plan.path_law import PathMotion
 from planner.plan.plan import Plan
@@ -43,16 +48,21 @@ from planner.planning.optimal.jerk_problem import (
     JerkProblem,
     cached_jerk_problem,
 )
+from planner.planning.optimal.room import interior, jerk_force_room
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 
 __all__ = [
     "CPU_TIME_PER_INTERVAL",
     "GUESS_ROOM",
+    "ROOM_ROUNDS",
     "SLOWER_GUESSES",
     "plan_jerk_limited",
 ]
 
+ROOM_ROUNDS = 3
+"""Re-solves with tighter force bounds where a solution's forces went over between the
+check points (:func:`~planner.planning.optimal.room.jerk_force_room`)."""
 GUESS_ROOM = 0.9
 """The smooth-step guess is slowed until every limit's ratio is at most this."""
 SLOWER_GUESSES = (1.0, 1.3)
@@ -126,16 +136,62 @@ def _guess_motion(path_plan: Plan, n: int, duration: float) -> JerkMotion:
     return JerkMotion(np.linspace(0.0, duration, n + 1), y.T, jerks.T, path_plan.rotations[0])
 
 
-def _guess_duration(robot: Robot, limits: Limits, path_plan: Plan, n: int) -> float:
-    """The path plan's duration, slowed until the smooth step keeps :data:`GUESS_ROOM`."""
-    duration = path_plan.duration
+def _free_motion(law: ControlMotion, n: int, duration: float) -> JerkMotion:
+    """The jerk-free solution's motion slowed to ``duration``, on ``n`` equal jerk intervals.
+
+    Node ``k`` takes the state of ``law`` at ``t_k / s`` (``s = duration /
+    law.duration``), its rates divided by ``s``; its acceleration is the law's
+    constant accelerations joined linearly between the intervals' middles (zero
+    at both ends), divided by ``s^2``; the jerks carry those accelerations
+    between the nodes. A guess: its positions need not follow its jerks exactly.
+    """
+    stretch = duration / law.duration
+    t = np.linspace(0.0, duration, n + 1)
+    tau = t / stretch
+    seg = law.segment_of(tau)
+    x = law.advance(law.nodes[seg], law.controls[seg], tau - law.knots[seg])
+    middles = np.concatenate([[0.0], 0.5 * (law.knots[1:] + law.knots[:-1]), [law.duration]])
+    controls = np.vstack([np.zeros(6), law.controls, np.zeros(6)])
+    accel = np.stack([np.interp(tau, middles, controls[:, j]) for j in range(6)], axis=1)
+    y = np.concatenate([x[:, :6], x[:, 6:12] / stretch, accel / stretch**2], axis=1)
+    jerks = np.diff(y[:, 12:18], axis=0) / (duration / n)
+    return JerkMotion(t, y, jerks, law.r0)
+
+
+def _slowed(
+    robot: Robot, limits: Limits, motion_of: Callable[[float], JerkMotion], duration: float
+) -> float:
+    """``duration``, slowed until ``motion_of(duration)`` keeps :data:`GUESS_ROOM`."""
     for _ in range(60):
-        ratio = _ratios(robot, limits, _guess_motion(path_plan, n, duration))
+        ratio = _ratios(robot, limits, motion_of(duration))
         if ratio <= GUESS_ROOM:
             return duration
         # Velocities scale as 1/T, forces nearly as 1/T^2, jerks as 1/T^3: a cautious step.
         duration *= min(1.5, max(1.02, (ratio / GUESS_ROOM) ** (1 / 3)))
     return duration
+
+
+def _guess_duration(robot: Robot, limits: Limits, path_plan: Plan, n: int) -> float:
+    """The path plan's duration, slowed until the smooth step keeps :data:`GUESS_ROOM`."""
+    return _slowed(robot, limits, lambda d: _guess_motion(path_plan, n, d), path_plan.duration)
+
+
+def _jerk_free_law(
+    robot: Robot,
+    start: Pose,
+    goal: Pose,
+    limits: Limits,
+    intervals: int,
+    max_cpu_time: float | None,
+) -> ControlMotion | None:
+    """The jerk-free optimal plan's motion, or None when that plan is the path plan."""
+    # plan_time_optimal dispatches jerk limits to this module: imported here.
+    from planner.planning.optimal.planner import plan_time_optimal
+
+    free = plan_time_optimal(
+        robot, start, goal, limits, intervals=intervals, max_cpu_time=max_cpu_time
+    )
+    return free.law if free.method == "optimal" and isinstance(free.law, ControlMotion) else None
 
 
 def _check_times(n: int, duration: float) -> tuple[np.ndarray, np.ndarray]:
@@ -241,7 +297,9 @@ def plan_jerk_limited(
     via_poses = [np.concatenate([v.position, so3.log(v.rotation @ r0.T)]) for v in via]
     totals = {"ipopt_s": 0.0, "model_s": 0.0}
 
-    def solve(m: int, guess: _Guess) -> tuple[JerkMotion | None, dict[str, Any], str | None]:
+    def solve(
+        m: int, guess: _Guess, force_scale: np.ndarray | None = None
+    ) -> tuple[JerkMotion | None, dict[str, Any], str | None]:
         problem: JerkProblem = cached_jerk_problem(robot.params, robot.mode, limits, m)
         via_nodes = [
             (int(np.clip(round(m * f), 1, m - 1)), pose)
@@ -255,6 +313,7 @@ def plan_jerk_limited(
             r0,
             path_plan.duration,
             4.0 * max(first_duration, guess.duration),
+            force_scale,
         )
         solver = problem.solver((("max_cpu_time", float(max_cpu_time)),))
         t1 = _time.perf_counter()
@@ -308,18 +367,61 @@ def plan_jerk_limited(
             return None, f"solution rejected by validation: {exc}"
         return plan, None
 
+    def settle(motion: JerkMotion, stats: dict[str, Any], m: int) -> tuple[Plan | None, str | None]:
+        """The validated plan of a solution, after tighter force re-solves if needed.
+
+        Where the forces went over between the check points, at most
+        :data:`ROOM_ROUNDS` re-solves with tighter force bounds there.
+        """
+        plan, failure = accept(motion, stats, m)
+        scale = np.ones((6, cached_jerk_problem(robot.params, robot.mode, limits, m).points))
+        rounds = 0
+        while plan is None and rounds < ROOM_ROUNDS:
+            tighter = jerk_force_room(robot, limits, interior(motion), scale)
+            if tighter is None:
+                break  # rejected for something tighter forces cannot help
+            scale, rounds = tighter, rounds + 1
+            again, again_stats, again_failure = solve(m, _guess_from(robot, limits, motion), scale)
+            if again is None:
+                failure = f"{failure}; then {again_failure}"
+                break
+            motion = again
+            plan, failure = accept(motion, again_stats, m)
+        totals["room_rounds"] = totals.get("room_rounds", 0) + rounds
+        if plan is None and rounds:
+            failure = (
+                f"{failure} (after {rounds} re-solve(s) with tighter force bounds where the "
+                "motion went over between check points)"
+            )
+        return (plan.with_stats(room_rounds=rounds) if plan is not None else None), failure
+
+    # The guesses in turn: the jerk-free optimum's motion (without via poses: its
+    # via nodes are not the smooth step's), then the smooth step, slower if it fails.
+    guesses: list[tuple[str, JerkMotion]] = []
+    t_free = _time.perf_counter()
+    free_law = None if via else _jerk_free_law(robot, start, goal, free, intervals, max_cpu_time)
+    totals["jerk_free_optimal_s"] = _time.perf_counter() - t_free
+    if free_law is not None:
+        law = free_law  # bound for the closure
+        duration = _slowed(
+            robot, limits, lambda d: _free_motion(law, intervals, d), free_law.duration
+        )
+        guesses.append(("jerk-free optimum", _free_motion(free_law, intervals, duration)))
+    guesses += [
+        ("smooth step", _guess_motion(path_plan, intervals, first_duration * factor))
+        for factor in SLOWER_GUESSES
+    ]
     failures = []
     plan = None
-    for factor in SLOWER_GUESSES:
-        guess = _guess_from(
-            robot, limits, _guess_motion(path_plan, intervals, first_duration * factor)
-        )
+    for label, start_motion in guesses:
+        guess = _guess_from(robot, limits, start_motion)
         motion, stats, failure = solve(intervals, guess)
         if motion is not None:
-            plan, failure = accept(motion, stats, intervals)
+            plan, failure = settle(motion, stats, intervals)
         if plan is not None:
+            plan = plan.with_stats(guess=label)
             break
-        failures.append(f"from a smooth step of {guess.duration:.4g} s: {failure}")
+        failures.append(f"from the {label} of {guess.duration:.4g} s: {failure}")
     if plan is None:
         raise JerkLimitedPlanningError(
             f"limits.jerk: no plan holds the jerk limit {limits.jerk:g} m/s^3 "

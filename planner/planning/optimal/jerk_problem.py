@@ -215,6 +215,7 @@ class JerkProblem:
         r0: np.ndarray,
         t_ref: float,
         t_max: float,
+        force_scale: np.ndarray | None = None,
     ) -> Bounds:
         """Bounds and parameters of one solve.
 
@@ -233,6 +234,9 @@ class JerkProblem:
             least ``0.05 t_ref``.
         t_max : float
             Upper bound of ``T``, s.
+        force_scale : ndarray, shape (6, points), optional
+            Factors on the force bounds at each force point (1 by default;
+            :func:`~planner.planning.optimal.room.jerk_force_room`).
         """
         if limits.jerk is None:
             raise ValueError("a jerk-limited problem needs limits.jerk")
@@ -245,7 +249,8 @@ class JerkProblem:
         y_lo[:, n] = y_hi[:, n] = goal
         for k, pose in via:
             y_lo[0:6, k] = y_hi[0:6, k] = pose
-        f_max = np.full(6 * points, limits.force * FORCE_TIGHTENING)
+        scale = np.ones((6, points)) if force_scale is None else force_scale
+        f_max = limits.force * FORCE_TIGHTENING * scale.T.ravel()
         lbx = np.concatenate([[0.05 * t_ref], y_lo.T.ravel(), np.full(6 * n, -_INF), -f_max])
         ubx = np.concatenate([[t_max], y_hi.T.ravel(), np.full(6 * n, _INF), f_max])
         rows = BlockBounds()

@@ -23,7 +23,7 @@ import numpy as np
 from planner.kinematics.casadi_form import casadi_inverse_kinematics, smooth_constraints
 from planner.model.limits import Limits
 from planner.model.params import RobotParams
-from planner.plan.control_law import ControlMotion
+from planner.plan.interval_law import IntervalLaw
 from planner.plan.motion import MotionState
 from planner.plan.validate import TOLERANCES
 from planner.planning.optimal.problem import FORCE_TIGHTENING, smooth_bounds
@@ -35,6 +35,7 @@ __all__ = [
     "Interior",
     "force_room",
     "interior",
+    "jerk_force_room",
     "smooth_values",
     "velocity_room",
     "work_volume_room",
@@ -65,7 +66,7 @@ class Interior(NamedTuple):
     segments: int
 
 
-def interior(motion: ControlMotion) -> Interior:
+def interior(motion: IntervalLaw) -> Interior:
     """``motion`` at :data:`ROOM_SAMPLES` evenly spread points inside each interval."""
     n = motion.segments
     h = np.diff(motion.knots)
@@ -106,6 +107,41 @@ def force_room(
     out = scale.copy()
     out[6:12, :-1] *= shrink  # outgoing force at the interval's first node
     out[0:6, 1:] *= shrink  # incoming force at its second node
+    return out
+
+
+def jerk_force_room(
+    robot: Robot, limits: Limits, inside: Interior, scale: np.ndarray
+) -> np.ndarray | None:
+    """Tighter force-bound factors (6, points) of the jerk-limited problem, or None.
+
+    As :func:`force_room`, for
+    :class:`~planner.planning.optimal.jerk_problem.JerkProblem`, whose force
+    variables sit at the ``n + 1`` nodes and then at each of
+    :data:`~planner.planning.optimal.jerk_problem.DYNAMIC_INTERIOR` of every
+    interval: wherever an axis goes over the solver's bound inside an
+    interval, that axis's bound at all of the interval's force points (its two
+    nodes and its interior points) shrinks by the excess ratio.
+
+    Parameters
+    ----------
+    inside : Interior
+        The solved motion inside its ``n`` intervals (:func:`interior`).
+    scale : ndarray, shape (6, points)
+        The factors of the solve that gave the motion (1 where untouched).
+    """
+    st, n = inside
+    f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
+    peak = f.max(axis=1).T  # (6, n)
+    if not np.any(peak > limits.force):
+        return None  # within the limit itself: the solution was rejected for something else
+    ratio = peak / (limits.force * FORCE_TIGHTENING)
+    shrink = np.where(ratio > 1.0, 1.0 / ratio, 1.0)
+    out = scale.copy()
+    out[:, :n] *= shrink  # the interval's first node
+    out[:, 1 : n + 1] *= shrink  # its second node
+    for start in range(n + 1, scale.shape[1], n):  # each interior fraction, interval by interval
+        out[:, start : start + n] *= shrink
     return out
 
 

@@ -16,7 +16,7 @@ import itertools
 import numpy as np
 import pytest
 
-from planner import Limits, Robot
+from planner import Limits, Pose, Robot
 from planner.errors import PlanRejectedError
 from planner.plan.io import PlanFormatError
 from planner.plan.jerk_law import JerkMotion
@@ -57,6 +57,44 @@ def test_the_motor_jerk_by_third_differences_stays_within_the_limit(plan: Plan) 
     peak = np.abs(jerk).max()
     assert peak <= JERK * (1 + TOLERANCE), peak
     assert peak >= 0.95 * JERK  # the limit binds: the test can fail
+
+
+def test_the_solve_starts_from_the_jerk_free_optimum(plan: Plan) -> None:
+    assert plan.stats["guess"] == "jerk-free optimum"
+    assert plan.stats["jerk_free_optimal_s"] > 0
+
+
+def test_with_a_via_pose_the_smooth_step_starts_it_and_the_plan_passes_the_pose() -> None:
+    # Via poses are reached at the smooth step's node times, not the jerk-free
+    # optimum's: that guess is the one used, and its plan holds every limit.
+    via = Pose(np.array([0.0, 0.02, 0.125]), np.eye(3))
+    plan = plan_time_optimal(ROBOT, MOVE[0], MOVE[1], Limits(jerk=JERK), via=[via])
+    assert plan.stats["guess"] == "smooth step"
+    dt = 1.0 / RATE_HZ
+    motors = _motor_positions(plan, dt)
+    assert np.abs(np.diff(motors, n=3, axis=0)).max() / dt**3 <= JERK * (1 + TOLERANCE)
+    assert np.abs(np.diff(motors, axis=0)).max() / dt <= Limits().velocity * (1 + TOLERANCE)
+    t = np.arange(int(plan.duration / dt) + 1) * dt
+    gap = np.linalg.norm(plan.sample(t).pose.position - via.position, axis=1).min()
+    assert gap < 1e-4, gap  # at 20 kHz a sample lies within 0.1 mm of the via pose
+
+
+@pytest.mark.slow
+def test_forces_that_peak_between_check_points_get_a_tighter_re_solve() -> None:
+    # On the combined move at 10000 m/s^3 the accelerations ramp within an
+    # interval and the first solution's force peaks 0.78 % over the limit
+    # between the force points: rejected, it used to end in an error. One
+    # re-solve with that interval's force bounds shrunk gives a valid plan.
+    robot, limits = ROBOT, Limits(jerk=10_000.0)
+    plan = plan_time_optimal(robot, *OPTIMAL_BENCHMARK_MOVES["combined"], limits)
+    assert plan.stats["room_rounds"] >= 1
+    dt = 1.0 / 50_000.0
+    t = np.arange(int(plan.duration / dt) + 1) * dt
+    st = plan.sample(t)
+    forces = robot.inverse_dynamics(st.pose, st.twist, st.accel)
+    assert np.abs(forces).max() <= limits.force * (1 + TOLERANCE)
+    motors = robot.inverse_kinematics(st.pose).reshape(len(t), 6)
+    assert np.abs(np.diff(motors, n=3, axis=0)).max() / dt**3 <= limits.jerk * (1 + TOLERANCE)
 
 
 def test_the_jerk_free_plan_fails_the_same_check(free: Plan) -> None:
