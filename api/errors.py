@@ -137,6 +137,13 @@ def problem_from_error(exc: PlanarRobotError, *, pointer_base: str = "") -> dict
             "type": problem_type("path-outside-work-volume"),
             "title": "Path leaves the work volume",
             "detail": detail,
+            "errors": [
+                {
+                    "pointer": f"{pointer_base}/{exc.waypoint}" if pointer_base else "",
+                    "detail": f"nearest waypoint to s = {exc.s:.5g} m: "
+                    f"{exc.violation.describe()}" + (f" ({exc.detail})" if exc.detail else ""),
+                }
+            ],
             "violation": {
                 "s": finite_or_none(exc.s),
                 "waypoint": exc.waypoint,

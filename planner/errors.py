@@ -211,15 +211,27 @@ class PathOutsideWorkVolumeError(PlanningError, ValueError):
         Index of the waypoint nearest to it.
     violation : Violation
         The constraint, the links and the margin.
+    detail : str or None
+        What was measured there against which limit, where the margin alone
+        does not say it (the singularity margins).
     """
 
-    def __init__(self, s: float, waypoint: int, violation: Violation, length: float) -> None:
+    def __init__(
+        self,
+        s: float,
+        waypoint: int,
+        violation: Violation,
+        length: float,
+        detail: str | None = None,
+    ) -> None:
         self.s = s
         self.waypoint = waypoint
         self.violation = violation
+        self.detail = detail
         super().__init__(
             f"path leaves the work volume at s = {s:.5g} m of {length:.5g} m "
             f"(nearest waypoint {waypoint}): {violation.describe()}"
+            + (f" ({detail})" if detail else "")
         )
 
 

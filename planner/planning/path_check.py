@@ -126,13 +126,21 @@ def check_singularity_margin(
         k = int(np.flatnonzero(close)[0])
         if direct[k] < m:
             violation = Violation(Constraint.DIRECT_SINGULARITY, (0, 1, 2), float(direct[k] - m))
+            detail = (
+                f"the direct-singularity measure is {direct[k]:.4g} there, below "
+                f"limits.singularity_margin = {m:g}"
+            )
         else:
             link = int(np.argmin(sing.to_vertical[k]))
             violation = Violation(
                 Constraint.INVERSE_SINGULARITY, (link,), float(sing.to_vertical[k, link] - m)
             )
+            detail = (
+                f"link {link} is {sing.to_vertical[k, link]:.4g} rad from vertical there, "
+                f"closer than limits.singularity_margin = {m:g} rad"
+            )
         raise PathOutsideWorkVolumeError(
-            float(s[k]), path.nearest_waypoint(float(s[k])), violation, path.length
+            float(s[k]), path.nearest_waypoint(float(s[k])), violation, path.length, detail
         )
 
 

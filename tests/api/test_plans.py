@@ -647,3 +647,15 @@ def test_the_planning_job_plans_from_the_requested_speed():
         run_plan({**request, "start_speed": 0.99})
     assert info.value.reason.boundary == "start"
     assert 0.8 < info.value.reason.limit < 0.9
+
+
+def test_a_path_refusal_points_at_its_nearest_waypoint():
+    from api.errors import problem_from_error
+    from planner.errors import Constraint, PathOutsideWorkVolumeError, Violation
+
+    violation = Violation(Constraint.DIRECT_SINGULARITY, (0, 1, 2), -0.0066)
+    exc = PathOutsideWorkVolumeError(0.0, 0, violation, 0.25, "the measure is 0.0134")
+    problem = problem_from_error(exc, pointer_base="/waypoints")
+    assert problem["errors"][0]["pointer"] == "/waypoints/0"
+    assert "the measure is 0.0134" in problem["errors"][0]["detail"]
+    assert "the measure is 0.0134" in problem["detail"]

@@ -148,6 +148,13 @@ def test_singularity_margin_blocks_the_path() -> None:
         plan_path(robot, [a, b], Limits(singularity_margin=0.02))
     assert info.value.violation.constraint.value == "direct_singularity"
     assert info.value.waypoint == 0
+    # The message names the measure and the margin it is below (the measure of
+    # the start pose by the robot's own public call).
+    measure = float(robot.singularity(a).direct_measure)
+    assert measure < 0.02
+    assert f"measure is {measure:.4g} there, below limits.singularity_margin = 0.02" in str(
+        info.value
+    )
 
 
 def test_a_goal_beyond_the_cone_limit_is_named_as_the_waypoint() -> None:
