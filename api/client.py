@@ -47,12 +47,27 @@ class ApiError(Exception):
         HTTP status.
     problem : dict
         The problem details (``type``, ``title``, ``detail``, extensions).
+    retry_after : float or None
+        The ``Retry-After`` header in seconds (a 429 or a 503 carries it), if any.
     """
 
-    def __init__(self, status: int, problem: dict[str, Any]) -> None:
+    def __init__(
+        self, status: int, problem: dict[str, Any], retry_after: float | None = None
+    ) -> None:
         self.status = status
         self.problem = problem
+        self.retry_after = retry_after
         super().__init__(f"{status} {problem.get('title', '')}: {problem.get('detail', '')}")
+
+
+def _retry_after(response: httpx.Response) -> float | None:
+    """The ``Retry-After`` header as seconds (its delay-seconds form), or None."""
+    value = response.headers.get("Retry-After")
+    try:
+        seconds = float(value) if value is not None else None
+    except ValueError:  # the HTTP-date form: the service never sends it
+        return None
+    return seconds if seconds is not None and seconds >= 0 else None
 
 
 class PlanFailedError(Exception):
@@ -112,7 +127,7 @@ class PlanningClient:
                 problem = r.json()
             except ValueError:
                 problem = {"title": r.reason_phrase, "detail": r.text[:500]}
-            raise ApiError(r.status_code, problem)
+            raise ApiError(r.status_code, problem, _retry_after(r))
         return r
 
     # robot and kinematics ------------------------------------------------------
@@ -168,7 +183,7 @@ class PlanningClient:
             except ApiError as exc:
                 if exc.status != 429 or time.monotonic() > end:
                     raise
-                time.sleep(float(exc.problem.get("retry_after", 0) or 0.5))
+                time.sleep(exc.retry_after if exc.retry_after is not None else 0.5)
             except httpx.TransportError:
                 if time.monotonic() > end:
                     raise

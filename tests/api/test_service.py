@@ -6,7 +6,9 @@ import hashlib
 import json
 import re
 
+import httpx
 import numpy as np
+import pydantic
 import pytest
 
 from api.cli import main as cli_main
@@ -203,3 +205,23 @@ def test_a_requests_payload_reaches_the_planner():
     assert plan.params.payload == Payload.from_dict(part)
     validate(plan, Robot.paper().with_payload(Payload.from_dict(part)), plan.limits)
     assert plan.duration > 1.02 * empty_plan.duration  # the heavier platform moves slower
+
+
+def test_the_client_retries_a_full_queue_after_its_retry_after_header(monkeypatch):
+    # A 429 carries Retry-After as a header only (not in the problem body).
+    answers = iter([429, 429, 202])
+    plan = {"id": "0" * 32, "status": "queued", "method": "path", "created_at": "x"}
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        status = next(answers)
+        if status == 429:
+            problem = {"type": "urn:planar-robot:problem:queue-full", "title": "Queue full"}
+            return httpx.Response(429, json=problem, headers={"Retry-After": "7"})
+        return httpx.Response(202, json=plan)
+
+    slept: list[float] = []
+    monkeypatch.setattr("api.client.time.sleep", slept.append)
+    client = PlanningClient("http://x", "t", transport=httpx.MockTransport(handler))
+    with pytest.raises(pydantic.ValidationError):  # the 202's minimal body is not a plan
+        client.create_plan([{"position": [0, 0, 0.13]}, {"position": [0.01, 0, 0.13]}])
+    assert slept == [7.0, 7.0]
