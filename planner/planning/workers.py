@@ -358,7 +358,14 @@ class PlanPool:
             ]
         except Exception as exc:
             executor.shutdown(wait=False, cancel_futures=True)
-            raise RuntimeError(f"planning workers did not start: {exc}") from exc
+            hint = (
+                " (a worker died while starting: workers are spawned and import the main "
+                "module, so a script must make its plan_many and PlanPool calls under "
+                '`if __name__ == "__main__":`)'
+                if isinstance(exc, BrokenProcessPool)
+                else ""
+            )
+            raise RuntimeError(f"planning workers did not start: {exc}{hint}") from exc
         logger.debug("plan pool started: %s", info)
         self._executor = executor
         self._info = tuple(sorted(info, key=lambda w: w.pid))

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import os
 import pickle
+import subprocess
+import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -207,3 +210,21 @@ def test_dask_scheduler_runs_the_same_batch() -> None:
         )
     _check_outcomes(outcomes)
     assert len(seen) == 4
+
+
+def test_a_script_without_the_main_guard_is_told_why_its_workers_died(tmp_path) -> None:
+    # Spawned workers import the main module: a script that starts a pool at its
+    # top level starts it again in each worker, which dies while bootstrapping.
+    script = tmp_path / "no_guard.py"
+    script.write_text("from planner import PlanPool\nwith PlanPool(workers=1):\n    pass\n")
+    root = Path(__file__).resolve().parents[3]
+    done = subprocess.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "PYTHONPATH": str(root)},
+    )
+    assert done.returncode != 0
+    assert "planning workers did not start" in done.stderr
+    assert 'if __name__ == "__main__":' in done.stderr
