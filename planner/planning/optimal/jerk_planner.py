@@ -176,24 +176,6 @@ def _guess_duration(robot: Robot, limits: Limits, path_plan: Plan, n: int) -> fl
     return _slowed(robot, limits, lambda d: _guess_motion(path_plan, n, d), path_plan.duration)
 
 
-def _jerk_free_law(
-    robot: Robot,
-    start: Pose,
-    goal: Pose,
-    limits: Limits,
-    intervals: int,
-    max_cpu_time: float | None,
-) -> ControlMotion | None:
-    """The jerk-free optimal plan's motion, or None when that plan is the path plan."""
-    # plan_time_optimal dispatches jerk limits to this module: imported here.
-    from planner.planning.optimal.planner import plan_time_optimal
-
-    free = plan_time_optimal(
-        robot, start, goal, limits, intervals=intervals, max_cpu_time=max_cpu_time
-    )
-    return free.law if free.method == "optimal" and isinstance(free.law, ControlMotion) else None
-
-
 def _check_times(n: int, duration: float) -> tuple[np.ndarray, np.ndarray]:
     """Times of the force variables' points in the problem's order, and their intervals."""
     h = duration / n
@@ -233,6 +215,7 @@ def plan_jerk_limited(
     rate_hz: float = 1000.0,
     max_cpu_time: float | None = None,
     refine_intervals: int | None = None,
+    jerk_free_law: ControlMotion | None = None,
 ) -> Plan:
     """Minimum-time motion from rest to rest under force, velocity *and* jerk limits.
 
@@ -259,6 +242,10 @@ def plan_jerk_limited(
         Solve again on this many intervals from the solution; kept if it
         validates and is not slower (``stats["refined_from"]``), otherwise
         ``stats["refine_failure"]`` says why.
+    jerk_free_law : ControlMotion, optional
+        The jerk-free optimal plan's motion on ``intervals`` intervals between
+        the same poses: the first guess (:func:`_free_motion`); ignored with
+        via poses. Without it the smooth step is the only guess.
 
     Returns
     -------
@@ -398,9 +385,7 @@ def plan_jerk_limited(
     # The guesses in turn: the jerk-free optimum's motion (without via poses: its
     # via nodes are not the smooth step's), then the smooth step, slower if it fails.
     guesses: list[tuple[str, JerkMotion]] = []
-    t_free = _time.perf_counter()
-    free_law = None if via else _jerk_free_law(robot, start, goal, free, intervals, max_cpu_time)
-    totals["jerk_free_optimal_s"] = _time.perf_counter() - t_free
+    free_law = None if via else jerk_free_law
     if free_law is not None:
         law = free_law  # bound for the closure
         duration = _slowed(

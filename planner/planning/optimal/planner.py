@@ -308,7 +308,25 @@ def plan_time_optimal(
                 reason="moving boundary",
                 jerk=limits.jerk,
             )
-        return plan_jerk_limited(
+        # The jerk-free optimum is the jerk-limited solve's first guess (without
+        # via poses: the smooth step places those at its own node times).
+        t_free = _time.perf_counter()
+        free = (
+            None
+            if via
+            else plan_time_optimal(
+                robot,
+                start,
+                goal,
+                dataclasses.replace(limits, jerk=None),
+                intervals=intervals,
+                rate_hz=rate_hz,
+                max_cpu_time=max_cpu_time,
+            )
+        )
+        free_s = _time.perf_counter() - t_free
+        free_law = free.law if free is not None and free.method == "optimal" else None
+        jerk_plan = plan_jerk_limited(
             robot,
             start,
             goal,
@@ -318,7 +336,9 @@ def plan_time_optimal(
             rate_hz=rate_hz,
             max_cpu_time=max_cpu_time,
             refine_intervals=refine_intervals,
+            jerk_free_law=free_law if isinstance(free_law, ControlMotion) else None,
         )
+        return jerk_plan.with_stats(jerk_free_optimal_s=free_s)
     if max_cpu_time is None:
         max_cpu_time = max(10.0, CPU_TIME_PER_INTERVAL * max(intervals, refine_intervals or 0))
     started = _time.perf_counter()
