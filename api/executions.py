@@ -52,7 +52,20 @@ WATCH_PERIOD_S = 1.0
 
 
 class PlanNotExecutableError(LookupError):
-    """The plan does not exist or has no trajectory (not ``done``)."""
+    """The plan does not exist or has no trajectory (not ``done``).
+
+    Attributes
+    ----------
+    plan_id : str
+    status : str or None
+        The plan's status when it exists but is not done (``queued``,
+        ``running``, ``failed``); None when there is no such plan.
+    """
+
+    def __init__(self, plan_id: str, status: str | None = None) -> None:
+        self.plan_id = plan_id
+        self.status = status
+        super().__init__(plan_id if status is None else f"{plan_id} ({status})")
 
 
 class PayloadMismatchError(ValueError):
@@ -260,9 +273,11 @@ class ExecutionService:
             The adapter could not be asked.
         """
         row = self.plans.get(plan_id)
-        blob = self.plans.get_blob(plan_id) if row is not None else None
-        if row is None or blob is None:
+        if row is None:
             raise PlanNotExecutableError(plan_id)
+        blob = self.plans.get_blob(plan_id)  # a plan has one once done
+        if blob is None:
+            raise PlanNotExecutableError(plan_id, row.status.value)
         plan = Plan.from_bytes(blob)
         if plan.params.payload != payload:
             raise PayloadMismatchError(plan_id, plan.params.payload, payload, payload_from)

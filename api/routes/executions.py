@@ -165,11 +165,14 @@ def create_execution(
             expected_from=exc.expected_from,
             differences=list(exc.differences),
         ) from None
-    except PlanNotExecutableError:
+    except PlanNotExecutableError as exc:
+        if exc.status is None:
+            raise ProblemError(404, "not-found", f"there is no plan {body.plan_id!r}") from None
         raise ProblemError(
-            404,
-            "not-found",
-            f"there is no plan {body.plan_id!r} with a trajectory (unknown, or not done)",
+            409,
+            "plan-not-done",
+            f"the plan is {exc.status}; it has a trajectory to execute once done",
+            status_of_plan=exc.status,
         ) from None
     except ExecutionRefusedError as exc:
         if any(r.check == "busy" for r in exc.refusals):

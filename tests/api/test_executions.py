@@ -558,8 +558,10 @@ def test_unknown_ids_are_404(app_client, client) -> None:
     )
     try:
         r = execute(client, queued)
-        assert r.status_code == 404, r.text
-        assert "not done" in r.json()["detail"]
+        assert r.status_code == 409, r.text  # as its trajectory and validate answer
+        assert r.json()["type"].endswith("plan-not-done")
+        assert r.json()["status_of_plan"] == "queued"
+        assert "the plan is queued" in r.json()["detail"]
     finally:
         store.delete(queued)
 
