@@ -1566,6 +1566,14 @@ components:
           - $ref: '#/components/schemas/LimitsModel'
           - type: 'null'
           description: Limits; the plan's own when omitted.
+        payload:
+          anyOf:
+          - $ref: '#/components/schemas/PayloadModel'
+          - type: 'null'
+          description: 'What the platform carries: the plan is judged against the service''s robot carrying
+            it. When omitted, the payload the plan was made for (its params.payload; an empty platform
+            when it has none). A plan made for another payload is invalid, its rejection (check "robot")
+            naming both.'
         plan:
           additionalProperties: true
           description: 'The plan, {"format": "planar-robot/plan", ...}.'
@@ -1648,6 +1656,14 @@ components:
           - $ref: '#/components/schemas/LimitsModel'
           - type: 'null'
           description: Limits; the plan's own when omitted.
+        payload:
+          anyOf:
+          - $ref: '#/components/schemas/PayloadModel'
+          - type: 'null'
+          description: 'What the platform carries: the plan is judged against the service''s robot carrying
+            it. When omitted, the payload the plan was made for (its params.payload; an empty platform
+            when it has none). A plan made for another payload is invalid, its rejection (check "robot")
+            naming both.'
         rate_hz:
           default: 1000.0
           description: Rate of the check's uniform first pass, Hz.
@@ -2943,15 +2959,17 @@ paths:
 
         The plan is judged in continuous time against the robot this service
 
-        runs (a plan made for other parameters is invalid, its rejection naming
+        runs, carrying ``payload`` (the one the plan was made for when omitted; a
 
-        each parameter and both values) and the limits (the plan''s own when
+        plan made for other parameters is invalid, its rejection naming each
 
-        omitted). Every stored column is compared with the motion and the robot
+        parameter and both values) and the limits (the plan''s own when omitted).
 
-        model. With ``start`` and ``goal`` (and ``start_twist``, ``end_twist``:
+        Every stored column is compared with the motion and the robot model.
 
-        rest by default), the motion''s ends are compared with them too: a gap
+        With ``start`` and ``goal`` (and ``start_twist``, ``end_twist``: rest by
+
+        default), the motion''s ends are compared with them too: a gap
 
         over 1e-5 (m, rad, m/s, rad/s) is a rejection with check ``start`` or
 
@@ -3408,11 +3426,13 @@ paths:
 
         own limits and 1 kHz by default), and the requested ends to compare the
 
-        motion''s with (``start``, ``goal``, ``start_twist``, ``end_twist``). The
+        motion''s with (``start``, ``goal``, ``start_twist``, ``end_twist``), and
 
-        plan is judged in continuous time against this service''s robot; the
+        the ``payload`` on the platform (the plan''s own when omitted). The plan
 
-        answer is the same as for an upload.'
+        is judged in continuous time against this service''s robot carrying it;
+
+        the answer is the same as for an upload.'
       operationId: validate_stored_plan
       parameters:
       - description: Plan id.

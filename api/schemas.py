@@ -548,6 +548,13 @@ class ValidateStoredRequest(ApiModel):
         "rad/s), within 1e-5; with start omitted, the twist alone is compared.",
     )
     end_twist: Twist | None = Field(None, description="The requested twist at the goal.")
+    payload: PayloadModel | None = Field(
+        None,
+        description="What the platform carries: the plan is judged against the service's robot "
+        "carrying it. When omitted, the payload the plan was made for (its params.payload; "
+        "an empty platform when it has none). A plan made for another payload is invalid, its "
+        'rejection (check "robot") naming both.',
+    )
 
 
 class ValidateRequest(ValidateStoredRequest):

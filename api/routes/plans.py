@@ -228,10 +228,29 @@ def _requested_ends(options: ValidateStoredRequest) -> dict[str, Any]:
     }
 
 
+def _carrying(plan: Plan, robot: Robot, options: ValidateStoredRequest) -> Robot:
+    """The service's robot carrying the stated payload, else the one the plan was made for.
+
+    As an execution does (:meth:`Robot.with_payload`): a plan is judged for the
+    payload on the platform, not for the cell's default. A stated payload other
+    than the plan's leaves the plan's robot parameters different from this
+    robot's: the validator's ``robot`` rejection names both payloads.
+    """
+    if options.payload is not None:
+        payload = options.payload.to_payload()  # PayloadError: a 422 naming the member
+    else:
+        payload = plan.params.payload
+    return robot.with_payload(payload)
+
+
 def _validation(
     plan: Plan, robot: Robot, limits: Limits, options: ValidateStoredRequest
 ) -> ValidateResponse:
-    """The validator's answer as the API gives it (valid, certificate, rejections)."""
+    """The validator's answer as the API gives it (valid, certificate, rejections).
+
+    ``robot`` is the service's; it carries the payload of :func:`_carrying`.
+    """
+    robot = _carrying(plan, robot, options)  # before the try: a bad payload is its own 422
     try:
         ends = _requested_ends(options)
         certificate = validate(plan, robot, limits, rate_hz=options.rate_hz, **ends)
@@ -278,11 +297,12 @@ def validate_plan(
     """Re-check a plan (the JSON form of ``Plan.to_dict``) against the service's robot.
 
     The plan is judged in continuous time against the robot this service
-    runs (a plan made for other parameters is invalid, its rejection naming
-    each parameter and both values) and the limits (the plan's own when
-    omitted). Every stored column is compared with the motion and the robot
-    model. With ``start`` and ``goal`` (and ``start_twist``, ``end_twist``:
-    rest by default), the motion's ends are compared with them too: a gap
+    runs, carrying ``payload`` (the one the plan was made for when omitted; a
+    plan made for other parameters is invalid, its rejection naming each
+    parameter and both values) and the limits (the plan's own when omitted).
+    Every stored column is compared with the motion and the robot model.
+    With ``start`` and ``goal`` (and ``start_twist``, ``end_twist``: rest by
+    default), the motion's ends are compared with them too: a gap
     over 1e-5 (m, rad, m/s, rad/s) is a rejection with check ``start`` or
     ``goal``. ``valid`` is false with ``rejections`` (check, time, sample,
     detail) when it fails; a document that is not a plan is a 422. The body
@@ -504,9 +524,10 @@ def validate_stored_plan(
 
     The body is optional: ``{"limits": {...}, "rate_hz": ...}`` (the plan's
     own limits and 1 kHz by default), and the requested ends to compare the
-    motion's with (``start``, ``goal``, ``start_twist``, ``end_twist``). The
-    plan is judged in continuous time against this service's robot; the
-    answer is the same as for an upload.
+    motion's with (``start``, ``goal``, ``start_twist``, ``end_twist``), and
+    the ``payload`` on the platform (the plan's own when omitted). The plan
+    is judged in continuous time against this service's robot carrying it;
+    the answer is the same as for an upload.
     """
     options = body or ValidateStoredRequest()
     plan = _done_plan(store, plan_id)

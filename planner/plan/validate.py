@@ -32,6 +32,7 @@ planners' discretization); everything else is exact up to rounding.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,6 +46,7 @@ from planner.kinematics.margins import (
     apply_limit_margins,
     first_outside,
 )
+from planner.model.jsonable import jsonable
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
 from planner.model.pose import Pose
@@ -135,11 +137,16 @@ def _times(plan: Plan) -> list[Rejection]:
     return out
 
 
+def _json(value: Any) -> str:
+    """A parameter's value as JSON (``null``, double quotes), as the plan file writes it."""
+    return json.dumps(jsonable(value), allow_nan=True)
+
+
 def _robot(plan: Plan, robot: Robot) -> list[Rejection]:
     """The plan's robot against this one: every differing parameter, with both values."""
     mine, theirs = plan.params.to_dict(), robot.params.to_dict()
     parts = [
-        f"{name} = {mine.get(name)!r} (this robot: {theirs.get(name)!r})"
+        f"{name} = {_json(mine.get(name))} (this robot: {_json(theirs.get(name))})"
         for name in sorted(set(mine) | set(theirs))
         if mine.get(name) != theirs.get(name)
     ]

@@ -15,6 +15,7 @@ import pytest
 
 from api.encoding import trajectory
 from planner import Limits, Pose, Robot
+from planner.model.payload import Payload
 from planner.plan.plan import Plan
 from planner.planning.toppra.planner import plan_path
 from tests.support.api import auth, running_client, settings_for, sqlite_url, wait_plan
@@ -134,6 +135,58 @@ def test_a_plan_for_a_foreign_robot_is_rejected_naming_the_parameter(client) -> 
     (r,) = body["rejections"]
     assert r["check"] == "robot"
     assert "table_size = [10.0, 10.0] (this robot: [0.93, 0.66])" in r["detail"]
+
+
+PAYLOAD = {"mass_kg": 0.2, "com_m": [0.0, 0.0, 0.02]}
+OTHER_PAYLOAD = {"mass_kg": 0.3, "com_m": [0.0, 0.0, 0.02]}
+
+
+def _robot_rejection(body: dict) -> str:
+    assert body["valid"] is False
+    (r,) = body["rejections"]
+    assert r["check"] == "robot"
+    return r["detail"]
+
+
+def test_a_stored_plan_made_with_a_payload_validates_for_it(client) -> None:
+    r = client.post(
+        "/v1/plans", json={"waypoints": MOVE, "method": "path", "payload": PAYLOAD}, headers=auth()
+    )
+    assert r.status_code == 202, r.text
+    done = wait_plan(client, r.json()["id"])
+    assert done["status"] == "done", done
+    url = f"/v1/plans/{done['id']}/validate"
+    # Without a body: against the robot carrying the payload the plan was made for.
+    r = client.post(url, headers=auth())
+    assert r.status_code == 200 and r.json()["valid"] is True, r.text
+    r = client.post(url, json={"payload": PAYLOAD}, headers=auth())
+    assert r.status_code == 200 and r.json()["valid"] is True, r.text
+    # Another payload stated: the mismatch, both payloads as JSON.
+    detail = _robot_rejection(
+        client.post(url, json={"payload": OTHER_PAYLOAD}, headers=auth()).json()
+    )
+    assert detail.startswith(
+        'the plan was made for other robot parameters: payload = {"mass_kg": 0.2'
+    )
+    assert '(this robot: {"mass_kg": 0.3' in detail
+    # A payload breaking a rule is a 422 naming the member, as in a plan request.
+    r = client.post(url, json={"payload": {"mass_kg": -1.0, "com_m": [0, 0, 0]}}, headers=auth())
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["pointer"] == "/payload/mass_kg"
+
+
+def test_an_uploaded_plan_made_with_a_payload_validates_for_it(client) -> None:
+    a = Pose(np.array([-0.05, 0.0, 0.13]), np.eye(3))
+    b = Pose(np.array([0.04, 0.02, 0.13]), np.eye(3))
+    carrying = Robot.paper().with_payload(Payload.from_dict(PAYLOAD))
+    doc = plan_path(carrying, [a, b]).to_dict()  # as `planar-robot plan --payload-mass 0.2`
+    assert _validate(client, doc)["valid"] is True
+    assert _validate(client, doc, payload=PAYLOAD)["valid"] is True
+    detail = _robot_rejection(_validate(client, doc, payload=OTHER_PAYLOAD))
+    assert 'payload = {"mass_kg": 0.2' in detail and '(this robot: {"mass_kg": 0.3' in detail
+    # A plan made for an empty platform, stated to carry one.
+    detail = _robot_rejection(_validate(client, _document(), payload=PAYLOAD))
+    assert 'payload = null (this robot: {"mass_kg": 0.2' in detail
 
 
 def test_reversed_time_is_rejected(client) -> None:

@@ -11,6 +11,7 @@ import pytest
 from planner import Pose, Robot
 from planner.errors import PlanRejectedError
 from planner.model.limits import Limits, LimitsError
+from planner.model.payload import Payload
 from planner.model.pose import rotation_about
 from planner.plan.build import plan_from_states
 from planner.plan.path_law import PathMotion
@@ -294,6 +295,18 @@ def test_validator_refuses_another_robot_naming_the_parameter(plan: Plan) -> Non
     (r,) = info.value.rejections
     assert r.check == "robot"
     assert "link_length = 0.2 (this robot: 0.21)" in r.detail
+
+
+def test_a_payload_mismatch_names_both_payloads_as_json(plan: Plan) -> None:
+    carried = Payload.from_dict({"mass_kg": 0.2, "com_m": [0.0, 0.0, 0.02]})
+    with pytest.raises(PlanRejectedError) as info:
+        validate(plan, ROBOT.with_payload(carried), Limits())
+    (r,) = info.value.rejections
+    assert r.check == "robot"
+    # JSON, as the plan file and the API write it: null, double quotes; not Python's repr.
+    theirs = json.dumps(carried.to_dict())
+    assert f"payload = null (this robot: {theirs})" in r.detail
+    assert "None" not in r.detail and "'" not in r.detail
 
 
 def test_jerk_is_checked_when_limited(plan: Plan, hermite: Plan) -> None:
