@@ -1073,7 +1073,7 @@ components:
         links:
           $ref: '#/components/schemas/Links'
         method:
-          description: '"path" or "optimal".'
+          description: 'The method asked for: "path" or "optimal".'
           title: Method
           type: string
         name:
@@ -1081,12 +1081,27 @@ components:
           - type: string
           - type: 'null'
           title: Name
+        optimal_failure:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: Why the optimal planner fell back to the path plan (Plan.stats["optimal_failure"]);
+            null without a fallback.
+          title: Optimal Failure
         payload:
           anyOf:
           - $ref: '#/components/schemas/PayloadModel'
           - type: 'null'
           description: 'What the platform carries in this plan (it was planned and is validated for it;
             an execution must state the same); null: an empty platform.'
+        plan_method:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'What the done plan is (Plan.method): "path", "optimal", or "path (optimal failed)"
+            when method "optimal" fell back to the path plan; null until done (and for plans done before
+            it was recorded).'
+          title: Plan Method
         planning_time:
           anyOf:
           - type: number

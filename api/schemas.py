@@ -432,7 +432,18 @@ class PlanResource(BaseModel):
 
     id: str = Field(description="Plan id.")
     name: str | None
-    method: str = Field(description='"path" or "optimal".')
+    method: str = Field(description='The method asked for: "path" or "optimal".')
+    plan_method: str | None = Field(
+        None,
+        description='What the done plan is (Plan.method): "path", "optimal", or "path (optimal '
+        'failed)" when method "optimal" fell back to the path plan; null until done (and for '
+        "plans done before it was recorded).",
+    )
+    optimal_failure: str | None = Field(
+        None,
+        description="Why the optimal planner fell back to the path plan "
+        '(Plan.stats["optimal_failure"]); null without a fallback.',
+    )
     status: PlanStatus
     created_at: datetime
     updated_at: datetime

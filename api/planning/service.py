@@ -209,6 +209,8 @@ class PlanningService:
                 samples=outcome.summary["samples"],
                 certificate=outcome.summary.get("certificate"),
                 planning_time=outcome.planning_time or 0.0,
+                plan_method=outcome.summary.get("plan_method"),
+                optimal_failure=outcome.summary.get("optimal_failure"),
             )
             self.metrics.plans.labels("done").inc()
         else:

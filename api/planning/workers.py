@@ -64,7 +64,9 @@ class JobOutcome:
     blob : bytes or None
         The plan (``Plan.to_bytes``) when planning succeeded.
     summary : dict
-        ``duration`` (s), ``samples``, ``certificate`` (dict or None) on success.
+        ``duration`` (s), ``samples``, ``certificate`` (dict or None),
+        ``plan_method`` (``Plan.method``) and ``optimal_failure`` (str or None:
+        why method "optimal" fell back to the path plan) on success.
     error : dict or None
         A problem object (type, title, detail, extensions) on failure.
     planning_time : float or None
@@ -136,6 +138,10 @@ def _worker_main(conn: Connection, planner_path: str) -> None:
                 {
                     "duration": float(plan.duration),
                     "samples": len(plan.times),
+                    "plan_method": plan.method,
+                    "optimal_failure": None
+                    if plan.stats.get("optimal_failure") is None
+                    else str(plan.stats["optimal_failure"]),
                     "certificate": None
                     if plan.certificate is None
                     else jsonable(plan.certificate.to_dict()),

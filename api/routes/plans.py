@@ -74,6 +74,8 @@ def resource(row: PlanRow) -> PlanResource:
         id=row.id,
         name=row.name,
         method=row.method,
+        plan_method=row.plan_method,
+        optimal_failure=row.optimal_failure,
         status=row.status,
         created_at=_aware(row.created_at),  # type: ignore[arg-type]
         updated_at=_aware(row.updated_at),  # type: ignore[arg-type]

@@ -431,6 +431,8 @@ function summary(plan) {
     ["Payload", payloadText(plan.payload)],
     ["Created", when(plan.created_at)],
   ];
+  // Method "optimal" may return the path plan: say which plan it is, and why.
+  if (plan.optimal_failure) rows.splice(2, 0, ["Fallback", `${plan.plan_method}: ${plan.optimal_failure}`]);
   return h("dl.summary", { id: "plan-summary" }, rows.map(([k, v]) => [h("dt", { text: k }), h("dd", { "data-key": k.toLowerCase() }, v)]));
 }
 

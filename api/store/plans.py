@@ -71,6 +71,10 @@ class PlanRow:
     planning_time: float | None
     certificate: dict[str, Any] | None
     error: dict[str, Any] | None
+    plan_method: str | None = None
+    """The done plan's own ``Plan.method`` (``"path (optimal failed)"`` after a fallback)."""
+    optimal_failure: str | None = None
+    """Why the optimal planner fell back to the path plan (``Plan.stats``); None otherwise."""
 
 
 _SUMMARY = [c for c in plans.c if c.name not in ("plan", "lease_until", "request")]
@@ -99,6 +103,8 @@ def _row(r: Any) -> PlanRow:
         planning_time=m["planning_time"],
         certificate=None if m["certificate"] is None else json.loads(m["certificate"]),
         error=None if m["error"] is None else json.loads(m["error"]),
+        plan_method=m["plan_method"],
+        optimal_failure=m["optimal_failure"],
     )
 
 
@@ -269,8 +275,14 @@ class PlanStore:
         samples: int,
         certificate: dict[str, Any] | None,
         planning_time: float,
+        plan_method: str | None = None,
+        optimal_failure: str | None = None,
     ) -> bool:
-        """Move running -> done with the plan and its summary; False when gone."""
+        """Move running -> done with the plan and its summary; False when gone.
+
+        ``plan_method`` and ``optimal_failure`` are the plan's own ``Plan.method``
+        and ``Plan.stats["optimal_failure"]`` (what the plan is, not what was asked).
+        """
         return self._transition(
             plan_id,
             PlanStatus.DONE,
@@ -280,6 +292,8 @@ class PlanStore:
             samples=samples,
             certificate=None if certificate is None else json.dumps(certificate, allow_nan=False),
             planning_time=planning_time,
+            plan_method=plan_method,
+            optimal_failure=optimal_failure,
             owner=None,
             lease_until=None,
         )

@@ -48,6 +48,10 @@ plans = Table(
     Column("samples", Integer, nullable=True),
     Column("planning_time", Float, nullable=True),
     Column("certificate", Text, nullable=True),
+    # What the done plan is: Plan.method ("path (optimal failed)" when the optimal
+    # planner fell back) and Plan.stats["optimal_failure"] (migration 0004).
+    Column("plan_method", String(64), nullable=True),
+    Column("optimal_failure", Text, nullable=True),
     Column("error", Text, nullable=True),
     # The plan in its compact binary form (Plan.to_bytes), once done.
     Column("plan", LargeBinary, nullable=True),

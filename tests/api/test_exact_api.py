@@ -49,7 +49,30 @@ def path_plan_id(client) -> str:
     done = wait_plan(client, r.json()["id"])
     assert done["status"] == "done", done
     assert done["certificate"]["exact"] is True
+    assert done["method"] == done["plan_method"] == "path" and done["optimal_failure"] is None
     return done["id"]
+
+
+def test_an_optimal_plan_that_fell_back_to_the_path_plan_says_so(client) -> None:
+    # Three waypoints close together: the path plan through them is the faster.
+    waypoints = [{"position": [0, 0, 0.13]}, {"position": [0.01, 0, 0.13]}]
+    waypoints.append({"position": [0.03, 0, 0.13]})
+    r = client.post("/v1/plans", json={"method": "optimal", "waypoints": waypoints}, headers=auth())
+    assert r.status_code == 202, r.text
+    done = wait_plan(client, r.json()["id"])
+    assert done["status"] == "done", done
+    assert done["method"] == "optimal"  # what was asked, as before
+    assert done["plan_method"] == "path (optimal failed)"
+    assert "is not below the path plan's" in done["optimal_failure"]
+    # Independently: it is toppra's plan through the same waypoints, to the sample.
+    poses = [Pose(np.array(w["position"], dtype=float), np.eye(3)) for w in waypoints]
+    path = plan_path(Robot.paper(), poses, Limits())
+    assert done["duration"] == pytest.approx(path.duration, rel=1e-9)
+    assert done["samples"] == len(path.times)
+    listed = client.get("/v1/plans", params={"method": "optimal"}, headers=auth()).json()
+    assert [p["plan_method"] for p in listed["items"] if p["id"] == done["id"]] == [
+        "path (optimal failed)"
+    ]
 
 
 def _document(**robot: object) -> dict:

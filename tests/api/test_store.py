@@ -110,12 +110,23 @@ def test_transitions_follow_the_table(store):
     )
     assert store.mark_running("p1")
     assert not store.mark_running("p1")
+    assert store.get("p1").plan_method is None  # what the plan is: known once done
     assert store.mark_done(
-        "p1", blob=b"plan", duration=1.5, samples=3, certificate={"a": 1}, planning_time=0.1
+        "p1",
+        blob=b"plan",
+        duration=1.5,
+        samples=3,
+        certificate={"a": 1},
+        planning_time=0.1,
+        plan_method="path (optimal failed)",
+        optimal_failure="optimal duration 2 s is not below the path plan's 1.5 s",
     )
     assert not store.mark_failed("p1", error={"title": "x"}, planning_time=None)
     done = store.get("p1")
     assert done.status is PlanStatus.DONE and done.duration == 1.5 and done.certificate == {"a": 1}
+    assert done.plan_method == "path (optimal failed)"
+    assert done.optimal_failure == "optimal duration 2 s is not below the path plan's 1.5 s"
+    assert store.list()[0][0].plan_method == "path (optimal failed)"  # the summary reads too
     assert store.get_blob("p1") == b"plan"
     assert store.delete("p1") is not None
     assert store.get("p1") is None and store.delete("p1") is None
