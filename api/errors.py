@@ -20,6 +20,7 @@ HTTP layer answers with it.
 
 from __future__ import annotations
 
+import email.message
 import logging
 import re
 from dataclasses import asdict
@@ -324,7 +325,31 @@ def _escape(part: object) -> str:
     return str(part).replace("~", "~0").replace("/", "~1")
 
 
-def _validation_errors(exc: RequestValidationError) -> list[dict[str, Any]]:
+def _is_json_media(content_type: str | None) -> bool:
+    """Whether FastAPI parses a body of this ``Content-Type`` as JSON.
+
+    ``application/json`` or ``application/*+json``, parameters aside; a body
+    without a ``Content-Type`` is not (FastAPI's strict content type).
+    """
+    if not content_type:
+        return False
+    message = email.message.Message()
+    message["content-type"] = content_type
+    subtype = message.get_content_subtype()
+    return message.get_content_maintype() == "application" and (
+        subtype == "json" or subtype.endswith("+json")
+    )
+
+
+def _validation_errors(
+    exc: RequestValidationError, content_type: str | None
+) -> list[dict[str, Any]]:
+    """The ``errors`` of a 422 from FastAPI's: a pointer or a parameter each, and a detail.
+
+    A body that is not JSON says where the parser stopped (``position``, the
+    character offset, and the parser's message); a body FastAPI did not parse
+    because its ``Content-Type`` (``content_type``) is not JSON says so.
+    """
     out = []
     for e in exc.errors():
         loc = list(e.get("loc", ()))
@@ -333,7 +358,21 @@ def _validation_errors(exc: RequestValidationError) -> list[dict[str, Any]]:
         if where == "body":
             rest = loc[1:]
             if e.get("type") == "json_invalid":
+                # loc is ("body", offset); ctx["error"] the parser's message.
+                offset = rest[0] if rest and isinstance(rest[0], int) else None
+                reason = (e.get("ctx") or {}).get("error")
+                item["detail"] = "the body is not valid JSON" + (f": {reason}" if reason else "")
+                if offset is not None:
+                    item["detail"] += f" at character {offset}"
+                    item["position"] = offset
                 rest = []
+            elif not rest and not _is_json_media(content_type):
+                shown = f"Content-Type {content_type}" if content_type else "no Content-Type"
+                item["detail"] = (
+                    f"the body must be JSON sent with Content-Type: application/json "
+                    f"(this request has {shown})"
+                )
+                item["code"] = "content_type"
             item["pointer"] = "".join(f"/{_escape(p)}" for p in rest)
         else:
             item["parameter"] = ".".join(str(p) for p in loc[1:]) or str(where)
@@ -411,7 +450,7 @@ def install_problem_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = _validation_errors(exc)
+        errors = _validation_errors(exc, request.headers.get("content-type"))
         first = errors[0] if errors else {}
         where = first.get("pointer", first.get("parameter", ""))
         detail = f"{where or 'body'}: {first.get('detail', 'invalid')}"

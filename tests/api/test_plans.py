@@ -465,6 +465,46 @@ def test_malformed_json_refused(client):
     assert_problem(r, 422, "validation")
 
 
+def test_malformed_json_says_where_the_parser_stopped(client):
+    text = '{"method": "path", "waypoints": ['
+    r = client.post(
+        "/v1/plans", content=text, headers={**auth(), "Content-Type": "application/json"}
+    )
+    problem = assert_problem(r, 422, "validation")
+    # The offset where a value is missing: the end of the text (json.loads says the same).
+    with pytest.raises(json.JSONDecodeError) as info:
+        json.loads(text)
+    assert info.value.pos == len(text)
+    (error,) = problem["errors"]
+    assert error["position"] == len(text) and error["pointer"] == ""
+    assert (
+        error["detail"] == f"the body is not valid JSON: Expecting value at character {len(text)}"
+    )
+    assert problem["detail"] == f"body: {error['detail']}"
+
+
+@pytest.mark.parametrize(
+    "content_type", [None, "application/x-www-form-urlencoded", "text/plain; charset=utf-8"]
+)
+def test_a_body_not_sent_as_json_is_told_the_content_type(client, content_type):
+    headers = auth() if content_type is None else {**auth(), "Content-Type": content_type}
+    body = json.dumps({"waypoints": [HOME, GOAL]})
+    r = client.post("/v1/plans", content=body, headers=headers)
+    problem = assert_problem(r, 422, "validation")
+    (error,) = problem["errors"]
+    assert error["pointer"] == "" and error["code"] == "content_type"
+    assert "must be JSON sent with Content-Type: application/json" in error["detail"]
+    assert (content_type or "no Content-Type") in error["detail"]
+    # The same body as JSON is a plan; a JSON body of the wrong shape keeps its own message.
+    ok = client.post(
+        "/v1/plans", content=body, headers={**auth(), "Content-Type": "application/json"}
+    )
+    assert ok.status_code == 202, ok.text
+    wrong = client.post("/v1/plans", json=[1], headers=auth())
+    assert "Content-Type" not in assert_problem(wrong, 422, "validation")["detail"]
+    assert wait_plan(client, ok.json()["id"])["status"] == "done"
+
+
 def test_body_over_one_mib_refused(client):
     big = json.dumps({"waypoints": [HOME] * 60_000}).encode()
     assert len(big) > 1024 * 1024
