@@ -225,10 +225,17 @@ class PlanningClient:
         *,
         limits: dict[str, Any] | None = None,
         rate_hz: float = 1000.0,
+        payload: dict[str, Any] | None = None,
     ) -> ValidateResponse:
-        """Check a plan document (``Plan.to_dict()``) independently."""
+        """Check a plan document (``Plan.to_dict()``) independently.
+
+        ``payload`` (``Payload.to_dict()`` form) is what the platform carries;
+        the one the plan was made for when omitted.
+        """
         body: dict[str, Any] = {"plan": plan, "rate_hz": rate_hz}
         if limits is not None:
             body["limits"] = limits
+        if payload is not None:
+            body["payload"] = payload
         r = self._request("POST", "/v1/plans/validate", json=body)
         return ValidateResponse.model_validate(r.json())

@@ -91,6 +91,16 @@ def test_client_against_the_app(tmp_path):
         with pytest.raises(PlanFailedError) as info:
             api.wait_for_plan(api.create_plan([HOME, GOAL], name="infeasible").id)
         assert info.value.plan.error.infeasibility["constraint"] == "force"
+        # A plan made with a payload validates for it; stated otherwise, it does not.
+        from planner import Payload, Pose, Robot
+        from planner.planning.toppra.planner import plan_path
+
+        part = {"mass_kg": 0.2, "com_m": [0.0, 0.0, 0.02]}
+        ends = [Pose(np.array(p), np.eye(3)) for p in ([-0.05, 0, 0.13], [0.04, 0.02, 0.13])]
+        doc = plan_path(Robot.paper().with_payload(Payload.from_dict(part)), ends).to_dict()
+        assert api.validate(doc).valid
+        other = api.validate(doc, payload={**part, "mass_kg": 0.3})
+        assert not other.valid and other.rejections[0].check == "robot"
         with pytest.raises(ApiError) as err:
             api.get_plan("missing")
         assert err.value.status == 404 and err.value.problem["type"].endswith("not-found")
