@@ -432,7 +432,18 @@ class PlanResource(BaseModel):
 
     id: str = Field(description="Plan id.")
     name: str | None
-    method: str = Field(description='"path" or "optimal".')
+    method: str = Field(description='The method asked for: "path" or "optimal".')
+    plan_method: str | None = Field(
+        None,
+        description='What the done plan is (Plan.method): "path", "optimal", or "path (optimal '
+        'failed)" when method "optimal" fell back to the path plan; null until done (and for '
+        "plans done before it was recorded).",
+    )
+    optimal_failure: str | None = Field(
+        None,
+        description="Why the optimal planner fell back to the path plan "
+        '(Plan.stats["optimal_failure"]); null without a fallback.',
+    )
     status: PlanStatus
     created_at: datetime
     updated_at: datetime
@@ -548,6 +559,13 @@ class ValidateStoredRequest(ApiModel):
         "rad/s), within 1e-5; with start omitted, the twist alone is compared.",
     )
     end_twist: Twist | None = Field(None, description="The requested twist at the goal.")
+    payload: PayloadModel | None = Field(
+        None,
+        description="What the platform carries: the plan is judged against the service's robot "
+        "carrying it. When omitted, the payload the plan was made for (its params.payload; "
+        "an empty platform when it has none). A plan made for another payload is invalid, its "
+        'rejection (check "robot") naming both.',
+    )
 
 
 class ValidateRequest(ValidateStoredRequest):
