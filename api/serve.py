@@ -13,13 +13,16 @@ import copy
 import logging
 import os
 import secrets
+import signal
 import subprocess
 import sys
 import threading
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 from typing import TextIO
 
 from uvicorn.config import LOGGING_CONFIG
@@ -28,6 +31,7 @@ from api.adapter import AdapterConfig, adapter_command
 from api.settings import load_settings
 from api.store import make_engine, run_migrations
 from hw_adapter.errors import AdapterUnavailableError
+from hw_adapter.execution.client import AdapterClient
 from hw_adapter.execution.process import connect_or_spawn, stop_adapter
 
 __all__ = ["ServeConfigError", "ready_banner", "serve"]
@@ -62,6 +66,38 @@ logger = logging.getLogger(__name__)
 
 class ServeConfigError(ValueError):
     """Options that cannot work together, or an adapter that cannot be started."""
+
+
+class Terminated(BaseException):
+    """SIGTERM reached this process: an orderly exit, through ``serve``'s clean-up.
+
+    A ``BaseException`` (as ``KeyboardInterrupt``), so that no ``except
+    Exception`` on its way swallows it.
+    """
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _sigterm_as_exception() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` here (in the main thread) instead of killing us.
+
+    uvicorn handles SIGTERM while it serves, shuts down gracefully, restores
+    the handler it found (this one) and raises the signal again; with the
+    default action that re-raise killed the process before the adapter was
+    stopped. Outside the main thread (signals cannot be set there) nothing
+    changes. The previous handler is restored on the way out.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def serve(
@@ -138,24 +174,39 @@ def serve(
         daemon=True,
     ).start()
     try:
-        uvicorn.run(
-            "api.main:create_app",
-            factory=True,
-            host=host,
-            port=port,
-            workers=workers,
-            log_level=log_level,
-            timeout_graceful_shutdown=5,
-            log_config=_log_config(),
-        )
-    finally:
-        adapter.close()
-        logger.info("stopping the adapter (any motion first, under control)")
-        pid = stop_adapter(config.address)
-        logger.info("adapter %s stopped", pid if pid is not None else "(none running)")
-        if started is not None:  # reap it (it exited, or another one served the socket)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                started.wait(ADAPTER_STOP_S)
+        with _sigterm_as_exception():
+            try:
+                uvicorn.run(
+                    "api.main:create_app",
+                    factory=True,
+                    host=host,
+                    port=port,
+                    workers=workers,
+                    log_level=log_level,
+                    timeout_graceful_shutdown=5,
+                    log_config=_log_config(),
+                )
+            finally:
+                _stop_adapter(adapter, config.address, started)
+    except Terminated:
+        logger.info("stopped on SIGTERM")
+
+
+def _stop_adapter(
+    adapter: AdapterClient,
+    address: str,
+    started: subprocess.Popen[bytes] | None,
+) -> None:
+    """Stop the adapter serving ``address`` (any motion first); further SIGTERMs wait for it."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # already stopping: not half-way out
+    adapter.close()
+    logger.info("stopping the adapter (any motion first, under control)")
+    pid = stop_adapter(address)
+    logger.info("adapter %s stopped", pid if pid is not None else "(none running)")
+    if started is not None:  # reap it (it exited, or another one served the socket)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            started.wait(ADAPTER_STOP_S)
 
 
 def _browsable(host: str) -> str:

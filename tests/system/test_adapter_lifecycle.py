@@ -3,9 +3,10 @@
 A server killed outright leaves its adapter running (a restart of the web
 workers finds it: ``tests/api/test_executions.py``); the adapter ends by
 itself ``adapter_linger_s`` after the last server went away, once nothing
-moves. SIGTERM stops any motion under control, then the process exits. The
-only wall-clock bound is the liveness slack
-:data:`tests.support.processes.EXIT_SLACK_S`; what is asserted is the state
+moves. SIGTERM stops any motion under control, then the process exits; SIGTERM to
+``planar-robot serve`` stops the adapter it serves the same way. The only
+wall-clock bounds are the liveness slacks
+:data:`tests.support.processes.EXIT_SLACK_S` and ``RUN_S``; what is asserted is the state
 things end in.
 """
 
@@ -13,18 +14,33 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
+import time
+import uuid
 from pathlib import Path
+from types import SimpleNamespace
 
 import httpx
 import numpy as np
 import pytest
 
 from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
-from hw_adapter.execution.process import wait_gone
+from hw_adapter.execution.process import default_address, process_alive, stop_adapter, wait_gone
 from hw_adapter.protocol import DriveState
-from tests.api.test_executions import execute, long_plan, store_plan, wait_progress
-from tests.support.api import ADMIN, LiveServer, auth, sqlite_url
-from tests.support.processes import EXIT_SLACK_S
+from planner.planning.toppra.planner import plan_path
+from planner.robot import Robot
+from tests.api.test_executions import SLOW, _pose, execute, long_plan, store_plan, wait_progress
+from tests.support.api import (
+    ADMIN,
+    FAKE_PLANNER,
+    ROOT,
+    LiveServer,
+    auth,
+    free_port,
+    sqlite_url,
+)
+from tests.support.processes import EXIT_SLACK_S, RUN_S, START_S
 from tests.system.test_hw_process import controller_status, start_sim, stop
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
@@ -33,12 +49,19 @@ GRACE_S = 1.0
 """The adapters' idle grace here (``PLANAR_ADAPTER_LINGER_S``; the default is 30 s)."""
 
 
-def _stored(url: str) -> str:
+def _stored(url: str, plan=None) -> str:
     engine = make_engine(url)
     run_migrations(engine)
-    plan_id = store_plan(PlanStore(engine), long_plan())
+    plan_id = store_plan(PlanStore(engine), long_plan() if plan is None else plan)
     engine.dispose()
     return plan_id
+
+
+def _longer_plan():
+    """Eight loops of :func:`long_plan`'s (about 15 s): still moving when the server stops."""
+    robot = Robot.paper()
+    a, b = _pose(0.03, 0.01), _pose(-0.02, -0.02)
+    return plan_path(robot, [robot.home_pose(), *[a, b] * 8, robot.home_pose()], SLOW)
 
 
 def _recorded(url: str, eid: str):
@@ -130,3 +153,68 @@ def test_sigterm_mid_execution_stops_the_drives_and_ends_the_adapter(
         assert f"adapter[{pid}] hw_adapter.execution.process: adapter at" in text  # stopped
     finally:
         server.stop()
+
+
+def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> None:
+    """``kill -TERM`` of ``planar-robot serve`` mid-move (the process only, not its group):
+    the server stops the motion under control, then the adapter, and exits with status 0;
+    the execution is recorded ``stopped``. (uvicorn re-raises the SIGTERM it handled; with
+    the default action that killed serve before it stopped the adapter, which went on.)"""
+    url = sqlite_url(tmp_path / "store.sqlite3")
+    plan = _longer_plan()
+    plan_id = _stored(url, plan)
+    socket = default_address(f"serve-sigterm {uuid.uuid4()}")
+    log = tmp_path / "serve.log"
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(ROOT),
+        "PLANAR_API_TOKEN": ADMIN,
+        "PLANAR_PLANNER": FAKE_PLANNER,
+        "PLANAR_PLANNING_PROCESSES": "1",
+        "PLANAR_ADAPTER_SOCKET": socket,
+        "PLANAR_ADAPTER_LINGER_S": "600",  # it must not end by itself
+    }
+    port = free_port()
+    argv = [
+        str(Path(sys.executable).parent / "planar-robot"), "serve", "--port", str(port),
+        "--database-url", url,
+    ]  # fmt: skip
+    with log.open("ab") as out:
+        process = subprocess.Popen(
+            argv, cwd=tmp_path, env=env, stdout=out, stderr=out, start_new_session=True
+        )
+    pid = None
+    try:
+        server = SimpleNamespace(url=f"http://127.0.0.1:{port}")
+        _wait_ready(server.url, process, log)
+        eid, pid = _moving(server, plan_id)  # type: ignore[arg-type]
+        os.kill(process.pid, signal.SIGTERM)
+        assert process.wait(RUN_S) == 0, log.read_text()[-3000:]
+        assert wait_gone(pid, EXIT_SLACK_S), f"adapter {pid} still runs:\n{log.read_text()}"
+        row = _recorded(url, eid)
+        assert row is not None and row.state == "stopped", (row, log.read_text()[-3000:])
+        assert row.plan_time is not None and row.plan_time < plan.duration, (row, plan.duration)
+        text = log.read_text()
+        assert "stopping the adapter (any motion first, under control)" in text, text[-3000:]
+        assert f"adapter {pid} stopped" in text, text[-3000:]
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait(10)
+        stop_adapter(socket)
+        if pid is not None and process_alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _wait_ready(url: str, process: subprocess.Popen[bytes], log: Path) -> None:
+    """Until ``/readyz`` answers 200 (a liveness bound: a first start compiles kernels)."""
+    end = time.monotonic() + START_S
+    while time.monotonic() < end:
+        assert process.poll() is None, f"serve exited: {log.read_text()[-3000:]}"
+        try:
+            if httpx.get(f"{url}/readyz", timeout=2.0).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"serve not ready: {log.read_text()[-3000:]}")
