@@ -25,16 +25,17 @@ from pathlib import Path
 from types import FrameType
 from typing import TextIO
 
+from pydantic import ValidationError
 from uvicorn.config import LOGGING_CONFIG
 
 from api.adapter import AdapterConfig, adapter_command
-from api.settings import load_settings
+from api.settings import Settings, load_settings
 from api.store import make_engine, run_migrations
 from hw_adapter.errors import AdapterUnavailableError
 from hw_adapter.execution.client import AdapterClient
 from hw_adapter.execution.process import connect_or_spawn, stop_adapter
 
-__all__ = ["ServeConfigError", "ready_banner", "serve"]
+__all__ = ["ServeConfigError", "ready_banner", "serve", "settings_error"]
 
 READY_WAIT_S = 600.0
 """Longest the announcer waits for ``/readyz`` before giving up (silently), s."""
@@ -145,7 +146,7 @@ def serve(
         os.environ["PLANAR_DATABASE_URL"] = database_url
     if settings_file is not None:
         os.environ["PLANAR_SETTINGS_FILE"] = str(settings_file)
-    settings = load_settings()
+    settings = _load_settings()
     generated: str | None = None
     if settings.api_token is None and not settings.tokens:
         generated = secrets.token_urlsafe(32)
@@ -207,6 +208,38 @@ def _stop_adapter(
     if started is not None:  # reap it (it exited, or another one served the socket)
         with contextlib.suppress(subprocess.TimeoutExpired):
             started.wait(ADAPTER_STOP_S)
+
+
+def _load_settings() -> Settings:
+    """:func:`load_settings`, a value it refuses as a :class:`ServeConfigError` (one line)."""
+    try:
+        return load_settings()
+    except ValidationError as exc:
+        raise ServeConfigError(settings_error(exc)) from None
+    except (FileNotFoundError, ValueError) as exc:  # the settings file: missing, not TOML/JSON
+        raise ServeConfigError(f"settings: {exc}") from None
+
+
+def settings_error(exc: ValidationError) -> str:
+    """One line naming each refused setting, its environment variable, value and what is expected.
+
+    Parameters
+    ----------
+    exc : pydantic.ValidationError
+        What :class:`~api.settings.Settings` raised.
+    """
+    parts = []
+    for error in exc.errors():
+        name = ".".join(str(part) for part in error["loc"]) or "settings"
+        field = str(error["loc"][0]) if error["loc"] else ""
+        variable = f"PLANAR_{field.upper()}" if field in Settings.model_fields else None
+        expected = error["msg"].removeprefix("Value error, ")
+        where = f"{variable} (setting {name})" if variable else f"setting {name}"
+        if error["type"] == "missing":
+            parts.append(f"{where}: {expected}")
+        else:
+            parts.append(f"{where}={error['input']!r}: {expected}")
+    return "invalid settings: " + "; ".join(" ".join(p.split()) for p in parts)
 
 
 def _browsable(host: str) -> str:

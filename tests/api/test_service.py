@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from tests.support.api import (
     GOAL,
     HOME,
     auth,
+    free_port,
     running_client,
     settings_for,
     sqlite_url,
@@ -154,9 +156,41 @@ def test_serve_refuses_to_start_without_the_controllers(monkeypatch, capsys, tmp
     monkeypatch.setenv("PLANAR_API_TOKEN", "x" * 20)
     monkeypatch.setenv("PLANAR_DATABASE_URL", f"sqlite:///{tmp_path / 'store.sqlite3'}")
     monkeypatch.setenv("PLANAR_ADAPTER_SOCKET", str(tmp_path / "adapter.sock"))
-    assert cli_main(["serve", "--workers", "2"]) == 2
+    assert cli_main(["serve", "--workers", "2", "--port", str(free_port())]) == 2
     err = capsys.readouterr().err
     assert "cannot start the adapter" in err and "PLANAR_CONTROLLER" in err
+
+
+@pytest.mark.parametrize(
+    ("variable", "value", "expected"),
+    [
+        ("PLANAR_CONTROLLER", "bogus://x", "the controller is 'mock', 'sim'"),
+        ("PLANAR_PLAN_TIME_BUDGET_S", "abc", "should be a valid number"),
+        ("PLANAR_CONTROLLER_WATCHDOG_S", "-1", "should be greater than 0"),
+    ],
+)
+def test_serve_names_a_bad_setting_in_one_line(
+    variable, value, expected, monkeypatch, capsys, tmp_path
+):
+    """A refused PLANAR_* value: exit status 2, one line with the variable, the value and
+    what is expected (no traceback), before anything is started."""
+    _serve_env(monkeypatch, tmp_path)
+    monkeypatch.setenv(variable, value)
+    code = cli_main(["serve", "--port", str(free_port())])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    setting = variable.removeprefix("PLANAR_").lower()
+    assert f"{variable} (setting {setting})={value!r}" in err, err
+    assert expected in err, err
+    assert not (tmp_path / "store.sqlite3").exists()
+
+
+def _serve_env(monkeypatch, tmp_path: Path) -> None:
+    """An environment for ``serve`` whose side effects, if any, stay in ``tmp_path``."""
+    monkeypatch.setenv("PLANAR_API_TOKEN", "x" * 20)
+    monkeypatch.setenv("PLANAR_DATABASE_URL", f"sqlite:///{tmp_path / 'store.sqlite3'}")
+    monkeypatch.setenv("PLANAR_ADAPTER_SOCKET", str(tmp_path / "adapter.sock"))
 
 
 @pytest.mark.parametrize(
