@@ -1,6 +1,7 @@
 """Run the service with uvicorn (what ``planar-robot serve`` does).
 
-Once the service answers ``/readyz``, a framed block is printed last on
+Once this run's service answers ``/readyz`` (its workers' answers carry the
+run's id: not another server on the port), a framed block is printed last on
 stdout with the page's link (``http://127.0.0.1:8000/ui/#token=...`` when the
 token was generated for this run), so that it is the first thing one sees
 after ``make run``'s install output and uvicorn's start-up lines.
@@ -10,10 +11,12 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import errno
 import logging
 import os
 import secrets
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -29,6 +32,7 @@ from pydantic import ValidationError
 from uvicorn.config import LOGGING_CONFIG
 
 from api.adapter import AdapterConfig, adapter_command
+from api.routes.health import SERVE_RUN_ENV, SERVE_RUN_HEADER
 from api.settings import Settings, load_settings
 from api.store import make_engine, run_migrations
 from hw_adapter.errors import AdapterUnavailableError
@@ -147,6 +151,7 @@ def serve(
     if settings_file is not None:
         os.environ["PLANAR_SETTINGS_FILE"] = str(settings_file)
     settings = _load_settings()
+    _check_port_free(host, port)
     generated: str | None = None
     if settings.api_token is None and not settings.tokens:
         generated = secrets.token_urlsafe(32)
@@ -168,9 +173,11 @@ def serve(
             f"cannot start the adapter for PLANAR_CONTROLLER={settings.controller!r}: {exc}"
         ) from exc
     base = f"http://{_browsable(host)}:{port}"
+    run_id = secrets.token_hex(8)
+    os.environ[SERVE_RUN_ENV] = run_id  # /readyz of this run's workers says it
     threading.Thread(
         target=_announce_when_ready,
-        args=(base, generated, sys.stdout),
+        args=(base, generated, sys.stdout, run_id),
         name="ready-banner",
         daemon=True,
     ).start()
@@ -242,6 +249,35 @@ def settings_error(exc: ValidationError) -> str:
     return "invalid settings: " + "; ".join(" ".join(p.split()) for p in parts)
 
 
+def _check_port_free(host: str, port: int) -> None:
+    """Raise :class:`ServeConfigError` when ``host:port`` cannot be listened on (say, in use).
+
+    Bound as uvicorn binds (``SO_REUSEADDR``, so a port in TIME_WAIT is free)
+    and released at once: checked before the store is migrated and the adapter
+    started, so that a second server on a port in use starts nothing (and
+    never stops the adapter of the server answering there).
+    """
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise ServeConfigError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+            probe.listen(1)
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise ServeConfigError(
+                    f"port {port} on {host} is already in use (another server listens there;"
+                    " stop it or choose another --port)"
+                ) from None
+            raise ServeConfigError(
+                f"cannot listen on {host}:{port}: {exc.strerror or exc}"
+            ) from None
+
+
 def _browsable(host: str) -> str:
     """A host a browser on this machine can open for a listening address."""
     if host in ("0.0.0.0", "", "::"):
@@ -277,12 +313,18 @@ def ready_banner(base: str, token: str | None) -> str:
     return "\n".join(["", rule, *(f"  {line}" for line in lines), rule, ""]) + "\n"
 
 
-def _announce_when_ready(base: str, token: str | None, out: TextIO) -> None:
+def _announce_when_ready(base: str, token: str | None, out: TextIO, run_id: str) -> None:
+    """Print :func:`ready_banner` once ``/readyz`` is 200 *from this run's server*.
+
+    The answer must carry ``run_id`` in :data:`~api.routes.health.SERVE_RUN_HEADER`:
+    another server answering on the port (this one failed to bind it) is not
+    announced. Gives up silently after :data:`READY_WAIT_S`.
+    """
     end = time.monotonic() + READY_WAIT_S
     while time.monotonic() < end:
         try:
             with urllib.request.urlopen(base + READY_PROBE, timeout=2.0) as answer:
-                if answer.status == 200:
+                if answer.status == 200 and answer.headers.get(SERVE_RUN_HEADER) == run_id:
                     break
         except (urllib.error.URLError, OSError):
             pass

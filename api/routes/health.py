@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -14,7 +15,14 @@ from api.errors import problem_response
 from api.routes import problems
 from api.schemas import Health
 
-__all__ = ["router"]
+__all__ = ["SERVE_RUN_ENV", "SERVE_RUN_HEADER", "router"]
+
+SERVE_RUN_ENV = "PLANAR_SERVE_RUN"
+"""Environment variable in which ``planar-robot serve`` hands its workers this run's id
+(not a setting: set by ``serve`` for its own workers only)."""
+SERVE_RUN_HEADER = "X-Planar-Serve-Run"
+"""Header of a ``/readyz`` answer carrying :data:`SERVE_RUN_ENV` when it is set: how
+``serve``'s ready banner knows that it is its own server answering on the port."""
 
 router = APIRouter(tags=["health"])
 
@@ -75,6 +83,8 @@ def readyz(request: Request) -> Response:
         "" if ready == total else " (the others are starting, or died and are being replaced)"
     )
     checks["adapter"] = _probe(lambda: _opened(services.executions).controller())
+    run = os.environ.get(SERVE_RUN_ENV)
+    headers = {SERVE_RUN_HEADER: run} if run else {}
     if checks["store"] != "ok" or not ready:
         problem = {
             "type": "urn:planar-robot:problem:not-ready",
@@ -82,8 +92,8 @@ def readyz(request: Request) -> Response:
             "detail": "; ".join(f"{k}: {v}" for k, v in checks.items()),
             "checks": checks,
         }
-        return problem_response(request, 503, problem, {"Retry-After": "1"})
-    return JSONResponse(Health(status="ok", checks=checks).model_dump())
+        return problem_response(request, 503, problem, {"Retry-After": "1", **headers})
+    return JSONResponse(Health(status="ok", checks=checks).model_dump(), headers=headers)
 
 
 @router.get(

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import re
+import socket
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -191,6 +196,61 @@ def _serve_env(monkeypatch, tmp_path: Path) -> None:
     monkeypatch.setenv("PLANAR_API_TOKEN", "x" * 20)
     monkeypatch.setenv("PLANAR_DATABASE_URL", f"sqlite:///{tmp_path / 'store.sqlite3'}")
     monkeypatch.setenv("PLANAR_ADAPTER_SOCKET", str(tmp_path / "adapter.sock"))
+
+
+def test_serve_on_a_port_in_use_says_so_and_starts_nothing(monkeypatch, capsys, tmp_path):
+    """Another server listens on the port: one line naming it, exit status 2, no store
+    migrated, no adapter started (not even connected to: it could be the other's)."""
+    _serve_env(monkeypatch, tmp_path)
+    with socket.socket() as other:
+        other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn's
+        other.bind(("127.0.0.1", 0))
+        other.listen(1)
+        port = other.getsockname()[1]
+        code = cli_main(["serve", "--port", str(port)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert f"port {port} on 127.0.0.1 is already in use" in err, err
+    assert not (tmp_path / "store.sqlite3").exists()
+    assert not (tmp_path / "adapter.sock").exists()
+
+
+class _Readyz(BaseHTTPRequestHandler):
+    """Answers 200 to every GET; carries the run header from the ``wrong``-th answer on."""
+
+    answers: ClassVar[list[str]] = []
+    wrong = 3
+
+    def do_GET(self) -> None:
+        from api.routes.health import SERVE_RUN_HEADER
+
+        self.answers.append(self.path)
+        self.send_response(200)
+        if len(self.answers) > self.wrong:
+            self.send_header(SERVE_RUN_HEADER, "this-run")
+        self.send_header("Content-Length", "0")
+        self.end_headers()
+
+    def log_message(self, *args: object) -> None:
+        pass
+
+
+def test_the_ready_banner_waits_for_its_own_server():
+    """A 200 from another server on the port (no run header, or another run's) is not
+    announced; the answer carrying this run's id is."""
+    from api.serve import _announce_when_ready
+
+    _Readyz.answers = []
+    with ThreadingHTTPServer(("127.0.0.1", 0), _Readyz) as fake:
+        threading.Thread(target=fake.serve_forever, daemon=True).start()
+        out = io.StringIO()
+        base = f"http://127.0.0.1:{fake.server_address[1]}"
+        _announce_when_ready(base, "tok", out, "this-run")
+        fake.shutdown()
+    assert len(_Readyz.answers) == _Readyz.wrong + 1, _Readyz.answers
+    assert "planar-robot is ready" in out.getvalue()
+    assert f"{base}/ui/#token=tok" in out.getvalue()
 
 
 @pytest.mark.parametrize(
