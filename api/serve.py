@@ -70,7 +70,11 @@ logger = logging.getLogger(__name__)
 
 
 class ServeConfigError(ValueError):
-    """Options that cannot work together, or an adapter that cannot be started."""
+    """What keeps ``serve`` from starting (the CLI: one line, exit status 2).
+
+    Options that cannot work together, a refused setting, a port that cannot
+    be listened on, or an adapter that cannot be started.
+    """
 
 
 class Terminated(BaseException):
@@ -142,6 +146,12 @@ def serve(
         TOML or JSON settings (``PLANAR_SETTINGS_FILE``).
     log_level : str
         uvicorn's log level.
+
+    Raises
+    ------
+    ServeConfigError
+        Before anything is started: a setting refused, the port in use (or
+        not one to listen on); or the adapter could not be started.
     """
     import uvicorn
 
