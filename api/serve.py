@@ -1,6 +1,7 @@
 """Run the service with uvicorn (what ``planar-robot serve`` does).
 
-Once the service answers ``/readyz``, a framed block is printed last on
+Once this run's service answers ``/readyz`` (its workers' answers carry the
+run's id: not another server on the port), a framed block is printed last on
 stdout with the page's link (``http://127.0.0.1:8000/ui/#token=...`` when the
 token was generated for this run), so that it is the first thing one sees
 after ``make run``'s install output and uvicorn's start-up lines.
@@ -10,27 +11,35 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import errno
 import logging
 import os
 import secrets
+import signal
+import socket
 import subprocess
 import sys
 import threading
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 from typing import TextIO
 
+from pydantic import ValidationError
 from uvicorn.config import LOGGING_CONFIG
 
 from api.adapter import AdapterConfig, adapter_command
-from api.settings import load_settings
+from api.routes.health import SERVE_RUN_ENV, SERVE_RUN_HEADER
+from api.settings import Settings, load_settings
 from api.store import make_engine, run_migrations
 from hw_adapter.errors import AdapterUnavailableError
+from hw_adapter.execution.client import AdapterClient
 from hw_adapter.execution.process import connect_or_spawn, stop_adapter
 
-__all__ = ["ServeConfigError", "ready_banner", "serve"]
+__all__ = ["ServeConfigError", "ready_banner", "serve", "settings_error"]
 
 READY_WAIT_S = 600.0
 """Longest the announcer waits for ``/readyz`` before giving up (silently), s."""
@@ -61,7 +70,43 @@ logger = logging.getLogger(__name__)
 
 
 class ServeConfigError(ValueError):
-    """Options that cannot work together, or an adapter that cannot be started."""
+    """What keeps ``serve`` from starting (the CLI: one line, exit status 2).
+
+    Options that cannot work together, a refused setting, a port that cannot
+    be listened on, or an adapter that cannot be started.
+    """
+
+
+class Terminated(BaseException):
+    """SIGTERM reached this process: an orderly exit, through ``serve``'s clean-up.
+
+    A ``BaseException`` (as ``KeyboardInterrupt``), so that no ``except
+    Exception`` on its way swallows it.
+    """
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated(signum)
+
+
+@contextlib.contextmanager
+def _sigterm_as_exception() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated` here (in the main thread) instead of killing us.
+
+    uvicorn handles SIGTERM while it serves, shuts down gracefully, restores
+    the handler it found (this one) and raises the signal again; with the
+    default action that re-raise killed the process before the adapter was
+    stopped. Outside the main thread (signals cannot be set there) nothing
+    changes. The previous handler is restored on the way out.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def serve(
@@ -101,6 +146,12 @@ def serve(
         TOML or JSON settings (``PLANAR_SETTINGS_FILE``).
     log_level : str
         uvicorn's log level.
+
+    Raises
+    ------
+    ServeConfigError
+        Before anything is started: a setting refused, the port in use (or
+        not one to listen on); or the adapter could not be started.
     """
     import uvicorn
 
@@ -109,7 +160,8 @@ def serve(
         os.environ["PLANAR_DATABASE_URL"] = database_url
     if settings_file is not None:
         os.environ["PLANAR_SETTINGS_FILE"] = str(settings_file)
-    settings = load_settings()
+    settings = _load_settings()
+    _check_port_free(host, port)
     generated: str | None = None
     if settings.api_token is None and not settings.tokens:
         generated = secrets.token_urlsafe(32)
@@ -131,31 +183,109 @@ def serve(
             f"cannot start the adapter for PLANAR_CONTROLLER={settings.controller!r}: {exc}"
         ) from exc
     base = f"http://{_browsable(host)}:{port}"
+    run_id = secrets.token_hex(8)
+    os.environ[SERVE_RUN_ENV] = run_id  # /readyz of this run's workers says it
     threading.Thread(
         target=_announce_when_ready,
-        args=(base, generated, sys.stdout),
+        args=(base, generated, sys.stdout, run_id),
         name="ready-banner",
         daemon=True,
     ).start()
     try:
-        uvicorn.run(
-            "api.main:create_app",
-            factory=True,
-            host=host,
-            port=port,
-            workers=workers,
-            log_level=log_level,
-            timeout_graceful_shutdown=5,
-            log_config=_log_config(),
-        )
-    finally:
-        adapter.close()
-        logger.info("stopping the adapter (any motion first, under control)")
-        pid = stop_adapter(config.address)
-        logger.info("adapter %s stopped", pid if pid is not None else "(none running)")
-        if started is not None:  # reap it (it exited, or another one served the socket)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                started.wait(ADAPTER_STOP_S)
+        with _sigterm_as_exception():
+            try:
+                uvicorn.run(
+                    "api.main:create_app",
+                    factory=True,
+                    host=host,
+                    port=port,
+                    workers=workers,
+                    log_level=log_level,
+                    timeout_graceful_shutdown=5,
+                    log_config=_log_config(),
+                )
+            finally:
+                _stop_adapter(adapter, config.address, started)
+    except Terminated:
+        logger.info("stopped on SIGTERM")
+
+
+def _stop_adapter(
+    adapter: AdapterClient,
+    address: str,
+    started: subprocess.Popen[bytes] | None,
+) -> None:
+    """Stop the adapter serving ``address`` (any motion first); further SIGTERMs wait for it."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # already stopping: not half-way out
+    adapter.close()
+    logger.info("stopping the adapter (any motion first, under control)")
+    pid = stop_adapter(address)
+    logger.info("adapter %s stopped", pid if pid is not None else "(none running)")
+    if started is not None:  # reap it (it exited, or another one served the socket)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            started.wait(ADAPTER_STOP_S)
+
+
+def _load_settings() -> Settings:
+    """:func:`load_settings`, a value it refuses as a :class:`ServeConfigError` (one line)."""
+    try:
+        return load_settings()
+    except ValidationError as exc:
+        raise ServeConfigError(settings_error(exc)) from None
+    except (FileNotFoundError, ValueError) as exc:  # the settings file: missing, not TOML/JSON
+        raise ServeConfigError(f"settings: {exc}") from None
+
+
+def settings_error(exc: ValidationError) -> str:
+    """One line naming each refused setting, its environment variable, value and what is expected.
+
+    Parameters
+    ----------
+    exc : pydantic.ValidationError
+        What :class:`~api.settings.Settings` raised.
+    """
+    parts = []
+    for error in exc.errors():
+        name = ".".join(str(part) for part in error["loc"]) or "settings"
+        field = str(error["loc"][0]) if error["loc"] else ""
+        variable = f"PLANAR_{field.upper()}" if field in Settings.model_fields else None
+        expected = error["msg"].removeprefix("Value error, ")
+        where = f"{variable} (setting {name})" if variable else f"setting {name}"
+        if error["type"] == "missing":
+            parts.append(f"{where}: {expected}")
+        else:
+            parts.append(f"{where}={error['input']!r}: {expected}")
+    return "invalid settings: " + "; ".join(" ".join(p.split()) for p in parts)
+
+
+def _check_port_free(host: str, port: int) -> None:
+    """Raise :class:`ServeConfigError` when ``host:port`` cannot be listened on (say, in use).
+
+    Bound as uvicorn binds (``SO_REUSEADDR``, so a port in TIME_WAIT is free)
+    and released at once: checked before the store is migrated and the adapter
+    started, so that a second server on a port in use starts nothing (and
+    never stops the adapter of the server answering there).
+    """
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise ServeConfigError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+            probe.listen(1)
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise ServeConfigError(
+                    f"port {port} on {host} is already in use (another server listens there;"
+                    " stop it or choose another --port)"
+                ) from None
+            raise ServeConfigError(
+                f"cannot listen on {host}:{port}: {exc.strerror or exc}"
+            ) from None
 
 
 def _browsable(host: str) -> str:
@@ -193,12 +323,18 @@ def ready_banner(base: str, token: str | None) -> str:
     return "\n".join(["", rule, *(f"  {line}" for line in lines), rule, ""]) + "\n"
 
 
-def _announce_when_ready(base: str, token: str | None, out: TextIO) -> None:
+def _announce_when_ready(base: str, token: str | None, out: TextIO, run_id: str) -> None:
+    """Print :func:`ready_banner` once ``/readyz`` is 200 *from this run's server*.
+
+    The answer must carry ``run_id`` in :data:`~api.routes.health.SERVE_RUN_HEADER`:
+    another server answering on the port (this one failed to bind it) is not
+    announced. Gives up silently after :data:`READY_WAIT_S`.
+    """
     end = time.monotonic() + READY_WAIT_S
     while time.monotonic() < end:
         try:
             with urllib.request.urlopen(base + READY_PROBE, timeout=2.0) as answer:
-                if answer.status == 200:
+                if answer.status == 200 and answer.headers.get(SERVE_RUN_HEADER) == run_id:
                     break
         except (urllib.error.URLError, OSError):
             pass
