@@ -145,9 +145,9 @@ class PoseFailure:
     index: int
     violations: tuple[Violation, ...]
 
-    def describe(self) -> str:
-        """Sentence naming the pose and its worst violation."""
-        return f"pose {self.index}: " + "; ".join(v.describe() for v in self.violations)
+    def describe(self, noun: str = "pose") -> str:
+        """Sentence naming the pose (a ``noun``: ``"waypoint"``) and its violations."""
+        return f"{noun} {self.index}: " + "; ".join(v.describe() for v in self.violations)
 
 
 class UnreachablePoseError(PlanarRobotError, ValueError):
@@ -159,17 +159,23 @@ class UnreachablePoseError(PlanarRobotError, ValueError):
         One entry per failed pose, in batch order.
     batch_size : int
         Number of poses that were asked for.
+    noun : str
+        What the poses are to the caller, in the message: ``"pose"``, or
+        ``"waypoint"`` for a planner's waypoints.
     """
 
-    def __init__(self, failures: tuple[PoseFailure, ...], batch_size: int) -> None:
+    def __init__(
+        self, failures: tuple[PoseFailure, ...], batch_size: int, noun: str = "pose"
+    ) -> None:
         self.failures = failures
         self.batch_size = batch_size
-        shown = "; ".join(f.describe() for f in failures[:5])
-        more = f" (and {len(failures) - 5} more poses)" if len(failures) > 5 else ""
+        self.noun = noun
+        shown = "; ".join(f.describe(noun) for f in failures[:5])
+        more = f" (and {len(failures) - 5} more {noun}s)" if len(failures) > 5 else ""
         head = (
-            "unreachable pose"
+            f"unreachable {noun}"
             if batch_size == 1
-            else f"{len(failures)} of {batch_size} poses unreachable"
+            else f"{len(failures)} of {batch_size} {noun}s unreachable"
         )
         super().__init__(f"{head}: {shown}{more}")
 

@@ -39,6 +39,7 @@ from planner.errors import (
     InfeasiblePlanError,
     PlanningError,
     PlanRejectedError,
+    UnreachablePoseError,
 )
 from planner.model.labels import motor_axis
 from planner.model.limits import Limits
@@ -300,7 +301,10 @@ def time_waypoints(
     poses = _as_waypoints(waypoints)
     # A waypoint out of reach is named as such, not by where the path first
     # leaves the work volume on its way there (a fraction of a millimetre).
-    robot.inverse_kinematics(poses)
+    try:
+        robot.inverse_kinematics(poses)
+    except UnreachablePoseError as exc:
+        raise UnreachablePoseError(exc.failures, exc.batch_size, "waypoint") from None
     path = make_path(
         poses,
         rotation_scale=robot.params.platform_radius,

@@ -161,7 +161,7 @@ def test_a_goal_beyond_the_cone_limit_is_named_as_the_waypoint() -> None:
     robot = Robot.paper()
     a = Pose(np.array([0.0, 0.0, 0.14]), np.eye(3))
     b = Pose(np.array([0.0, 0.0, 0.14]), rotation_about([0, 0, 1.0], math.radians(89)))
-    with pytest.raises(UnreachablePoseError, match="pose 1: link 0: cone_limit") as info:
+    with pytest.raises(UnreachablePoseError, match="waypoint 1: link 0: cone_limit") as info:
         plan_path(robot, [a, b])
     assert info.value.failed_indices == (1,)
 
