@@ -10,11 +10,13 @@ alone); tests replace any of it with ``app.dependency_overrides``.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, Request, Security
+from fastapi.dependencies.models import Dependant
 from fastapi.exceptions import RequestValidationError
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
@@ -129,26 +131,60 @@ async def get_metrics(services: Annotated[Services, Depends(get_services)]) -> M
     return services.metrics
 
 
+def _query_names(dependant: Dependant) -> set[str]:
+    """The query parameters of a route's function and of its dependencies."""
+    names = {str(p.alias) for p in dependant.query_params}
+    for sub in dependant.dependencies:
+        names |= _query_names(sub)
+    return names
+
+
+def _declared_query(request: Request) -> list[str] | None:
+    """The query parameters the matched route declares (None outside a route)."""
+    dependant = getattr(request.scope.get("route"), "dependant", None)
+    return None if dependant is None else sorted(_query_names(dependant))
+
+
+def _unknown_parameter(name: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    if close:
+        return f"unknown query parameter; did you mean {close[0]!r}?"
+    shown = ", ".join(known) if known else "none"
+    return f"unknown query parameter; this route takes: {shown}"
+
+
 async def single_valued_query(request: Request) -> None:
-    """Refuse a query parameter given more than once (422, naming it and the count).
+    """Refuse a query parameter given more than once, or one the route does not take.
 
     Every query parameter of the API takes one value; FastAPI would use the
-    last of several silently (``?plan_id=a&plan_id=b`` lists ``b``'s executions).
+    last of several silently (``?plan_id=a&plan_id=b`` lists ``b``'s
+    executions), and ignore a misspelt one (``?stauts=done`` listed every
+    plan). Both are a 422 naming the parameter (and the close one it may mean).
     """
     query = request.query_params
     repeated = sorted({key for key in query if len(query.getlist(key)) > 1})
-    if repeated:
-        raise RequestValidationError(
-            [
-                {
-                    "type": "repeated_parameter",
-                    "loc": ("query", key),
-                    "msg": f"given {len(query.getlist(key))} times; give it once",
-                    "input": query.getlist(key),
-                }
-                for key in repeated
-            ]
-        )
+    errors: list[dict[str, object]] = [
+        {
+            "type": "repeated_parameter",
+            "loc": ("query", key),
+            "msg": f"given {len(query.getlist(key))} times; give it once",
+            "input": query.getlist(key),
+        }
+        for key in repeated
+    ]
+    known = _declared_query(request)
+    if known is not None:
+        errors += [
+            {
+                "type": "unknown_parameter",
+                "loc": ("query", key),
+                "msg": _unknown_parameter(key, known),
+                "input": query.get(key),
+            }
+            for key in sorted(set(query) - set(known))
+        ]
+    if errors:
+        raise RequestValidationError(errors)
 
 
 _bearer = HTTPBearer(

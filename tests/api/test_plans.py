@@ -246,6 +246,20 @@ def test_a_query_parameter_given_twice_is_refused_naming_it(client):
     assert client.get("/v1/plans?name=a&limit=2", headers=auth()).status_code == 200
 
 
+def test_an_unknown_query_parameter_is_refused_naming_it(client):
+    """A misspelt filter would otherwise be ignored: ?stauts=done listed every plan."""
+    r = client.get("/v1/plans?stauts=done", headers=auth())
+    assert_problem(r, 422, "validation")
+    (error,) = r.json()["errors"]
+    assert error["parameter"] == "stauts" and error["in"] == "query", error
+    assert error["detail"] == "unknown query parameter; did you mean 'status'?", error
+    r = client.get("/v1/executions?zzz=1", headers=auth())
+    (error,) = r.json()["errors"]
+    assert error["parameter"] == "zzz" and "this route takes: " in error["detail"], error
+    assert "plan_id" in error["detail"]
+    assert client.get("/v1/plans?status=done&limit=2", headers=auth()).status_code == 200
+
+
 def test_idempotency_key_returns_the_same_plan(client):
     key = {"Idempotency-Key": "cell-7-job-42"}
     first = create(client, name="idem", headers=key)
