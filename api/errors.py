@@ -23,6 +23,7 @@ from __future__ import annotations
 import email.message
 import logging
 import re
+import uuid
 from dataclasses import asdict
 from typing import Any
 
@@ -267,6 +268,23 @@ _TITLES = {
     500: "Internal server error",
     503: "Service unavailable",
 }
+
+
+def not_found(kind: str, identifier: str) -> ProblemError:
+    """404 ``not-found`` for a plan or an execution id (``kind``) that names nothing.
+
+    Ids are lower-case UUIDs with dashes (``str(uuid.uuid4())``); an id that
+    is a UUID written another way (upper case, braces, no dashes) is told
+    which form to use.
+    """
+    detail = f"there is no {kind} {identifier!r}"
+    try:
+        canonical = str(uuid.UUID(identifier))
+    except ValueError:
+        canonical = identifier
+    if canonical != identifier:
+        detail += f" (ids are lower-case UUIDs with dashes: {canonical!r}?)"
+    return ProblemError(404, "not-found", detail)
 
 
 class ProblemError(Exception):

@@ -16,7 +16,7 @@ from api.deps import (
     ReadAccess,
     single_valued_query,
 )
-from api.errors import ProblemError, with_next_steps
+from api.errors import ProblemError, not_found, with_next_steps
 from api.executions import PayloadMismatchError, PlanNotExecutableError
 from api.routes import AUTH, problems
 from api.schemas import (
@@ -104,7 +104,7 @@ def resource(row: ExecutionRow, live: ExecutionStatus | None = None) -> Executio
 
 
 def _not_found(execution_id: str) -> ProblemError:
-    return ProblemError(404, "not-found", f"there is no execution {execution_id!r}")
+    return not_found("execution", execution_id)
 
 
 def _get(store: ExecutionStoreDep, service: ExecutionServiceDep, eid: str) -> ExecutionResource:
@@ -167,7 +167,7 @@ def create_execution(
         ) from None
     except PlanNotExecutableError as exc:
         if exc.status is None:
-            raise ProblemError(404, "not-found", f"there is no plan {body.plan_id!r}") from None
+            raise not_found("plan", body.plan_id) from None
         raise ProblemError(
             409,
             "plan-not-done",

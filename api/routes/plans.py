@@ -26,7 +26,7 @@ from api.deps import (
 )
 from api.encoding import trajectory
 from api.encoding.negotiation import choose
-from api.errors import ProblemError, plan_problem
+from api.errors import ProblemError, not_found, plan_problem
 from api.planning.service import IdempotencyConflictError, QueueFullError
 from api.planning.states import TRANSITIONS, PlanStatus
 from api.poses import check_path, to_poses
@@ -98,7 +98,7 @@ def resource(row: PlanRow) -> PlanResource:
 
 
 def _not_found(plan_id: str) -> ProblemError:
-    return ProblemError(404, "not-found", f"there is no plan {plan_id!r}")
+    return not_found("plan", plan_id)
 
 
 @router.post(

@@ -713,3 +713,14 @@ def test_a_path_refusal_points_at_its_nearest_waypoint():
     assert problem["errors"][0]["pointer"] == "/waypoints/0"
     assert "the measure is 0.0134" in problem["errors"][0]["detail"]
     assert "the measure is 0.0134" in problem["detail"]
+
+
+def test_an_id_in_another_uuid_form_is_told_the_form_to_use(client):
+    plan_id = create(client).json()["id"]
+    assert client.get(f"/v1/plans/{plan_id}", headers=auth()).status_code == 200
+    for other in (plan_id.upper(), plan_id.replace("-", "")):
+        r = client.get(f"/v1/plans/{other}", headers=auth())
+        assert_problem(r, 404, "not-found")
+        assert f"lower-case UUIDs with dashes: '{plan_id}'?" in r.json()["detail"]
+    r = client.get("/v1/plans/no-such-plan", headers=auth())
+    assert r.json()["detail"] == "there is no plan 'no-such-plan'"
