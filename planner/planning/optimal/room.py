@@ -76,6 +76,21 @@ def interior(motion: IntervalLaw) -> Interior:
     return Interior(motion.state(t, segment=seg), n)
 
 
+def _force_shrink(robot: Robot, limits: Limits, inside: Interior) -> np.ndarray | None:
+    """Per interval and axis (6, n), the factor that brings its peak force to the bound.
+
+    The solver's bound (the limit times FORCE_TIGHTENING); 1 where the peak is
+    within it. None when no force goes over the limit itself.
+    """
+    st, n = inside
+    f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
+    peak = f.max(axis=1).T  # (6, n)
+    if not np.any(peak > limits.force):
+        return None  # within the limit itself: the solution was rejected for something else
+    ratio = peak / (limits.force * FORCE_TIGHTENING)
+    return np.where(ratio > 1.0, 1.0 / ratio, 1.0)
+
+
 def force_room(
     robot: Robot, limits: Limits, inside: Interior, scale: np.ndarray
 ) -> np.ndarray | None:
@@ -97,13 +112,9 @@ def force_room(
     scale : ndarray, shape (12, n+1)
         The factors of the solve that gave the motion (1 where untouched).
     """
-    st, n = inside
-    f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
-    peak = f.max(axis=1).T  # (6, n)
-    if not np.any(peak > limits.force):
-        return None  # within the limit itself: the solution was rejected for something else
-    ratio = peak / (limits.force * FORCE_TIGHTENING)
-    shrink = np.where(ratio > 1.0, 1.0 / ratio, 1.0)
+    shrink = _force_shrink(robot, limits, inside)
+    if shrink is None:
+        return None
     out = scale.copy()
     out[6:12, :-1] *= shrink  # outgoing force at the interval's first node
     out[0:6, 1:] *= shrink  # incoming force at its second node
@@ -130,13 +141,10 @@ def jerk_force_room(
     scale : ndarray, shape (6, points)
         The factors of the solve that gave the motion (1 where untouched).
     """
-    st, n = inside
-    f = np.abs(robot.inverse_dynamics(st.pose, st.twist, st.accel).reshape(n, ROOM_SAMPLES, 6))
-    peak = f.max(axis=1).T  # (6, n)
-    if not np.any(peak > limits.force):
-        return None  # within the limit itself: the solution was rejected for something else
-    ratio = peak / (limits.force * FORCE_TIGHTENING)
-    shrink = np.where(ratio > 1.0, 1.0 / ratio, 1.0)
+    shrink = _force_shrink(robot, limits, inside)
+    if shrink is None:
+        return None
+    n = inside.segments
     out = scale.copy()
     out[:, :n] *= shrink  # the interval's first node
     out[:, 1 : n + 1] *= shrink  # its second node
