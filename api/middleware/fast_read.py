@@ -5,7 +5,8 @@ Cell software polls plan summaries; a finished plan's summary is kept in
 FastAPI cost about 150 us a request, ten times serving the kept bytes, and
 at 64 concurrent connections that overhead alone made the p99 latency
 exceed 20 ms. This middleware answers a request only when all of these
-hold: it is a ``GET`` of exactly ``/v1/plans/{plan_id}``, it carries a
+hold: it is a ``GET`` of exactly ``/v1/plans/{plan_id}`` with no query
+string (the route takes no query parameter and refuses any), it carries a
 bearer token (parsed as :class:`fastapi.security.HTTPBearer` parses it) that
 holds the ``read`` scope, and the summary is kept. Everything else, every
 error included, goes on to the app, so the answers cannot differ from the
@@ -72,7 +73,7 @@ class CachedPlanMiddleware:
         await send({"type": "http.response.body", "body": body})
 
     def _kept(self, scope: Scope) -> bytes | None:
-        if scope["type"] != "http" or scope["method"] != "GET":
+        if scope["type"] != "http" or scope["method"] != "GET" or scope.get("query_string"):
             return None
         path: str = scope["path"]
         if not path.startswith(_PREFIX):
