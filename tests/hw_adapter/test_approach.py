@@ -208,7 +208,9 @@ def test_motors_that_form_no_pose_of_the_mode_are_refused(plan, motors, named) -
         # motors does not hold that pose, and which of its roots the simulated
         # robot started from, one of undefined dynamics on one machine, came down
         # to the machine's rounding.)
-        (Pose(np.array([0.21, 0.0, 0.12]), np.eye(3)), "leaves the work volume"),
+        # The measured pose is the approach's waypoint 0, refused by itself.
+        (Pose(np.array([0.21, 0.0, 0.12]), np.eye(3)),
+         "waypoint 0: motor 0: table violated by 15 mm"),
     ],
     ids=["limit_cannot_hold_it", "outside_the_work_volume"],
 )  # fmt: skip
