@@ -81,5 +81,5 @@ def test_the_validator_refuses_a_plan_made_for_another_payload() -> None:
         with pytest.raises(PlanRejectedError) as info:
             validate(plan, other, Limits())
         assert [r.check for r in info.value.rejections][:1] == ["robot"], info.value
-        assert "payload = {'mass_kg': 0.2" in info.value.rejections[0].detail  # the difference
+        assert 'payload = {"mass_kg": 0.2' in info.value.rejections[0].detail  # the difference
     validate(plan, empty.with_payload(Payload(0.2, [0.0, 0.0, 0.0], PART.inertia)), Limits())
