@@ -2246,7 +2246,11 @@ paths:
 
         ``refusals`` say why (``check``, ``detail``, ``time``, ``motor_axis``,
 
-        ``value``, ``limit``); another execution running is a 409. The plan must
+        ``value``, ``limit``); another execution running is a 409. An unknown plan
+
+        is a 404; a plan that is not done a 409 ``plan-not-done`` with
+
+        ``status_of_plan``. The plan must
 
         have been made for the payload the execution states (``payload``; the
 

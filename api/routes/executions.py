@@ -139,7 +139,9 @@ def create_execution(
     and the measured motor positions compared with the first set-point (with
     ``approach``, a certified plan gets there first). A refusal is a 422 whose
     ``refusals`` say why (``check``, ``detail``, ``time``, ``motor_axis``,
-    ``value``, ``limit``); another execution running is a 409. The plan must
+    ``value``, ``limit``); another execution running is a 409. An unknown plan
+    is a 404; a plan that is not done a 409 ``plan-not-done`` with
+    ``status_of_plan``. The plan must
     have been made for the payload the execution states (``payload``; the
     cell's configured one, ``GET /v1/robot``'s ``params.payload``, when
     omitted): another one is a 409 ``payload-mismatch`` naming both
