@@ -385,13 +385,10 @@ def plan_jerk_limited(
     # The guesses in turn: the jerk-free optimum's motion (without via poses: its
     # via nodes are not the smooth step's), then the smooth step, slower if it fails.
     guesses: list[tuple[str, JerkMotion]] = []
-    free_law = None if via else jerk_free_law
-    if free_law is not None:
-        law = free_law  # bound for the closure
-        duration = _slowed(
-            robot, limits, lambda d: _free_motion(law, intervals, d), free_law.duration
-        )
-        guesses.append(("jerk-free optimum", _free_motion(free_law, intervals, duration)))
+    if jerk_free_law is not None and not via:
+        law = jerk_free_law  # narrowed for the closure
+        duration = _slowed(robot, limits, lambda d: _free_motion(law, intervals, d), law.duration)
+        guesses.append(("jerk-free optimum", _free_motion(law, intervals, duration)))
     guesses += [
         ("smooth step", _guess_motion(path_plan, intervals, first_duration * factor))
         for factor in SLOWER_GUESSES

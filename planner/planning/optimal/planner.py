@@ -325,7 +325,8 @@ def plan_time_optimal(
             )
         )
         free_s = _time.perf_counter() - t_free
-        free_law = free.law if free is not None and free.method == "optimal" else None
+        # A fallback (the path plan) carries a path law: no jerk-free optimum to start from.
+        free_law = free.law if free is not None and isinstance(free.law, ControlMotion) else None
         jerk_plan = plan_jerk_limited(
             robot,
             start,
@@ -336,7 +337,7 @@ def plan_time_optimal(
             rate_hz=rate_hz,
             max_cpu_time=max_cpu_time,
             refine_intervals=refine_intervals,
-            jerk_free_law=free_law if isinstance(free_law, ControlMotion) else None,
+            jerk_free_law=free_law,
         )
         return jerk_plan.with_stats(jerk_free_optimal_s=free_s)
     if max_cpu_time is None:
