@@ -167,6 +167,22 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def wait_ready(url: str, process: Any, log: Path, timeout: float) -> None:
+    """Until ``url``'s ``/readyz`` answers 200; RuntimeError (with the log's end) when
+    ``process`` exits first or ``timeout`` (s, a liveness bound) passes."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if process.poll() is not None:
+            raise RuntimeError(f"server exited: {log.read_text()[-3000:]}")
+        try:
+            if httpx.get(f"{url}/readyz", timeout=2.0).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.1)
+    raise RuntimeError(f"server not ready: {log.read_text()[-3000:]}")
+
+
 class LiveServer:
     """``uvicorn --factory api.main:create_app`` in its own process group, on loopback."""
 
@@ -201,17 +217,7 @@ class LiveServer:
              "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"],
             cwd=ROOT, env=self.env, stdout=out, stderr=out, start_new_session=True,
         )  # fmt: skip
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if self.process.poll() is not None:
-                raise RuntimeError(f"server exited: {self.log.read_text()[-3000:]}")
-            try:
-                if httpx.get(f"{self.url}/readyz", timeout=1.0).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            time.sleep(0.1)
-        raise RuntimeError(f"server not ready: {self.log.read_text()[-3000:]}")
+        wait_ready(self.url, self.process, self.log, timeout)
 
     def kill(self) -> None:
         """SIGKILL the server and its planning workers (the whole process group)."""

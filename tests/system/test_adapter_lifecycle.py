@@ -16,7 +16,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import uuid
 from pathlib import Path
 from types import SimpleNamespace
@@ -39,6 +38,7 @@ from tests.support.api import (
     auth,
     free_port,
     sqlite_url,
+    wait_ready,
 )
 from tests.support.processes import EXIT_SLACK_S, RUN_S, START_S
 from tests.system.test_hw_process import controller_status, start_sim, stop
@@ -186,7 +186,7 @@ def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> N
     pid = None
     try:
         server = SimpleNamespace(url=f"http://127.0.0.1:{port}")
-        _wait_ready(server.url, process, log)
+        wait_ready(server.url, process, log, START_S)  # a first start compiles kernels
         eid, pid = _moving(server, plan_id)  # type: ignore[arg-type]
         os.kill(process.pid, signal.SIGTERM)
         assert process.wait(RUN_S) == 0, log.read_text()[-3000:]
@@ -204,17 +204,3 @@ def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> N
         stop_adapter(socket)
         if pid is not None and process_alive(pid):
             os.kill(pid, signal.SIGKILL)
-
-
-def _wait_ready(url: str, process: subprocess.Popen[bytes], log: Path) -> None:
-    """Until ``/readyz`` answers 200 (a liveness bound: a first start compiles kernels)."""
-    end = time.monotonic() + START_S
-    while time.monotonic() < end:
-        assert process.poll() is None, f"serve exited: {log.read_text()[-3000:]}"
-        try:
-            if httpx.get(f"{url}/readyz", timeout=2.0).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        time.sleep(0.1)
-    raise AssertionError(f"serve not ready: {log.read_text()[-3000:]}")
