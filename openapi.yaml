@@ -227,7 +227,8 @@ components:
           anyOf:
           - type: string
           - type: 'null'
-          description: The reason of the stop it turned into an e-stop (a stop was under way).
+          description: The reason of the stop it turned into an e-stop (a stop was under way); null when
+            none was, or when an e-stop already was (a second e-stop escalates nothing).
           title: Escalated
         execution:
           anyOf:

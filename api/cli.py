@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from api.serve import ServeConfigError, serve
+from api.serve import GRACEFUL_SHUTDOWN_S, ServeConfigError, serve
 from planner.errors import PlanarRobotError
 from planner.model.limits import Limits
 from planner.model.params import JointOrder
@@ -279,6 +279,14 @@ def _add_serve(subparsers: argparse._SubParsersAction) -> None:
         default="info",
         help="log level (default info)",
     )
+    p.add_argument(
+        "--graceful-shutdown-s",
+        type=float,
+        default=GRACEFUL_SHUTDOWN_S,
+        metavar="S",
+        help="once stopped (Ctrl-C, SIGTERM), how long requests in flight may take to finish, s; "
+        f"any motion stops at once, first (default {GRACEFUL_SHUTDOWN_S:g})",
+    )
     p.set_defaults(handler=_run_serve)
 
 
@@ -287,6 +295,8 @@ def _run_serve(args: argparse.Namespace) -> int:
         raise CliError(f"--port must be in 1..65535, got {args.port}")
     if args.workers < 1:
         raise CliError(f"--workers must be at least 1, got {args.workers}")
+    if not args.graceful_shutdown_s >= 0:
+        raise CliError(f"--graceful-shutdown-s must be at least 0, got {args.graceful_shutdown_s}")
     if args.settings is not None and not args.settings.is_file():
         raise CliError(f"settings file {args.settings} does not exist")
     try:
@@ -297,6 +307,7 @@ def _run_serve(args: argparse.Namespace) -> int:
             database_url=args.database_url,
             settings_file=args.settings,
             log_level=args.log_level,
+            graceful_shutdown_s=args.graceful_shutdown_s,
         )
     except ServeConfigError as exc:
         raise CliError(str(exc)) from None

@@ -237,6 +237,7 @@ NEXT_STEPS = {
     "controller": "reset: POST /v1/controller/reset",
     "homing": "not homed: POST /v1/controller/home",
     "start_tolerance": 'too far from the start: send "approach": true',
+    "shutdown": "the server is stopping: start it again once a server runs",
 }
 """The call that clears a refusal of an execution, by the refusal's ``check``."""
 

@@ -813,7 +813,8 @@ class EStopResult(BaseModel):
     already_latched: bool = Field(description="The e-stop was latched before this one.")
     execution: str | None = Field(description="The execution it stopped (null: none was running).")
     escalated: str | None = Field(
-        description="The reason of the stop it turned into an e-stop (a stop was under way)."
+        description="The reason of the stop it turned into an e-stop (a stop was under way); "
+        "null when none was, or when an e-stop already was (a second e-stop escalates nothing)."
     )
     controllers: list[str] = Field(
         description="Per motor: 'latched' when the controller acknowledged its e-stop, "

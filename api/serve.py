@@ -34,6 +34,7 @@ from uvicorn.config import LOGGING_CONFIG
 from api.adapter import AdapterConfig, adapter_command
 from api.routes.health import SERVE_RUN_ENV, SERVE_RUN_HEADER
 from api.settings import Settings, load_settings
+from api.stop_first import MotionStopFirst, run_uvicorn
 from api.store import make_engine, run_migrations
 from hw_adapter.errors import AdapterUnavailableError
 from hw_adapter.execution.client import AdapterClient
@@ -43,6 +44,8 @@ __all__ = ["ServeConfigError", "ready_banner", "serve", "settings_error"]
 
 READY_WAIT_S = 600.0
 """Longest the announcer waits for ``/readyz`` before giving up (silently), s."""
+GRACEFUL_SHUTDOWN_S = 5.0
+"""Default time the requests in flight get to finish once the server is stopped, s."""
 ADAPTER_STOP_S = 30.0
 """Longest wait for the adapter this server started to exit once it was stopped, s."""
 READY_PROBE = "/readyz?probe=ready-banner"
@@ -117,6 +120,7 @@ def serve(
     database_url: str | None = None,
     settings_file: Path | None = None,
     log_level: str = "info",
+    graceful_shutdown_s: float = GRACEFUL_SHUTDOWN_S,
 ) -> None:
     """Migrate the store once, then serve ``api.main:create_app`` with uvicorn.
 
@@ -146,6 +150,9 @@ def serve(
         TOML or JSON settings (``PLANAR_SETTINGS_FILE``).
     log_level : str
         uvicorn's log level.
+    graceful_shutdown_s : float
+        Once stopped, how long the requests in flight may take to finish, s
+        (the motion stops first, at the signal: :mod:`api.stop_first`).
 
     Raises
     ------
@@ -153,8 +160,6 @@ def serve(
         Before anything is started: a setting refused, the port in use (or
         not one to listen on); or the adapter could not be started.
     """
-    import uvicorn
-
     logging.basicConfig(level=log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     if database_url is not None:
         os.environ["PLANAR_DATABASE_URL"] = database_url
@@ -174,6 +179,40 @@ def serve(
         os.environ["PLANAR_RUN_MIGRATIONS"] = "false"  # done once, not per worker
     config = AdapterConfig.from_settings(settings)
     os.environ["PLANAR_ADAPTER_SOCKET"] = config.address  # every worker connects to this one
+    with _sigterm_as_exception():
+        try:
+            _serve_with_adapter(
+                config,
+                settings,
+                host=host,
+                port=port,
+                workers=workers,
+                log_level=log_level,
+                generated=generated,
+                graceful_shutdown_s=graceful_shutdown_s,
+            )
+        except Terminated:
+            logger.info("stopped on SIGTERM")
+
+
+def _serve_with_adapter(
+    config: AdapterConfig,
+    settings: Settings,
+    *,
+    host: str,
+    port: int,
+    workers: int,
+    log_level: str,
+    generated: str | None,
+    graceful_shutdown_s: float,
+) -> None:
+    """Start (or find) the adapter, serve until a stop signal, then stop the adapter.
+
+    A SIGTERM while the adapter starts (:class:`Terminated`, raised here)
+    stops whatever adapter serves the address by then.
+    """
+    import uvicorn
+
     try:
         adapter, started = connect_or_spawn(
             config.address, adapter_command(), config.model_dump_json().encode()
@@ -182,6 +221,11 @@ def serve(
         raise ServeConfigError(
             f"cannot start the adapter for PLANAR_CONTROLLER={settings.controller!r}: {exc}"
         ) from exc
+    except Terminated:
+        _ignore_further_sigterm()
+        logger.info("SIGTERM while the adapter started: stopping it (if not listening: idle exit)")
+        stop_adapter(config.address)
+        raise
     base = f"http://{_browsable(host)}:{port}"
     run_id = secrets.token_hex(8)
     os.environ[SERVE_RUN_ENV] = run_id  # /readyz of this run's workers says it
@@ -191,23 +235,29 @@ def serve(
         name="ready-banner",
         daemon=True,
     ).start()
+    stop_first = MotionStopFirst(adapter)
     try:
-        with _sigterm_as_exception():
-            try:
-                uvicorn.run(
-                    "api.main:create_app",
-                    factory=True,
-                    host=host,
-                    port=port,
-                    workers=workers,
-                    log_level=log_level,
-                    timeout_graceful_shutdown=5,
-                    log_config=_log_config(),
-                )
-            finally:
-                _stop_adapter(adapter, config.address, started)
-    except Terminated:
-        logger.info("stopped on SIGTERM")
+        run_uvicorn(
+            uvicorn.Config(
+                "api.main:create_app",
+                factory=True,
+                host=host,
+                port=port,
+                workers=workers,
+                log_level=log_level,
+                timeout_graceful_shutdown=graceful_shutdown_s,
+                log_config=_log_config(),
+            ),
+            on_signal=stop_first.signalled,
+        )
+    finally:
+        _stop_adapter(adapter, config.address, started)
+
+
+def _ignore_further_sigterm() -> None:
+    """Already stopping: a second SIGTERM must not leave us half-way out (main thread only)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def _stop_adapter(
@@ -216,8 +266,7 @@ def _stop_adapter(
     started: subprocess.Popen[bytes] | None,
 ) -> None:
     """Stop the adapter serving ``address`` (any motion first); further SIGTERMs wait for it."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # already stopping: not half-way out
+    _ignore_further_sigterm()
     adapter.close()
     logger.info("stopping the adapter (any motion first, under control)")
     pid = stop_adapter(address)

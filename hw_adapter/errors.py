@@ -171,7 +171,7 @@ class Refusal:
     check : str
         ``"validate"``, ``"finite"``, ``"table"``, ``"velocity"``, ``"acceleration"``,
         ``"start_tolerance"``, ``"approach"``, ``"homing"``, ``"estop"``, ``"busy"``,
-        ``"controller"``.
+        ``"controller"``, ``"shutdown"`` (the service is shutting down).
     detail : str
         What is wrong, with the values.
     time : float or None

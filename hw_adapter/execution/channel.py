@@ -36,6 +36,7 @@ __all__ = [
     "AdapterInfo",
     "Admit",
     "Command",
+    "Drain",
     "EStop",
     "Failed",
     "Hello",
@@ -123,11 +124,29 @@ class Status:
 
 
 @dataclass(frozen=True)
+class Drain:
+    """The service is shutting down: stop any motion now, refuse new ones while connected.
+
+    A controlled stop of the running execution; new executions (and homing)
+    are refused for as long as the connection that sent it stays open.
+    Replies the id of the execution it stopped (None: none was running).
+
+    Sent on the e-stop connection (never refused, never queued). Held by a
+    connection, not latched: a service killed before it stopped the adapter
+    leaves an adapter that accepts executions again.
+    """
+
+    reason: str
+
+
+@dataclass(frozen=True)
 class Shutdown:
     """Stop any motion under control, disconnect and exit; replies None first."""
 
 
-Command = Admit | Launch | Stop | EStop | NameEStop | Reset | Home | Simulate | Status | Shutdown
+Command = (
+    Admit | Launch | Stop | EStop | NameEStop | Drain | Reset | Home | Simulate | Status | Shutdown
+)
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from hw_adapter.errors import AdapterUnavailableError
 from hw_adapter.execution.channel import (
     Admit,
     Command,
+    Drain,
     EStop,
     Failed,
     Hello,
@@ -346,6 +347,16 @@ class AdapterClient:
     def name_estop(self, reason: str) -> str:
         """See :meth:`ExecutionManager.name_estop` (over the e-stop connection)."""
         return self._call(self._estops, NameEStop(reason), self.estop_timeout)
+
+    def drain(self, reason: str) -> str | None:
+        """The service is shutting down: stop any motion under control, refuse new executions.
+
+        Over the e-stop connection (never refused, never queued behind a
+        command); the adapter holds the drain while that connection stays
+        open, so until :meth:`close` (or this process's end). See
+        :meth:`ExecutionManager.drain`; the execution it stopped, or None.
+        """
+        return self._call(self._estops, Drain(reason), self.estop_timeout)
 
     def reset(self) -> None:
         """See :meth:`ExecutionManager.reset`."""

@@ -139,6 +139,7 @@ class ExecutionManager:
         self._history: OrderedDict[str, ExecutionRun] = OrderedDict()
         self._estop: str | None = None
         self._homing = False
+        self._drains: dict[int, str] = {}  # holder -> reason: the service is shutting down
         self._priority_refused = False
         self.homing_required = False
         self.recovered: list[str] = []
@@ -216,6 +217,9 @@ class ExecutionManager:
             out.append(Refusal("busy", f"execution {run.id} is running"))
         if self._estop is not None:
             out.append(Refusal("estop", f"e-stop latched ({self._estop}); reset first"))
+        draining = self.draining
+        if draining is not None:
+            out.append(Refusal("shutdown", f"the service is shutting down ({draining})"))
         if self._homing:
             out.append(Refusal("homing", "homing is under way"))
         elif self.homing_required:
@@ -340,6 +344,9 @@ class ExecutionManager:
                 self._history.popitem(last=False)
             if self._estop is not None:  # pressed between the checks and now
                 run.estop(self._estop)
+            draining = self.draining
+            if draining is not None:  # drained between the checks and now
+                run.request_stop(_drain_stop(draining))
             run.start()
             return run.status()
 
@@ -482,6 +489,44 @@ class ExecutionManager:
             latched, already, None if run is None else run.id, escalated, controllers
         )
 
+    def drain(self, holder: int, reason: str) -> str | None:
+        """The service is shutting down: stop the running execution under control, refuse new ones.
+
+        Returns at once (the stop goes on in the real-time loop). New
+        executions, and homing, are refused (check ``"shutdown"``) until
+        :meth:`release_drain` of every holder: the adapter's channel holds a
+        drain for as long as the connection that asked for it stays open.
+
+        Parameters
+        ----------
+        holder : int
+            Who holds it (a connection of the channel).
+        reason : str
+            Why, for the refusals and the execution's record (``"SIGTERM"``).
+
+        Returns
+        -------
+        str or None
+            The execution it stopped, or None when none was running.
+        """
+        self._drains[holder] = reason  # first: a launch under way now sees it and stops
+        run = self._current
+        if run is None or run.done.is_set():
+            return None
+        run.request_stop(_drain_stop(reason))
+        log.warning("drain (%s): stopping execution %s under control", reason, run.id[:8])
+        return run.id
+
+    def release_drain(self, holder: int) -> None:
+        """End ``holder``'s drain (nothing when it holds none)."""
+        if self._drains.pop(holder, None) is not None and not self._drains:
+            log.info("drain released: executions are accepted again")
+
+    @property
+    def draining(self) -> str | None:
+        """The reason of a drain held (the service is shutting down), or None."""
+        return next(iter(self._drains.values()), None)
+
     def name_estop(self, reason: str) -> str:
         """Give the latched e-stop its reason, when it arrives after the e-stop; the latch's reason.
 
@@ -553,6 +598,11 @@ class ExecutionManager:
                 raise EStopLatchedError(self._estop)
             if self._current is not None:
                 raise ExecutionRefusedError((Refusal("busy", "an execution is running"),))
+            draining = self.draining
+            if draining is not None:
+                raise ExecutionRefusedError(
+                    (Refusal("shutdown", f"the service is shutting down ({draining})"),)
+                )
             st = self.driver.status()
             problems = []
             for i, report in enumerate(st.reports):
@@ -609,3 +659,8 @@ class ExecutionManager:
             running=running,
             homing=self._homing,
         )
+
+
+def _drain_stop(reason: str) -> StopRequest:
+    """The controlled stop a drain asks for."""
+    return StopRequest(EndReason.SHUTDOWN, f"the service is shutting down ({reason})")

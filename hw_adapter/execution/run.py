@@ -150,6 +150,9 @@ class ExecutionRun:
         with self._lock:
             if self.state in TERMINAL:
                 return None
+            if self._estop is not None:  # an e-stop already under way: nothing to escalate
+                self._request = None
+                return None
             # A stop asked for is one in progress, whether the loop has taken it
             # yet or not: pending, taken (until the loop begins it) or under way.
             stop = self._request or self._taken

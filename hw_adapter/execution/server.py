@@ -27,6 +27,7 @@ from hw_adapter.execution.channel import (
     AdapterInfo,
     Admit,
     Command,
+    Drain,
     EStop,
     Failed,
     Hello,
@@ -209,14 +210,15 @@ class AdapterServer:
             log.exception("adapter: connection failed")
         finally:
             conn.close()
+            self.manager.release_drain(id(conn))  # a drain lasts as long as its connection
             with self._count_lock:
                 self._clients -= 1
 
     def _answer(self, conn: Connection, estop_only: bool) -> None:
         while not self._stopping.is_set():
             command = conn.recv()
-            if isinstance(command, EStop | NameEStop):  # first, never refused, never queued
-                conn.send(self._run(command))
+            if isinstance(command, EStop | NameEStop | Drain):  # first, never refused or queued
+                conn.send(self._run(command, id(conn)))
                 continue
             if estop_only:
                 conn.send(Failed(AdapterBusyError(0)))
@@ -237,15 +239,15 @@ class AdapterServer:
                 self.shutdown()
                 return
 
-    def _run(self, command: Command) -> Ok | Failed:
-        reply = self._execute(command)
+    def _run(self, command: Command, holder: int = 0) -> Ok | Failed:
+        reply = self._execute(command, holder)
         if isinstance(command, Admit | Status):
             return reply
         # What the command changed is in the telemetry before its reply is sent.
         seq = self._publish(refresh=True)
         return Ok(reply.value, seq) if isinstance(reply, Ok) else Failed(reply.error, seq)
 
-    def _execute(self, command: Command) -> Ok | Failed:
+    def _execute(self, command: Command, holder: int) -> Ok | Failed:
         m = self.manager
         try:
             value: Any
@@ -254,6 +256,8 @@ class AdapterServer:
                     value = m.estop(reason)
                 case NameEStop(reason):
                     value = m.name_estop(reason)
+                case Drain(reason):
+                    value = m.drain(holder, reason)
                 case Admit():
                     value = m.admit()
                 case Launch(approved, plan_id, info):

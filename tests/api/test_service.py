@@ -5,7 +5,9 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import logging
 import re
+import signal
 import socket
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -226,6 +228,34 @@ def test_serve_on_a_port_in_use_says_so_and_starts_nothing(monkeypatch, capsys, 
     assert f"port {port} on 127.0.0.1 is already in use" in err, err
     assert not (tmp_path / "store.sqlite3").exists()
     assert not (tmp_path / "adapter.sock").exists()
+
+
+def test_a_sigterm_while_the_adapter_starts_stops_it_and_exits_cleanly(
+    monkeypatch, caplog, tmp_path
+):
+    """SIGTERM while ``serve`` waits for its adapter to listen: serve's own handler is
+    installed by then (not the default action, which killed serve and left the adapter
+    starting); the adapter serving the address is stopped and serve returns."""
+    import api.serve
+
+    _serve_env(monkeypatch, tmp_path)
+    stopped: list[str] = []
+
+    def starting(address: str, *args: object, **kwargs: object) -> None:
+        handler = signal.getsignal(signal.SIGTERM)
+        assert callable(handler), f"SIGTERM during the adapter's start: {handler!r}"
+        handler(signal.SIGTERM, None)  # what the signal does here
+        raise AssertionError("the handler returned: the start would go on")
+
+    monkeypatch.setattr(api.serve, "connect_or_spawn", starting)
+    monkeypatch.setattr(api.serve, "stop_adapter", lambda address: stopped.append(address))
+    before = signal.getsignal(signal.SIGTERM)
+    with caplog.at_level(logging.INFO, logger="api.serve"):
+        api.serve.serve(port=free_port())
+    assert stopped == [str(tmp_path / "adapter.sock")]
+    assert "SIGTERM while the adapter started" in caplog.text
+    assert "stopped on SIGTERM" in caplog.text
+    assert signal.getsignal(signal.SIGTERM) is before  # restored on the way out
 
 
 class _Readyz(BaseHTTPRequestHandler):

@@ -266,6 +266,55 @@ def test_an_estop_is_answered_while_a_long_command_holds_the_adapter(rig, adapte
         assert [type(e) for e in failed] == [EStopLatchedError]  # homing did not go on
 
 
+def test_a_drain_stops_the_motion_and_lasts_as_long_as_its_connection(rig, adapter) -> None:
+    """What ``serve`` sends at SIGTERM: the running execution stops under control, and
+    nothing starts while the server's connection is open; once it closes (the server
+    ended, or was killed), the adapter accepts executions again."""
+    rig.hold_running = True
+    with adapter.client() as c:
+        c.home()
+        st = c.start(demo_plan(), Robot.paper(), DEMO_LIMITS)
+        rig.running.wait_arrived()  # held mid-plan
+        server = adapter.client()
+        assert server.drain("SIGTERM") == st.execution_id
+        rig.running.release()
+        end = wait_ended(c, st.execution_id)
+        assert end.state is ExecutionState.STOPPED and end.reason is EndReason.SHUTDOWN, end
+        assert "the service is shutting down (SIGTERM)" in end.detail
+        for attempt in (lambda: c.start(demo_plan(), Robot.paper(), DEMO_LIMITS), c.home):
+            with pytest.raises(ExecutionRefusedError) as info:
+                attempt()
+            assert [r.check for r in info.value.refusals] == ["shutdown"]
+        server.close()
+        end_by = time.monotonic() + TIMEOUT  # a liveness bound: the adapter sees the close
+        while rig.manager.draining is not None:
+            assert time.monotonic() < end_by, "the drain outlived its connection"
+            time.sleep(0.01)
+        again = c.start(demo_plan(), Robot.paper(), DEMO_LIMITS, approach=True)
+        assert wait_ended(c, again.execution_id).state is ExecutionState.COMPLETED
+
+
+def test_a_drain_is_answered_while_a_long_command_holds_the_adapter(rig, adapter) -> None:
+    """Like an e-stop: never queued behind a command, never refused for load."""
+    rig.hold_homing = True
+    clients = [adapter.client() for _ in range(5)]
+    try:
+        failed: list[BaseException] = []
+        threads = [threading.Thread(target=collect(c.home, failed)) for c in clients[:4]]
+        for t in threads:
+            t.start()
+        rig.homing.wait_arrived(4)  # every command slot is held
+        clients[4].estop_timeout = TIMEOUT
+        assert clients[4].drain("SIGTERM") is None  # nothing was moving
+        assert rig.manager.draining == "SIGTERM"
+        rig.homing.release()
+        for t in threads:
+            t.join(TIMEOUT)
+    finally:
+        for c in clients:
+            c.close()
+
+
 def test_commands_beyond_the_bound_are_refused_at_once_but_never_an_estop(rig, adapter) -> None:
     rig.hold_homing = True
     clients = [adapter.client() for _ in range(6)]

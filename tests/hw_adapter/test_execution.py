@@ -895,6 +895,80 @@ def test_an_estop_during_a_controlled_stop_escalates_it(make, plan, mode) -> Non
         assert sim.snapshot().faults & Fault.ESTOP  # the controllers received it
 
 
+def test_a_second_estop_during_the_first_ones_stop_escalates_nothing(make, plan) -> None:
+    """A controlled stop under way; the first e-stop escalates it, a second one at once
+    after (the execution still stopping) escalates nothing: the first did."""
+    m, _, _, _ = make()
+    outcome = []
+
+    def hook(k: int) -> None:
+        if k >= 150 and not hook.stopped:
+            hook.stopped = True
+            m.stop()
+        elif hook.stopped and not outcome and m.status().state is ExecutionState.STOPPING:
+            outcome.append(m.estop("first"))
+            assert m.status().state is ExecutionState.STOPPING  # the loop is here: not yet
+            outcome.append(m.estop("second"))
+
+    hook.stopped = False
+    eid, st = execute(m, plan, hook)
+    first, second = outcome
+    assert first.escalated == "stop_requested" and not first.already_latched
+    assert second.escalated is None, second
+    assert second.already_latched and second.reason == "first" and second.execution_id == eid
+    assert st.state is ExecutionState.ABORTED and st.reason is EndReason.ESTOP, st.detail
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_drain_stops_the_motion_and_refuses_new_ones_until_released(make, plan, mode) -> None:
+    m, rack, _, rec = make(config=MODES[mode])
+    stopped = []
+    eid, st = execute(m, plan, once_at(150, lambda: stopped.append(m.drain(1, "SIGTERM"))))
+    assert stopped == [eid]
+    assert st.state is ExecutionState.STOPPED and st.reason is EndReason.SHUTDOWN, st.detail
+    assert "the service is shutting down (SIGTERM)" in st.detail
+    assert st.plan_time is not None and st.plan_time < plan.duration
+    for sim in rack.controllers:  # a controlled stop: no fault latched (no e-stop)
+        assert not sim.snapshot().faults, sim.history[-5:]
+    assert m.drain(2, "SIGINT") is None  # nothing moving now
+    for attempt in (lambda: m.start(plan, approach=True), m.home):
+        with pytest.raises(ExecutionRefusedError) as info:
+            attempt()
+        assert [r.check for r in info.value.refusals] == ["shutdown"]
+        assert "the service is shutting down (SIGTERM)" in info.value.refusals[0].detail
+    m.release_drain(1)
+    with pytest.raises(ExecutionRefusedError):  # holder 2 still holds one
+        m.admit()
+    m.release_drain(2)
+    m.release_drain(3)  # holds none: nothing happens
+    _, again = execute(m, plan, approach=True)
+    assert again.state is ExecutionState.COMPLETED, again.detail
+    assert rec.executions[eid].reason is EndReason.SHUTDOWN
+
+
+def test_a_drain_that_comes_while_a_launch_checks_stops_it_in_its_first_cycle(
+    make, plan, monkeypatch
+) -> None:
+    """Drained after the launch's checks passed and before it started: the new
+    execution's stop is asked for in its first cycle (reason shutdown)."""
+    import hw_adapter.execution.manager as manager_module
+
+    m, _, _, rec = make()
+    checks = manager_module.check_track
+
+    def check_then_drain(*args, **kwargs):
+        refusals = checks(*args, **kwargs)
+        m.drain(7, "SIGTERM")  # the admission is already past: only the launch can see it
+        return refusals
+
+    monkeypatch.setattr(manager_module, "check_track", check_then_drain)
+    eid, st = execute(m, plan)
+    assert st.state is ExecutionState.STOPPED and st.reason is EndReason.SHUTDOWN, st.detail
+    stops = [e for e in rec.executions[eid].events if e.kind == "stop"]
+    assert stops and stops[0].data["reason"] == "shutdown", stops
+    assert stops[0].t <= 1.0 / m.config.rate_hz, stops  # asked for in its first cycle
+
+
 def test_estop_latches_until_reset_and_reset_refused_while_fault_persists(make, plan) -> None:
     m, rack, _, _ = make()
     _, st = execute(m, plan, once_at(150, lambda: m.estop("test")))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket as socket_module
 import subprocess
 import sys
 import uuid
@@ -25,8 +26,16 @@ import numpy as np
 import pytest
 
 from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
-from hw_adapter.execution.process import default_address, process_alive, stop_adapter, wait_gone
+from hw_adapter.errors import ExecutionRefusedError
+from hw_adapter.execution.process import (
+    connect,
+    default_address,
+    process_alive,
+    stop_adapter,
+    wait_gone,
+)
 from hw_adapter.protocol import DriveState
+from planner.model.limits import Limits
 from planner.planning.toppra.planner import plan_path
 from planner.robot import Robot
 from tests.api.test_executions import SLOW, _pose, execute, long_plan, store_plan, wait_progress
@@ -155,15 +164,11 @@ def test_sigterm_mid_execution_stops_the_drives_and_ends_the_adapter(
         server.stop()
 
 
-def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> None:
-    """``kill -TERM`` of ``planar-robot serve`` mid-move (the process only, not its group):
-    the server stops the motion under control, then the adapter, and exits with status 0;
-    the execution is recorded ``stopped``. (uvicorn re-raises the SIGTERM it handled; with
-    the default action that killed serve before it stopped the adapter, which went on.)"""
-    url = sqlite_url(tmp_path / "store.sqlite3")
-    plan = _longer_plan()
-    plan_id = _stored(url, plan)
-    socket = default_address(f"serve-sigterm {uuid.uuid4()}")
+def _serve(tmp_path: Path, url: str, socket: str, *args: str) -> tuple[subprocess.Popen, Path, str]:
+    """``planar-robot serve`` on a free port (its own session), mock controller, FAKE planner.
+
+    Returns the process, its log and its base URL, once it answers ``/readyz``.
+    """
     log = tmp_path / "serve.log"
     env = {
         **os.environ,
@@ -177,17 +182,44 @@ def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> N
     port = free_port()
     argv = [
         str(Path(sys.executable).parent / "planar-robot"), "serve", "--port", str(port),
-        "--database-url", url,
+        "--database-url", url, *args,
     ]  # fmt: skip
     with log.open("ab") as out:
         process = subprocess.Popen(
             argv, cwd=tmp_path, env=env, stdout=out, stderr=out, start_new_session=True
         )
+    base = f"http://127.0.0.1:{port}"
+    try:
+        wait_ready(base, process, log, START_S)  # a first start compiles kernels
+    except BaseException:
+        _end(process, socket, None)
+        raise
+    return process, log, base
+
+
+def _end(process: subprocess.Popen, socket: str, adapter_pid: int | None) -> None:
+    """Whatever a test left running: the server's group, the adapter."""
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(10)
+    stop_adapter(socket)
+    if adapter_pid is not None and process_alive(adapter_pid):
+        os.kill(adapter_pid, signal.SIGKILL)
+
+
+def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> None:
+    """``kill -TERM`` of ``planar-robot serve`` mid-move (the process only, not its group):
+    the server stops the motion under control, then the adapter, and exits with status 0;
+    the execution is recorded ``stopped``. (uvicorn re-raises the SIGTERM it handled; with
+    the default action that killed serve before it stopped the adapter, which went on.)"""
+    url = sqlite_url(tmp_path / "store.sqlite3")
+    plan = _longer_plan()
+    plan_id = _stored(url, plan)
+    socket = default_address(f"serve-sigterm {uuid.uuid4()}")
+    process, log, base = _serve(tmp_path, url, socket)
     pid = None
     try:
-        server = SimpleNamespace(url=f"http://127.0.0.1:{port}")
-        wait_ready(server.url, process, log, START_S)  # a first start compiles kernels
-        eid, pid = _moving(server, plan_id)  # type: ignore[arg-type]
+        eid, pid = _moving(SimpleNamespace(url=base), plan_id)  # type: ignore[arg-type]
         os.kill(process.pid, signal.SIGTERM)
         assert process.wait(RUN_S) == 0, log.read_text()[-3000:]
         assert wait_gone(pid, EXIT_SLACK_S), f"adapter {pid} still runs:\n{log.read_text()}"
@@ -198,9 +230,71 @@ def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> N
         assert "stopping the adapter (any motion first, under control)" in text, text[-3000:]
         assert f"adapter {pid} stopped" in text, text[-3000:]
     finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait(10)
-        stop_adapter(socket)
-        if pid is not None and process_alive(pid):
-            os.kill(pid, signal.SIGKILL)
+        _end(process, socket, pid)
+
+
+def _response_in_flight(base: str, plan_id: str) -> socket_module.socket:
+    """A trajectory download whose body this test does not read: a request in flight.
+
+    Its status line has arrived (the route runs); the body, 25 MB of CSV at
+    2 kHz, fills the socket buffers and holds the response, and so uvicorn's
+    graceful shutdown, until the socket is closed.
+    """
+    host, port = base.removeprefix("http://").split(":")
+    sock = socket_module.socket()
+    sock.setsockopt(socket_module.SOL_SOCKET, socket_module.SO_RCVBUF, 4096)
+    sock.settimeout(RUN_S)
+    sock.connect((host, int(port)))
+    sock.sendall(
+        f"GET /v1/plans/{plan_id}/trajectory?rate_hz=2000 HTTP/1.1\r\nHost: {host}\r\n"
+        f"Authorization: Bearer {ADMIN}\r\nAccept: text/csv\r\n\r\n".encode()
+    )
+    head = sock.recv(64)
+    assert head.startswith(b"HTTP/1.1 200"), head
+    return sock
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sigterm_to_serve_stops_the_motion_before_the_requests_in_flight_end(
+    tmp_path: Path, workers: int
+) -> None:
+    """The motion stops at the signal, not once uvicorn's graceful shutdown is over.
+
+    A download is held in flight and the graceful shutdown may wait 600 s for it:
+    the execution must still end ``stopped`` (reason shutdown, "the service is
+    shutting down (SIGTERM)") while ``serve`` waits, and nothing may start then.
+    Once the download is dropped, serve exits 0 and stops the adapter.
+    """
+    url = sqlite_url(tmp_path / "store.sqlite3")
+    plan = _longer_plan()
+    plan_id = _stored(url, plan)
+    socket = default_address(f"serve-stop-first {uuid.uuid4()}")
+    process, log, base = _serve(
+        tmp_path, url, socket, "--graceful-shutdown-s", "600", "--workers", str(workers)
+    )
+    pid = None
+    try:
+        eid, pid = _moving(SimpleNamespace(url=base), plan_id)  # type: ignore[arg-type]
+        held = _response_in_flight(base, plan_id)
+        os.kill(process.pid, signal.SIGTERM)
+        with connect(socket) as adapter:
+            status = adapter.wait_recorded(eid, RUN_S)  # a liveness bound, not a timing
+            assert status is not None and status.finished, (status, log.read_text()[-3000:])
+            assert process.poll() is None, "serve ended: the test held nothing in flight"
+            assert (status.state.value, status.reason.value) == ("stopped", "shutdown"), (
+                status.detail,
+                status.events if hasattr(status, "events") else None,
+                log.read_text()[-4000:],
+            )
+            assert "the service is shutting down (SIGTERM)" in status.detail, status.detail
+            with pytest.raises(ExecutionRefusedError) as refused:
+                adapter.start(plan, Robot.paper(), Limits(), approach=True)
+            assert [r.check for r in refused.value.refusals] == ["shutdown"]
+        held.close()
+        assert process.wait(RUN_S) == 0, log.read_text()[-3000:]
+        assert wait_gone(pid, EXIT_SLACK_S), f"adapter {pid} still runs:\n{log.read_text()}"
+        text = log.read_text()
+        assert "SIGTERM: stopping any motion under control" in text, text[-3000:]
+        assert f"SIGTERM: execution {eid} stopping" in text, text[-3000:]
+    finally:
+        _end(process, socket, pid)
