@@ -202,11 +202,33 @@ def parse_line_endpoint(item: str, url: str = "", scheme: str = "") -> LineEndpo
             raise ControllerUrlError(url, item, "a serial controller is serial:///dev/ttyX")
         return LineEndpoint("serial", device=rest)
     if scheme == "tcp":
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit() or not 0 < int(port) < 65536:
-            raise ControllerUrlError(url, item, "a TCP controller is tcp://host:port")
-        return LineEndpoint("tcp", host=host, port=int(port))
+        host, port = _tcp_host_port(url, item, rest)
+        return LineEndpoint("tcp", host=host, port=port)
     raise ControllerUrlError(url, item, f"the controller is {_GRAMMAR}")
+
+
+def _tcp_host_port(url: str, item: str, rest: str) -> tuple[str, int]:
+    """The host and port of a TCP controller (``rest``: ``host:port``); what is wrong, if not.
+
+    Raises
+    ------
+    ControllerUrlError
+        No host, no port, a port that is not a number, or one outside 1-65535.
+    """
+    host, colon, port = rest.rpartition(":")
+
+    def refused(what: str) -> ControllerUrlError:
+        return ControllerUrlError(url, item, f"{what}; a TCP controller is tcp://host:port")
+
+    if not colon or not port:
+        raise refused("the port is missing")
+    if not host:
+        raise refused("the host is missing")
+    if not (port.isascii() and port.isdigit()):
+        raise refused(f"port {port!r} is not a number")
+    if not 0 < int(port) < 65536:
+        raise refused(f"port {port} is out of range 1-65535")
+    return host, int(port)
 
 
 def _parse_line(url: str, text: str) -> LineAddress:

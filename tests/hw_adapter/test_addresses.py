@@ -51,8 +51,15 @@ def test_line_lists_inherit_the_scheme():
     ("url", "message"),
     [
         ("tcp://127.0.0.1:4001", "three comma-separated addresses, not 1"),
-        ("tcp://host,b:1,c:2", "tcp://host:port"),
-        ("tcp://host:99999,b:1,c:2", "tcp://host:port"),
+        ("tcp://host,b:1,c:2", "the port is missing; a TCP controller is tcp://host:port"),
+        ("tcp://host:,b:1,c:2", "the port is missing; a TCP controller is tcp://host:port"),
+        ("tcp://:4001,b:1,c:2", "the host is missing; a TCP controller is tcp://host:port"),
+        ("tcp://host:http,b:1,c:2", "port 'http' is not a number; a TCP controller is"),
+        ("tcp://host:-1,b:1,c:2", "port '-1' is not a number"),
+        ("tcp://host:\u0664\u0660\u0660\u0661,b:1,c:2", "is not a number"),  # Arabic-Indic
+        ("tcp://host:70000,b:1,c:2", "port 70000 is out of range 1-65535; a TCP controller"),
+        ("tcp://host:0,b:1,c:2", "port 0 is out of range 1-65535"),
+        ("tcp://a:1,b:65536,c:2", "port 65536 is out of range 1-65535"),
         ("serial://ttyUSB0,b,c", "serial:///dev/ttyX"),
         ("127.0.0.1:4001,b:1,c:2", "'mock', 'sim'"),
         ("can://x", "'mock', 'sim'"),
@@ -82,6 +89,18 @@ def test_line_lists_inherit_the_scheme():
 def test_bad_urls_are_refused_naming_the_part(url, message):
     with pytest.raises(ControllerUrlError, match=re.escape(message)):
         parse_controller_url(url)
+
+
+def test_a_tcp_port_refusal_names_the_item_and_the_ports_bounds_are_taken():
+    with pytest.raises(ControllerUrlError) as err:
+        parse_controller_url("tcp://a:1,b:65536,c:2")
+    assert err.value.part == "b:65536"
+    assert str(err.value) == (
+        "controller 'tcp://a:1,b:65536,c:2' ('b:65536'): port 65536 is out of range 1-65535; "
+        "a TCP controller is tcp://host:port"
+    )
+    ends = parse_controller_url("tcp://a:1,b:65535,c:4001").endpoints
+    assert [(e.host, e.port) for e in ends] == [("a", 1), ("b", 65535), ("c", 4001)]
 
 
 def test_canopen_defaults_and_parameters():
