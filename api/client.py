@@ -9,6 +9,8 @@
                                 {"position": [0.05, 0, 0.13], "rpy_deg": [0, 0, 10]}])
         plan = api.wait_for_plan(plan.id)          # raises PlanFailedError if it failed
         samples = api.trajectory(plan.id, rate_hz=1000)   # structured array: samples["t"], ...
+        run = api.wait_for_execution(api.execute(plan.id, approach=True).id)
+        print(run.state, run.reason, run.detail)   # completed, or stopped/aborted and why
 
 Responses are the service's own models (:mod:`api.schemas`); errors raise
 :class:`ApiError` carrying the RFC 9457 problem.
@@ -26,16 +28,24 @@ import httpx
 import numpy as np
 
 from api.schemas import (
+    ControllerResource,
+    EStopResult,
+    ExecutionList,
+    ExecutionResource,
     ForwardResponse,
     InverseResponse,
     PlanList,
     PlanResource,
     PoseOut,
     RobotInfo,
+    TrackingResponse,
     ValidateResponse,
 )
 
-__all__ = ["ApiError", "PlanFailedError", "PlanningClient"]
+__all__ = ["ApiError", "ExecutionTimeoutError", "PlanFailedError", "PlanningClient"]
+
+EXECUTION_ENDS = frozenset({"completed", "stopped", "aborted"})
+"""The states an execution ends in (``ExecutionResource.state``)."""
 
 
 class ApiError(Exception):
@@ -79,6 +89,28 @@ class PlanFailedError(Exception):
         super().__init__(f"plan {plan.id} failed: {detail}")
 
 
+class ExecutionTimeoutError(TimeoutError):
+    """An execution had not ended when :meth:`PlanningClient.wait_for_execution` gave up.
+
+    The execution is left as it is (nothing was stopped).
+
+    Attributes
+    ----------
+    execution : ExecutionResource
+        The last answer: ``execution.state`` is the state it was still in.
+    timeout : float
+        How long it was waited for, s.
+    """
+
+    def __init__(self, execution: ExecutionResource, timeout: float) -> None:
+        self.execution = execution
+        self.timeout = timeout
+        super().__init__(
+            f"execution {execution.id} still {execution.state} after {timeout} s "
+            f"(progress {execution.progress})"
+        )
+
+
 class PlanningClient:
     """Client of one planning service.
 
@@ -89,11 +121,16 @@ class PlanningClient:
     token : str
         API token (scopes ``read``, and ``plan`` to create plans).
     timeout : float
-        Per-request timeout, s.
+        Per-request timeout, s (not the e-stop's: :attr:`ESTOP_TIMEOUT_S`).
     transport : httpx.BaseTransport, optional
         For tests (e.g. ``httpx.ASGITransport`` is async-only; use a mounted
         TestClient's transport or a real server).
     """
+
+    ESTOP_TIMEOUT_S = 4.0
+    """The e-stop's own timeout, s: longer than the service's wait for the adapter
+    (``AdapterClient.estop_timeout``, 3 s, after which it answers 503), short
+    enough that a caller learns soon that an e-stop was not confirmed."""
 
     def __init__(
         self,
@@ -254,3 +291,157 @@ class PlanningClient:
             body["payload"] = payload
         r = self._request("POST", "/v1/plans/validate", json=body)
         return ValidateResponse.model_validate(r.json())
+
+    # executions ----------------------------------------------------------------
+
+    def execute(
+        self, plan_id: str, *, approach: bool = False, payload: dict[str, Any] | None = None
+    ) -> ExecutionResource:
+        """Run a done plan on the controller; the execution as it started (202).
+
+        Sent once, never retried (it moves the robot). Follow it with
+        :meth:`wait_for_execution` or :meth:`get_execution`.
+
+        Parameters
+        ----------
+        plan_id : str
+            A plan whose status is ``done``.
+        approach : bool
+            Move to the plan's first set-point first (a certified approach plan)
+            when the motors are beyond the start tolerance; refused otherwise.
+        payload : dict, optional
+            What the platform carries (``Payload.to_dict()`` form); the cell's
+            configured payload when omitted. The plan must have been made for it.
+
+        Raises
+        ------
+        ApiError
+            404 unknown plan; 409 ``plan-not-done`` (``status_of_plan``),
+            ``execution-running`` (``running``) or ``payload-mismatch``; 422
+            ``execution-refused`` whose ``refusals`` say why (``check``:
+            ``estop`` while the e-stop is latched, ``homing``,
+            ``start_tolerance``, ...; ``next_steps`` the call that clears each).
+        """
+        body: dict[str, Any] = {"plan_id": plan_id, "approach": approach}
+        if payload is not None:
+            body["payload"] = payload
+        r = self._request("POST", "/v1/executions", json=body)
+        return ExecutionResource.model_validate(r.json())
+
+    def get_execution(self, execution_id: str) -> ExecutionResource:
+        """An execution's state, progress and tracking error (404: unknown id)."""
+        r = self._request("GET", f"/v1/executions/{execution_id}")
+        return ExecutionResource.model_validate(r.json())
+
+    def list_executions(
+        self, *, plan_id: str | None = None, limit: int | None = None, offset: int | None = None
+    ) -> ExecutionList:
+        """A page of executions (of one plan), newest first."""
+        filters = {"plan_id": plan_id, "limit": limit, "offset": offset}
+        params = {k: v for k, v in filters.items() if v is not None}
+        r = self._request("GET", "/v1/executions", params=params)
+        return ExecutionList.model_validate(r.json())
+
+    def wait_for_execution(
+        self, execution_id: str, *, timeout: float = 60.0, poll_s: float = 0.05
+    ) -> ExecutionResource:
+        """Poll until the execution has ended: ``completed``, ``stopped`` or ``aborted``.
+
+        Every end is returned, not raised: check ``state`` (and ``reason``,
+        ``detail``). Raises :class:`ExecutionTimeoutError` (a ``TimeoutError``
+        carrying the last answer) when it has not ended within ``timeout``, s;
+        the execution goes on.
+        """
+        end = time.monotonic() + timeout
+        while True:
+            execution = self.get_execution(execution_id)
+            if execution.state in EXECUTION_ENDS:
+                return execution
+            if time.monotonic() >= end:
+                raise ExecutionTimeoutError(execution, timeout)
+            time.sleep(poll_s)
+
+    def tracking(self, execution_id: str) -> TrackingResponse:
+        """Set-points sent and motor positions measured against time (decimated, as stored)."""
+        r = self._request("GET", f"/v1/executions/{execution_id}/tracking")
+        return TrackingResponse.model_validate(r.json())
+
+    def stop_execution(self, execution_id: str) -> ExecutionResource:
+        """Ask for a controlled stop; the execution at once (``stopping``, then ``stopped``).
+
+        Raises
+        ------
+        ApiError
+            404 unknown id; 409 ``execution-not-running`` when it has ended
+            (``state``, ``reason``).
+        """
+        r = self._request("POST", f"/v1/executions/{execution_id}/stop")
+        return ExecutionResource.model_validate(r.json())
+
+    # the controller ------------------------------------------------------------
+
+    def controller(self) -> ControllerResource:
+        """The controllers (connection, homing, e-stop latch, faults, positions), the adapter.
+
+        Raises
+        ------
+        ApiError
+            503 ``adapter-unavailable`` when the adapter process does not answer.
+        """
+        return ControllerResource.model_validate(self._request("GET", "/v1/controller").json())
+
+    def estop(self, reason: str | None = None, *, timeout: float | None = None) -> EStopResult:
+        """E-stop: latch, and abort any motion; what it did (``EStopResult``).
+
+        A safety call: sent at once and exactly once, never retried, never
+        delayed by the client, and bounded by a timeout of its own,
+        ``timeout`` (s; :attr:`ESTOP_TIMEOUT_S` when omitted), not the
+        client's. The service latches before it reads ``reason``, so the
+        reason never makes it refuse. Executions are then refused until
+        :meth:`reset`.
+
+        Raises
+        ------
+        ApiError
+            503 ``adapter-unavailable``: the e-stop was **not** delivered (the
+            controllers' watchdogs stop a motion whose adapter is gone).
+        httpx.TransportError
+            No answer (``httpx.TimeoutException`` after ``timeout``): whether it
+            latched is unknown; use the cell's hardware e-stop.
+        """
+        limit = self.ESTOP_TIMEOUT_S if timeout is None else timeout
+        body = None if reason is None else {"reason": reason}
+        r = self._request("POST", "/v1/controller/estop", json=body, timeout=limit)
+        return EStopResult.model_validate(r.json())
+
+    def reset(self) -> ControllerResource:
+        """Release the e-stop latch and clear the controllers' faults; the controller.
+
+        Raises
+        ------
+        ApiError
+            409 ``reset-refused`` (``persisting`` names each cause) while a
+            cause persists or a motion is still stopping; nothing is cleared.
+            503 when a controller does not answer, or ``adapter-busy`` with
+            ``retry_after`` (not retried here).
+        """
+        return ControllerResource.model_validate(
+            self._request("POST", "/v1/controller/reset").json()
+        )
+
+    def home(self) -> ControllerResource:
+        """Home the three controllers (they move); the controller. Never retried.
+
+        Waits for the homing to end: on real controllers pass the client a
+        ``timeout`` longer than the homing (the service waits up to 60 s).
+
+        Raises
+        ------
+        ApiError
+            409 ``estop-latched``, ``execution-running`` or ``homing-refused``
+            (``problems``, one per motor; nothing moved); 503 when a controller
+            does not answer.
+        """
+        return ControllerResource.model_validate(
+            self._request("POST", "/v1/controller/home").json()
+        )

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from api.client import ApiError, ExecutionTimeoutError, PlanningClient
+from api.schemas import ControllerResource, EStopResult, ExecutionResource
 from api.settings import Settings
 from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
 from planner.model.limits import Limits
@@ -582,6 +584,132 @@ def test_homing_with_a_latched_fault_is_refused_before_any_motor_moves(app_clien
     assert r.json()["problems"] == ["motor 1: faults FOLLOWING; reset first"]
     states = client.get("/v1/controller", headers=auth()).json()["states"]
     assert "HOMING" not in states
+
+
+# The Python client (api.client.PlanningClient) on the same app --------------------------
+
+
+@pytest.fixture
+def api(client) -> PlanningClient:
+    return PlanningClient("http://testserver", ADMIN, transport=client._transport)
+
+
+def _problem_type(err: pytest.ExceptionInfo[ApiError]) -> str:
+    return err.value.problem["type"].removeprefix("urn:planar-robot:problem:")
+
+
+def test_client_executes_a_plan_and_waits_for_its_end(api, plans) -> None:
+    started = api.execute(plans["short"], approach=True)
+    assert isinstance(started, ExecutionResource) and started.plan_id == plans["short"]
+    assert started.payload_from == "cell" and started.payload is None  # none stated
+    done = api.wait_for_execution(started.id, timeout=TIMEOUT)
+    assert (done.state, done.reason) == ("completed", "completed"), done
+    assert done.progress == 1.0 and done.finished_at is not None
+    assert done.duration == pytest.approx(short_plan().duration)
+    assert api.get_execution(started.id) == done  # the record, once ended
+    listed = api.list_executions(plan_id=plans["short"], limit=200)
+    assert started.id in [e.id for e in listed.items] and listed.limit == 200
+    tracking = api.tracking(started.id)
+    assert tracking.state == "completed" and tracking.execution_id == started.id
+    plan_times = [t for t in tracking.setpoints.plan_time if t is not None]
+    assert plan_times == sorted(plan_times) and 0.0 <= plan_times[0] <= plan_times[-1]
+    assert plan_times[-1] <= short_plan().duration + 1e-6
+    # The decimation keeps each bucket's peak: the largest error survives.
+    assert max(tracking.tracking_error) == pytest.approx(done.max_tracking_error, rel=1e-5)
+    controller = api.controller()
+    assert controller.controller == "mock" and controller.running is None
+    # It ended at the plan's last set-point.
+    assert np.allclose(controller.positions, short_plan().motors[-1], atol=1e-3)
+
+
+def test_client_stops_a_long_execution_midway(api, plans) -> None:
+    eid = api.execute(plans["long"], approach=True).id
+    end = time.monotonic() + TIMEOUT
+    while (running := api.get_execution(eid)).state not in FINAL:
+        if (running.progress or 0.0) >= 0.1:
+            break
+        assert time.monotonic() < end, running
+        time.sleep(0.02)
+    assert running.state == "running", running
+    # Waiting no time at all gives up at once, saying where it was; nothing is stopped.
+    with pytest.raises(ExecutionTimeoutError) as late:
+        api.wait_for_execution(eid, timeout=0.0)
+    assert isinstance(late.value, TimeoutError) and late.value.execution.state == "running"
+    assert "still running" in str(late.value)
+    stopping = api.stop_execution(eid)
+    assert stopping.id == eid and stopping.state in ("running", "stopping", "stopped")
+    ended = api.wait_for_execution(eid, timeout=TIMEOUT)
+    assert (ended.state, ended.reason) == ("stopped", "stop_requested"), ended
+    assert ended.progress is not None and 0.1 <= ended.progress < 1.0
+    with pytest.raises(ApiError) as again:
+        api.stop_execution(eid)
+    assert again.value.status == 409 and _problem_type(again) == "execution-not-running"
+    assert again.value.problem["state"] == "stopped"
+
+
+def test_client_estop_aborts_and_latches_until_reset(api, plans) -> None:
+    eid = api.execute(plans["long"], approach=True).id
+    end = time.monotonic() + TIMEOUT
+    while api.get_execution(eid).state in ("pending", "approaching"):
+        assert time.monotonic() < end
+        time.sleep(0.02)
+    stopped = api.estop(reason="client test")
+    assert isinstance(stopped, EStopResult) and stopped.latched and not stopped.already_latched
+    assert stopped.reason == "client test" and stopped.controller.estop_latched
+    aborted = api.wait_for_execution(eid, timeout=TIMEOUT)
+    assert (aborted.state, aborted.reason) == ("aborted", "estop"), aborted
+    # Latched: a new execution is refused (a 422 whose refusals name the e-stop and the
+    # call that clears it), homing is a 409, a second e-stop keeps the first reason.
+    with pytest.raises(ApiError) as refused:
+        api.execute(plans["short"], approach=True)
+    assert refused.value.status == 422 and _problem_type(refused) == "execution-refused"
+    assert "estop" in {x["check"] for x in refused.value.problem["refusals"]}
+    assert "reset: POST /v1/controller/reset" in refused.value.problem["next_steps"]
+    with pytest.raises(ApiError) as home:
+        api.home()
+    assert home.value.status == 409 and _problem_type(home) == "estop-latched"
+    second = api.estop()
+    assert second.already_latched and second.reason == "client test"
+    assert api.controller().estop_latched
+    released = api.reset()
+    assert isinstance(released, ControllerResource) and not released.estop_latched
+    again = api.wait_for_execution(api.execute(plans["short"], approach=True).id, timeout=TIMEOUT)
+    assert again.state == "completed", again
+    homed = api.home()
+    assert homed.homed and not homed.homing_required
+
+
+def test_client_errors_are_api_errors_with_the_problem(app_client, client, api) -> None:
+    for call in (api.get_execution, api.tracking, api.stop_execution, api.execute):
+        with pytest.raises(ApiError) as err:
+            call("no-such-id")
+        assert err.value.status == 404 and _problem_type(err) == "not-found", call
+    store = app_client[0].state.services.store
+    queued = str(uuid.uuid4())
+    store.create(
+        plan_id=queued,
+        name=None,
+        method="path",
+        request={},
+        waypoint_count=2,
+        limits={},
+        idempotency_key=None,
+        request_hash="0" * 64,
+        owner="nobody",
+        lease_s=3600.0,
+    )
+    try:
+        with pytest.raises(ApiError) as not_done:
+            api.execute(queued)
+        assert not_done.value.status == 409 and _problem_type(not_done) == "plan-not-done"
+        assert not_done.value.problem["status_of_plan"] == "queued"
+    finally:
+        store.delete(queued)
+    reader = PlanningClient("http://testserver", READER, transport=client._transport)
+    with pytest.raises(ApiError) as forbidden:
+        reader.estop()
+    assert forbidden.value.status == 403
+    assert not api.controller().estop_latched  # a refused e-stop latched nothing
 
 
 def adapter_gone(settings: Settings, timeout: float = TIMEOUT) -> None:

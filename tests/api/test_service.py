@@ -21,6 +21,7 @@ from api.cli import main as cli_main
 from api.client import ApiError, PlanFailedError, PlanningClient
 from api.encoding.negotiation import choose
 from api.planning.states import InvalidTransitionError, PlanStatus, check_transition
+from api.schemas import ExecutionResource
 from api.settings import Settings, load_settings
 from tests.support.api import (
     ADMIN,
@@ -329,3 +330,62 @@ def test_the_client_retries_a_full_queue_after_its_retry_after_header(monkeypatc
     with pytest.raises(pydantic.ValidationError):  # the 202's minimal body is not a plan
         client.create_plan([{"position": [0, 0, 0.13]}, {"position": [0.01, 0, 0.13]}])
     assert slept == [7.0, 7.0]
+
+
+def _execution(state: str) -> dict[str, object]:
+    """A minimal execution answer in ``state`` (the service's own model, as JSON)."""
+    eid = "e" * 8
+    return ExecutionResource(
+        id=eid, plan_id="p", state=state, reason=None, detail="", created_at="2026-01-01T00:00:00Z",
+        finished_at=None, approach=False, progress=None, plan_time=None, duration=0.2,
+        tracking_error=None, max_tracking_error=None, underruns=None, timing=None,
+        links={"self": f"/v1/executions/{eid}", "tracking": "t", "stop": "s", "plan": None},
+    ).model_dump(mode="json")  # fmt: skip
+
+
+def test_the_client_waits_for_an_execution_to_end_polling_at_its_pace(monkeypatch):
+    states = iter(["pending", "approaching", "running", "stopping", "stopped"])
+    seen: list[str] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        seen.append(f"{request.method} {request.url.path}")
+        return httpx.Response(200, json=_execution(next(states)))
+
+    slept: list[float] = []
+    monkeypatch.setattr("api.client.time.sleep", slept.append)
+    client = PlanningClient("http://x", "t", transport=httpx.MockTransport(handler))
+    ended = client.wait_for_execution("e" * 8, timeout=3600.0, poll_s=0.25)
+    assert ended.state == "stopped"  # a stop is an end: returned, not raised
+    assert seen == ["GET /v1/executions/eeeeeeee"] * 5 and slept == [0.25] * 4
+
+
+def test_the_client_sends_an_estop_once_with_its_own_short_timeout(monkeypatch):
+    sent: list[httpx.Request] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        sent.append(request)
+        problem = {"type": "urn:planar-robot:problem:adapter-unavailable", "title": "Adapter"}
+        return httpx.Response(503, json=problem, headers={"Retry-After": "1"})
+
+    slept: list[float] = []
+    monkeypatch.setattr("api.client.time.sleep", slept.append)
+    client = PlanningClient("http://x", "t", timeout=30.0, transport=httpx.MockTransport(handler))
+    short = PlanningClient.ESTOP_TIMEOUT_S
+    assert short < 30.0
+    for kw, limit in (({}, short), ({"timeout": 0.5}, 0.5)):
+        with pytest.raises(ApiError) as err:
+            client.estop("door", **kw)
+        assert err.value.status == 503 and err.value.retry_after == 1.0
+        assert sent[-1].extensions["timeout"] == dict.fromkeys(
+            ("connect", "read", "write", "pool"), limit
+        )
+    assert len(sent) == 2 and slept == []  # never retried, never delayed
+    assert json.loads(sent[0].content) == {"reason": "door"}
+    # Without a reason, no body: the service records "operator".
+    with pytest.raises(ApiError):
+        client.estop()
+    assert sent[-1].content == b""
+    # Other requests keep the client's timeout; a motion is not retried either.
+    with pytest.raises(ApiError):
+        client.execute("p")
+    assert sent[-1].extensions["timeout"]["read"] == 30.0 and len(sent) == 4 and slept == []
