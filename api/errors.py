@@ -23,6 +23,7 @@ from __future__ import annotations
 import email.message
 import logging
 import re
+import sys
 import uuid
 from dataclasses import asdict
 from typing import Any
@@ -65,6 +66,7 @@ __all__ = [
     "PROBLEM_MEDIA_TYPE",
     "ProblemError",
     "install_problem_handlers",
+    "json_nesting_detail",
     "plan_problem",
     "problem_from_error",
     "problem_from_hardware",
@@ -366,6 +368,19 @@ def _is_json_media(content_type: str | None) -> bool:
     )
 
 
+def json_nesting_detail() -> str:
+    """Why a body nested deeper than the JSON parser reads is refused.
+
+    ``json.loads`` raises ``RecursionError``, not ``JSONDecodeError``, for
+    arrays and objects nested beyond Python's recursion limit (less the
+    server's own call depth); no body of this service nests more than a few levels.
+    """
+    return (
+        "its arrays and objects nest deeper than the JSON parser reads "
+        f"(about {sys.getrecursionlimit()} levels, Python's recursion limit)"
+    )
+
+
 def _validation_errors(
     exc: RequestValidationError, content_type: str | None
 ) -> list[dict[str, Any]]:
@@ -466,6 +481,22 @@ def problem_from_hardware(exc: HardwareError) -> tuple[int, dict[str, Any], dict
     return status, problem, headers
 
 
+def _invalid_response(request: Request, errors: list[dict[str, Any]]) -> JSONResponse:
+    """A 422 ``validation`` problem: ``errors``, the first one in its ``detail``."""
+    first = errors[0] if errors else {}
+    where = first.get("pointer", first.get("parameter", ""))
+    detail = f"{where or 'body'}: {first.get('detail', 'invalid')}"
+    if len(errors) > 1:
+        detail += f" (and {len(errors) - 1} more)"
+    problem = {
+        "type": problem_type("validation"),
+        "title": "Invalid request",
+        "detail": detail,
+        "errors": errors,
+    }
+    return problem_response(request, 422, problem)
+
+
 def install_problem_handlers(app: FastAPI) -> None:
     """Answer every error of ``app`` as a problem."""
 
@@ -476,22 +507,21 @@ def install_problem_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors = _validation_errors(exc, request.headers.get("content-type"))
-        first = errors[0] if errors else {}
-        where = first.get("pointer", first.get("parameter", ""))
-        detail = f"{where or 'body'}: {first.get('detail', 'invalid')}"
-        if len(errors) > 1:
-            detail += f" (and {len(errors) - 1} more)"
-        problem = {
-            "type": problem_type("validation"),
-            "title": "Invalid request",
-            "detail": detail,
-            "errors": errors,
-        }
-        return problem_response(request, 422, problem)
+        return _invalid_response(request, errors)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         status = exc.status_code
+        if status == 400 and isinstance(exc.__cause__, RecursionError):
+            # FastAPI answers any error of json.loads but JSONDecodeError with a bare 400;
+            # nesting too deep is malformed JSON for this service, a 422 like the others.
+            too_deep = {
+                "detail": f"the body is not valid JSON: {json_nesting_detail()}",
+                "code": "json_too_deep",
+                "pointer": "",
+                "nesting_limit": sys.getrecursionlimit(),
+            }
+            return _invalid_response(request, [too_deep])
         headers = dict(exc.headers or {})
         if status == 405:  # every method of the path, not only those of one route
             headers = {k: v for k, v in headers.items() if k.lower() != "allow"}

@@ -11,7 +11,7 @@ from pydantic import ValidationError
 from starlette.requests import ClientDisconnect
 
 from api.deps import ExecuteAccess, ExecutionServiceDep, ReadAccess
-from api.errors import ProblemError
+from api.errors import ProblemError, json_nesting_detail
 from api.executions import ExecutionService
 from api.routes import AUTH, problems
 from api.schemas import AdapterModel, ControllerResource, EStopRequest, EStopResult
@@ -91,6 +91,8 @@ async def _reason_of(request: Request) -> tuple[str | None, str]:
             value = json.loads(raw)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         return None, f"ignored: not JSON ({exc})"
+    except RecursionError:  # 4 KiB of "[" is deeper than json.loads reads
+        return None, f"ignored: not JSON ({json_nesting_detail()})"
     if not isinstance(value, dict):
         return None, "ignored: not a JSON object"
     extra = sorted(set(value) - {"reason"})

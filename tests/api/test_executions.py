@@ -447,6 +447,13 @@ IMPERFECT_ESTOPS = [
     ),
     pytest.param(b'{"reason": "do', JSON, "operator", "ignored: not JSON", id="truncated-json"),
     pytest.param(b"x" * (2 * MIB), JSON, "operator", "ignored: longer than", id="over-1-MiB"),
+    pytest.param(
+        b"[" * 4000,  # within the 4 KiB read, deeper than json.loads reads
+        JSON,
+        "operator",
+        "ignored: not JSON (its arrays and objects nest deeper than the JSON parser reads",
+        id="nested-too-deep",
+    ),
     pytest.param(b"\x89PNG\r\n", {"Content-Type": "image/png"}, "operator", "ignored", id="png"),
     pytest.param(b"[1, 2]", JSON, "operator", "ignored: not a JSON object", id="not-an-object"),
 ]

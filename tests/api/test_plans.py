@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import re
+import sys
 import time
 
 import numpy as np
@@ -495,6 +496,30 @@ def test_malformed_json_says_where_the_parser_stopped(client):
         error["detail"] == f"the body is not valid JSON: Expecting value at character {len(text)}"
     )
     assert problem["detail"] == f"body: {error['detail']}"
+
+
+@pytest.mark.parametrize("path", ["/v1/plans", "/v1/kinematics/inverse", "/v1/plans/validate"])
+@pytest.mark.parametrize("depth", [10_000, 400_000])
+def test_json_nested_too_deep_is_a_422_naming_the_limit(client, path, depth):
+    text = "[" * depth + "]" * depth  # under 1 MiB: not a 413
+    # The parser itself gives up on it (a RecursionError, not a JSONDecodeError).
+    with pytest.raises(RecursionError):
+        json.loads(text)
+    headers = {**auth(), "Content-Type": "application/json"}
+    problem = assert_problem(client.post(path, content=text, headers=headers), 422, "validation")
+    (error,) = problem["errors"]
+    assert error["code"] == "json_too_deep" and error["pointer"] == ""
+    assert error["nesting_limit"] == sys.getrecursionlimit()
+    assert error["detail"] == (
+        "the body is not valid JSON: its arrays and objects nest deeper than the JSON parser "
+        f"reads (about {sys.getrecursionlimit()} levels, Python's recursion limit)"
+    )
+    assert problem["detail"] == f"body: {error['detail']}"
+    # Nested within the limit, the same kind of body is read and refused for its shape.
+    shallow = "[" * 50 + "]" * 50
+    refused = assert_problem(client.post(path, content=shallow, headers=headers), 422, "validation")
+    assert refused["errors"][0]["code"] != "json_too_deep"
+    assert client.get("/v1/robot", headers=auth()).status_code == 200
 
 
 @pytest.mark.parametrize(
