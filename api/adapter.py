@@ -42,8 +42,10 @@ from hw_adapter import (
     driver_for,
     parse_controller_url,
 )
+from hw_adapter.errors import HardwareError
 from hw_adapter.execution.channel import AdapterInfo
 from hw_adapter.execution.process import default_address, run_adapter
+from hw_adapter.execution.start_failure import StartFailureReport
 from hw_adapter.realtime import set_fifo
 from planner.model.limits import Limits
 from planner.robot import Robot
@@ -169,14 +171,26 @@ def main() -> int:
         realtime_priority=prio,
         started_at=time.time(),
     )
-    code = run_adapter(
-        lambda: build_manager(config),
-        config.address,
-        info,
-        # simulated controllers start afresh with the adapter: their position is known
-        home=parse_controller_url(config.controller).simulated,
-        linger=config.linger_s,
-    )
+    failure = StartFailureReport.from_env(os.environ)
+    try:
+        code = run_adapter(
+            lambda: build_manager(config),
+            config.address,
+            info,
+            # simulated controllers start afresh with the adapter: their position is known
+            home=parse_controller_url(config.controller).simulated,
+            linger=config.linger_s,
+            ready=None if failure is None else failure.close,  # listening: nothing to report
+        )
+    except Exception as exc:
+        if failure is not None:
+            failure.report(exc)  # the starter's one line names it
+        if not isinstance(exc, HardwareError):
+            raise  # a bug: its traceback
+        logger.error("adapter: cannot start: %s", exc)  # the controllers: one line, no traceback
+        code = 1
+    if failure is not None:
+        failure.close()
     _exit_within(EXIT_GRACE_S, code)
     return code
 

@@ -51,6 +51,7 @@ from hw_adapter.execution.channel import AdapterInfo
 from hw_adapter.execution.client import AdapterClient
 from hw_adapter.execution.manager import ExecutionManager
 from hw_adapter.execution.server import AdapterServer
+from hw_adapter.execution.start_failure import StartFailurePipe
 from hw_adapter.realtime import SWITCH_INTERVAL
 
 __all__ = [
@@ -273,33 +274,60 @@ def connect_or_spawn(
             raise AdapterUnavailableError(
                 address, f"an adapter holds the address but does not answer ({last})"
             )
-        proc = subprocess.Popen(
-            list(command), stdin=subprocess.PIPE, env=env, start_new_session=True
-        )
-        assert proc.stdin is not None
-        proc.stdin.write(payload)
-        proc.stdin.close()
-        notice: float | None = time.monotonic() + START_NOTICE_S
-        while time.monotonic() < deadline:
-            if notice is not None and time.monotonic() > notice:
-                notice = None
-                log.info(
-                    "waiting for the adapter (pid %d) to listen: its first start in a checkout "
-                    "compiles the simulator's kernels (about a minute)",
-                    proc.pid,
-                )
-            code = proc.poll()
-            if code is not None and code != ALREADY_RUNNING:
-                raise AdapterUnavailableError(address, f"the adapter exited with status {code}")
-            try:
-                return connect(address), (proc if code is None else None)
-            except AdapterUnavailableError as exc:
-                last = exc
-            time.sleep(0.1)
-        proc.terminate()
-        raise AdapterUnavailableError(
-            address, f"the adapter did not listen within {timeout:.0f} s ({last})"
-        )
+        failure = StartFailurePipe()  # why it could not start, if it cannot
+        try:
+            proc = subprocess.Popen(
+                list(command),
+                stdin=subprocess.PIPE,
+                env=failure.child_env(os.environ if env is None else env),
+                pass_fds=(failure.write_fd,),
+                start_new_session=True,
+            )
+            failure.spawned()
+            assert proc.stdin is not None
+            proc.stdin.write(payload)
+            proc.stdin.close()
+            return _wait_listening(address, proc, deadline, timeout, failure, last)
+        finally:
+            failure.close()
+
+
+def _wait_listening(
+    address: str,
+    proc: subprocess.Popen[bytes],
+    deadline: float,
+    timeout: float,
+    failure: StartFailurePipe,
+    last: Exception | None,
+) -> tuple[AdapterClient, subprocess.Popen[bytes] | None]:
+    """Connect to the adapter ``proc`` once it listens; why not, if it exits or never listens.
+
+    ``deadline`` is ``timeout`` s after the start (monotonic clock).
+    """
+    notice: float | None = time.monotonic() + START_NOTICE_S
+    while time.monotonic() < deadline:
+        if notice is not None and time.monotonic() > notice:
+            notice = None
+            log.info(
+                "waiting for the adapter (pid %d) to listen: its first start in a checkout "
+                "compiles the simulator's kernels (about a minute)",
+                proc.pid,
+            )
+        code = proc.poll()
+        if code is not None and code != ALREADY_RUNNING:
+            cause = failure.cause()
+            raise AdapterUnavailableError(
+                address, f"the adapter exited with status {code}" + (f": {cause}" if cause else "")
+            )
+        try:
+            return connect(address), (proc if code is None else None)
+        except AdapterUnavailableError as exc:
+            last = exc
+        time.sleep(0.1)
+    proc.terminate()
+    raise AdapterUnavailableError(
+        address, f"the adapter did not listen within {timeout:.0f} s ({last})"
+    )
 
 
 def process_alive(pid: int) -> bool:

@@ -178,7 +178,10 @@ def test_serve_refuses_to_start_without_the_controllers(monkeypatch, capsys, tmp
     monkeypatch.setenv("PLANAR_ADAPTER_SOCKET", str(tmp_path / "adapter.sock"))
     assert cli_main(["serve", "--workers", "2", "--port", str(free_port())]) == 2
     err = capsys.readouterr().err
-    assert "cannot start the adapter" in err and "PLANAR_CONTROLLER" in err
+    last = err.strip().splitlines()[-1]  # the one line: what failed and why
+    assert "cannot start the adapter" in last and "PLANAR_CONTROLLER" in last, err
+    assert "the adapter exited with status 1: TransportError: tcp://127.0.0.1:1" in last, err
+    assert "cannot connect" in last and "Connection refused" in last, err
 
 
 @pytest.mark.parametrize(
