@@ -274,8 +274,9 @@ def test_sigterm_to_serve_stops_the_motion_before_the_requests_in_flight_end(
     )
     pid = None
     try:
-        eid, pid = _moving(SimpleNamespace(url=base), plan_id)  # type: ignore[arg-type]
+        # Held first: the download's encoding fills the buffers before the motion runs.
         held = _response_in_flight(base, plan_id)
+        eid, pid = _moving(SimpleNamespace(url=base), plan_id)  # type: ignore[arg-type]
         os.kill(process.pid, signal.SIGTERM)
         with connect(socket) as adapter:
             status = adapter.wait_recorded(eid, RUN_S)  # a liveness bound, not a timing
