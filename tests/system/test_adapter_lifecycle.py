@@ -178,6 +178,11 @@ def _serve(tmp_path: Path, url: str, socket: str, *args: str) -> tuple[subproces
         "PLANAR_PLANNING_PROCESSES": "1",
         "PLANAR_ADAPTER_SOCKET": socket,
         "PLANAR_ADAPTER_LINGER_S": "600",  # it must not end by itself
+        # The mock's simulator has no real-time priority beside the suite, and a stop
+        # wakes every process of the server at once: 50 ms without feedback happened
+        # (3 runs in 8 at load 4), an abort these tests are not about (the watchdogs
+        # are tested on virtual time, tests/hw_adapter).
+        "PLANAR_FEEDBACK_TIMEOUT_S": "0.5",
     }
     port = free_port()
     argv = [
