@@ -194,6 +194,24 @@ def _controller_free(app_client):
         adapter.reset()
 
 
+def _queued_plan(store) -> str:
+    """A plan that is queued, not done (its lease held by nobody here): its id."""
+    queued = str(uuid.uuid4())
+    store.create(
+        plan_id=queued,
+        name=None,
+        method="path",
+        request={},
+        waypoint_count=2,
+        limits={},
+        idempotency_key=None,
+        request_hash="0" * 64,
+        owner="nobody",
+        lease_s=3600.0,
+    )
+    return queued
+
+
 def test_execute_a_real_plan_to_completed(client, plans) -> None:
     r = execute(client, plans["short"])
     assert r.status_code == 202, r.text
@@ -552,19 +570,7 @@ def test_unknown_ids_are_404(app_client, client) -> None:
     assert execute(client, "no-such-plan").status_code == 404
     # A plan that is not done has no trajectory to execute.
     store = app_client[0].state.services.store
-    queued = str(uuid.uuid4())
-    store.create(
-        plan_id=queued,
-        name=None,
-        method="path",
-        request={},
-        waypoint_count=2,
-        limits={},
-        idempotency_key=None,
-        request_hash="0" * 64,
-        owner="nobody",
-        lease_s=3600.0,
-    )
+    queued = _queued_plan(store)
     try:
         r = execute(client, queued)
         assert r.status_code == 409, r.text  # as its trajectory and validate answer
@@ -692,19 +698,7 @@ def test_client_errors_are_api_errors_with_the_problem(app_client, client, api) 
             call("no-such-id")
         assert err.value.status == 404 and _problem_type(err) == "not-found", call
     store = app_client[0].state.services.store
-    queued = str(uuid.uuid4())
-    store.create(
-        plan_id=queued,
-        name=None,
-        method="path",
-        request={},
-        waypoint_count=2,
-        limits={},
-        idempotency_key=None,
-        request_hash="0" * 64,
-        owner="nobody",
-        lease_s=3600.0,
-    )
+    queued = _queued_plan(store)
     try:
         with pytest.raises(ApiError) as not_done:
             api.execute(queued)

@@ -875,6 +875,8 @@ def test_estop_goes_to_the_controllers_at_once_and_latches(make, plan, mode) -> 
 
 @pytest.mark.parametrize("mode", MODES)
 def test_an_estop_during_a_controlled_stop_escalates_it(make, plan, mode) -> None:
+    """The first e-stop escalates the stop under way; a second one at once after (the
+    execution still stopping) escalates nothing: the first did."""
     m, rack, _, rec = make(config=MODES[mode])
     outcome = []
 
@@ -884,29 +886,6 @@ def test_an_estop_during_a_controlled_stop_escalates_it(make, plan, mode) -> Non
             m.stop()
         elif hook.stopped and not outcome and m.status().state is ExecutionState.STOPPING:
             outcome.append(m.estop("during the stop"))
-
-    hook.stopped = False
-    eid, st = execute(m, plan, hook)
-    assert outcome and outcome[0].escalated == "stop_requested"
-    assert st.state is ExecutionState.ABORTED and st.reason is EndReason.ESTOP, st.detail
-    assert "during a stop for stop_requested" in st.detail
-    assert rec.executions[eid].reason is EndReason.ESTOP
-    for sim in rack.controllers:
-        assert sim.snapshot().faults & Fault.ESTOP  # the controllers received it
-
-
-def test_a_second_estop_during_the_first_ones_stop_escalates_nothing(make, plan) -> None:
-    """A controlled stop under way; the first e-stop escalates it, a second one at once
-    after (the execution still stopping) escalates nothing: the first did."""
-    m, _, _, _ = make()
-    outcome = []
-
-    def hook(k: int) -> None:
-        if k >= 150 and not hook.stopped:
-            hook.stopped = True
-            m.stop()
-        elif hook.stopped and not outcome and m.status().state is ExecutionState.STOPPING:
-            outcome.append(m.estop("first"))
             assert m.status().state is ExecutionState.STOPPING  # the loop is here: not yet
             outcome.append(m.estop("second"))
 
@@ -915,8 +894,13 @@ def test_a_second_estop_during_the_first_ones_stop_escalates_nothing(make, plan)
     first, second = outcome
     assert first.escalated == "stop_requested" and not first.already_latched
     assert second.escalated is None, second
-    assert second.already_latched and second.reason == "first" and second.execution_id == eid
+    assert second.already_latched and second.reason == "during the stop"
+    assert second.execution_id == eid
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.ESTOP, st.detail
+    assert "during a stop for stop_requested" in st.detail
+    assert rec.executions[eid].reason is EndReason.ESTOP
+    for sim in rack.controllers:
+        assert sim.snapshot().faults & Fault.ESTOP  # the controllers received it
 
 
 @pytest.mark.parametrize("mode", MODES)
