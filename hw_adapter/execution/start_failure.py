@@ -52,9 +52,9 @@ class StartFailurePipe:
 
     def cause(self) -> str:
         """What the adapter wrote (one line, possibly empty); read after it exited."""
-        chunks = []
+        chunks: list[bytes] = []
         with contextlib.suppress(BlockingIOError):
-            while sum(map(len, chunks)) < MAX_CAUSE_BYTES:
+            while sum(len(c) for c in chunks) < MAX_CAUSE_BYTES:
                 chunk = os.read(self.read_fd, MAX_CAUSE_BYTES)
                 if not chunk:
                     break
