@@ -16,6 +16,15 @@ and the service processes talk to it through
     An exclusive ``flock`` held while a service process starts an adapter:
     two workers starting at once start one adapter.
 
+An adapter removes the socket, the key and its lock file as it exits; a
+service removes the spawn file once it has started (or found) its adapter: a
+clean exit leaves nothing behind. Only a killed process leaves its files,
+which the next one at the same address takes over. A lock file exists only
+while someone holds it or is about to (:func:`_flock`): its holder removes it
+*before* it lets go, and whoever locks it checks afterwards that the path
+still names the file it locked, else it opens the path again (the file it
+locked was removed meanwhile; another process may hold a new one there).
+
 :func:`connect_or_spawn` is what a service process calls at start: connect
 to the adapter if one runs, otherwise start one (in its own session, so that
 it outlives the process that started it) and connect. An adapter whose
@@ -121,18 +130,60 @@ def _read_key(address: str) -> bytes:
         raise AdapterUnavailableError(address, f"no key (no adapter started): {exc}") from None
 
 
+def _names(path: str, fd: int) -> bool:
+    """Whether ``path`` names the file open as ``fd`` (no file there: it does not)."""
+    try:
+        there = os.stat(path)
+    except FileNotFoundError:
+        return False
+    mine = os.fstat(fd)
+    return (there.st_dev, there.st_ino) == (mine.st_dev, mine.st_ino)
+
+
+def _lock_file(path: str, blocking: bool) -> tuple[int, bool]:
+    """Open the file ``path`` names (made if missing) and take its exclusive ``flock``.
+
+    Returns the descriptor and whether the lock is held. Its holder removes
+    the file before it lets go, so a lock obtained on a file that ``path`` no
+    longer names is worthless: a third process may have made a new file there
+    and hold its lock. Then the path is opened again, and so is it when the
+    lock was refused on a file already removed (its holder is leaving).
+    """
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+                held = True
+            except BlockingIOError:
+                held = False
+            if _names(path, fd):
+                return fd, held
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)  # removed meanwhile (closing lets go of its lock): the new file
+
+
 @contextlib.contextmanager
 def _flock(path: str, blocking: bool) -> Iterator[bool]:
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    """Hold the exclusive ``flock`` of the file ``path`` for the block; whether it is held.
+
+    ``blocking`` False: do not wait for another holder (then False). The file
+    is removed before the lock is released, and only by its holder (only if
+    ``path`` still names it): no file is left behind, and the removal never
+    races another process's lock (see :func:`_lock_file`).
+    """
+    fd, held = _lock_file(path, blocking)
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
-        except BlockingIOError:
+        if not held:
             yield False
             return
         try:
             yield True
         finally:
+            if _names(path, fd):  # not if someone else removed it: the new file is not ours
+                os.unlink(path)
             fcntl.flock(fd, fcntl.LOCK_UN)
     finally:
         os.close(fd)
@@ -265,8 +316,12 @@ def connect_or_spawn(
                 return connect(address), None  # another worker started it meanwhile
             except AdapterUnavailableError as exc:
                 last = exc
+            # An adapter that is shutting down still holds it: wait for it to go.
+            # A free lock is ours for this instant (we hold the spawn lock: the
+            # adapter we start has not begun), so we remove its file as any
+            # holder does; one that is held is never touched.
             with _flock(address + ".lock", blocking=False) as free:
-                pass  # an adapter that is shutting down still holds it: wait for it to go
+                pass
             if free:
                 break
             time.sleep(0.1)

@@ -14,6 +14,8 @@ that only catches a hang.
 
 from __future__ import annotations
 
+import io
+import subprocess
 import threading
 import time
 from collections.abc import Iterator
@@ -34,7 +36,7 @@ from hw_adapter.errors import (
 from hw_adapter.execution import ExecutionConfig, ExecutionManager
 from hw_adapter.execution.channel import AdapterInfo
 from hw_adapter.execution.client import AdapterClient
-from hw_adapter.execution.process import ALREADY_RUNNING, connect, run_adapter
+from hw_adapter.execution.process import ALREADY_RUNNING, connect, connect_or_spawn, run_adapter
 from hw_adapter.execution.run import ExecutionRun
 from hw_adapter.execution.server import FIRST_CLIENT_S, IdleTimer
 from hw_adapter.recorder import InMemoryRecorder
@@ -42,6 +44,7 @@ from hw_adapter.safety import SafetyConfig
 from hw_adapter.states import EndReason, ExecutionState
 from planner.robot import Robot
 from tests.support.hw import RackTime, sim_manager, virtual_execution
+from tests.support.processes import address_files
 from tests.support.realtime import TIMEOUT
 
 CONFIG = ExecutionConfig(safety=SafetyConfig(watchdog=0.035, feedback_timeout=0.1))
@@ -375,11 +378,57 @@ def test_an_adapter_that_nobody_uses_exits_after_its_linger(rig, monkeypatch) ->
 
 
 def test_one_adapter_per_address(rig, adapter) -> None:
+    lock = Path(adapter.address + ".lock")
+    inode = lock.stat().st_ino
     second = Adapter(Path(adapter.address).parent, None)
     second.thread.join(TIMEOUT)
     assert second.exit_code == ALREADY_RUNNING
+    assert lock.stat().st_ino == inode  # the second left the first one's lock file alone
     with adapter.client() as c:
         assert c.telemetry().controller.connected  # the first one is untouched
+
+
+def test_a_clean_exit_leaves_no_file_behind(rig: Rig) -> None:
+    a = rig.adapter()
+    name = Path(a.address).name
+    assert address_files(a.address) == [name, name + ".key", name + ".lock"]
+    a.close()
+    assert a.exit_code == 0
+    assert address_files(a.address) == []
+
+
+def test_a_service_that_started_its_adapter_leaves_no_spawn_file(
+    rig: Rig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """connect_or_spawn's start (its command stands for the adapter in a thread here): the
+    spawn lock's file is gone once it returns, the adapter's lock file goes with the adapter."""
+    started: list[Adapter] = []
+
+    class Spawned:
+        """What ``subprocess.Popen`` returns, for an adapter started in a thread."""
+
+        def __init__(self, argv: list[str], **kwargs: object) -> None:
+            assert not Path(address + ".lock").exists()  # the probe's free lock: removed
+            assert Path(address + ".spawn").exists()  # held meanwhile
+            started.append(rig.adapter())  # listening once it returns
+            self.stdin = io.BytesIO()
+            self.pid = 0
+
+        def poll(self) -> int | None:
+            return None
+
+    address = str(rig.folder / "adapter.sock")
+    monkeypatch.setattr(subprocess, "Popen", Spawned)
+    client, proc = connect_or_spawn(address, ["adapter"], timeout=TIMEOUT)
+    try:
+        assert isinstance(proc, Spawned) and len(started) == 1
+        name = Path(address).name
+        assert address_files(address) == [name, name + ".key", name + ".lock"]
+    finally:
+        client.close()
+        for a in started:
+            a.close()
+    assert address_files(address) == []
 
 
 def test_a_shutdown_stops_a_motion_under_control(rig, adapter, monkeypatch) -> None:

@@ -70,3 +70,13 @@ def adapter_pids(tag: str) -> set[int]:
         if mark in environ and process_alive(int(entry.name)):
             out.add(int(entry.name))
     return out
+
+
+def address_files(address: str) -> list[str]:
+    """The names of the socket ``address`` and of the files beside it (``ADDRESS.*``).
+
+    An adapter that exits cleanly, and the services that started it, leave none
+    (hw_adapter/execution/process.py, "Files beside the socket").
+    """
+    socket = Path(address)
+    return sorted(p.name for p in socket.parent.glob(socket.name + "*"))

@@ -49,7 +49,7 @@ from tests.support.api import (
     sqlite_url,
     wait_ready,
 )
-from tests.support.processes import EXIT_SLACK_S, RUN_S, START_S
+from tests.support.processes import EXIT_SLACK_S, RUN_S, START_S, address_files
 from tests.system.test_hw_process import controller_status, start_sim, stop
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
@@ -96,7 +96,7 @@ def _moving(server: LiveServer, plan_id: str) -> tuple[str, int]:
 
 def test_an_adapter_whose_server_was_killed_finishes_the_motion_then_ends(tmp_path: Path) -> None:
     """SIGKILL of the server mid-move: the motion goes on to its end; then, idle past its
-    grace, the adapter exits (logged) and leaves no socket behind."""
+    grace, the adapter exits (logged) and leaves no file behind."""
     url = sqlite_url(tmp_path / "store.sqlite3")
     plan_id = _stored(url)
     log = tmp_path / "server.log"
@@ -111,7 +111,7 @@ def test_an_adapter_whose_server_was_killed_finishes_the_motion_then_ends(tmp_pa
         assert row is not None and (row.state, row.reason) == ("completed", "completed"), row
         # Stored with its end: the least look-ahead the 4.5 s motion kept (350 ms configured).
         assert 0 < row.summary["min_lookahead"] <= 0.37, row.summary
-        assert not Path(server.adapter_socket).exists()
+        assert address_files(server.adapter_socket) == []  # socket, key, lock, spawn
         text = log.read_text()
         assert f"adapter[{pid}]" in text and "no service connected for" in text, text[-3000:]
     finally:
@@ -160,6 +160,7 @@ def test_sigterm_mid_execution_stops_the_drives_and_ends_the_adapter(
         text = log.read_text()
         assert f"adapter[{pid}]" in text and "signal 15: stopping any motion" in text
         assert f"adapter[{pid}] hw_adapter.execution.process: adapter at" in text  # stopped
+        assert address_files(server.adapter_socket) == []
     finally:
         server.stop()
 
@@ -234,6 +235,7 @@ def test_sigterm_to_serve_stops_the_motion_then_the_adapter(tmp_path: Path) -> N
         text = log.read_text()
         assert "stopping the adapter (any motion first, under control)" in text, text[-3000:]
         assert f"adapter {pid} stopped" in text, text[-3000:]
+        assert address_files(socket) == []  # neither serve's nor its adapter's
     finally:
         _end(process, socket, pid)
 
