@@ -56,6 +56,13 @@ pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 GRACE_S = 1.0
 """The adapters' idle grace here (``PLANAR_ADAPTER_LINGER_S``; the default is 30 s)."""
+FEEDBACK_TIMEOUT_S = "0.5"
+"""The host watchdog here (``PLANAR_FEEDBACK_TIMEOUT_S``; the default is 50 ms).
+
+The mock's simulator has no real-time priority beside the suite, and a stop
+wakes every process of the server at once: motions were aborted for 50 ms
+(and once 200 ms) without feedback at load 4-7, an abort these tests are not
+about (the watchdogs are tested on virtual time, ``tests/hw_adapter``)."""
 
 
 def _stored(url: str, plan=None) -> str:
@@ -100,7 +107,9 @@ def test_an_adapter_whose_server_was_killed_finishes_the_motion_then_ends(tmp_pa
     url = sqlite_url(tmp_path / "store.sqlite3")
     plan_id = _stored(url)
     log = tmp_path / "server.log"
-    server = LiveServer(url, log, PLANAR_ADAPTER_LINGER_S=str(GRACE_S))
+    server = LiveServer(
+        url, log, PLANAR_ADAPTER_LINGER_S=str(GRACE_S), PLANAR_FEEDBACK_TIMEOUT_S=FEEDBACK_TIMEOUT_S
+    )
     try:
         server.start()
         eid, pid = _moving(server, plan_id)
@@ -140,7 +149,7 @@ def test_sigterm_mid_execution_stops_the_drives_and_ends_the_adapter(
         PLANAR_ADAPTER_LINGER_S="60",  # it must not end by itself first
         # The simulator process has no real-time priority beside the suite
         # (as in test_hw_process.py); the watchdogs are tested elsewhere.
-        PLANAR_FEEDBACK_TIMEOUT_S="0.2",
+        PLANAR_FEEDBACK_TIMEOUT_S=FEEDBACK_TIMEOUT_S,
         PLANAR_CONTROLLER_WATCHDOG_S="0.05",
     )
     try:
@@ -179,11 +188,7 @@ def _serve(tmp_path: Path, url: str, socket: str, *args: str) -> tuple[subproces
         "PLANAR_PLANNING_PROCESSES": "1",
         "PLANAR_ADAPTER_SOCKET": socket,
         "PLANAR_ADAPTER_LINGER_S": "600",  # it must not end by itself
-        # The mock's simulator has no real-time priority beside the suite, and a stop
-        # wakes every process of the server at once: 50 ms without feedback happened
-        # (3 runs in 8 at load 4), an abort these tests are not about (the watchdogs
-        # are tested on virtual time, tests/hw_adapter).
-        "PLANAR_FEEDBACK_TIMEOUT_S": "0.5",
+        "PLANAR_FEEDBACK_TIMEOUT_S": FEEDBACK_TIMEOUT_S,
     }
     port = free_port()
     argv = [
