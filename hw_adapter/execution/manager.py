@@ -525,7 +525,8 @@ class ExecutionManager:
     @property
     def draining(self) -> str | None:
         """The reason of a drain held (the service is shutting down), or None."""
-        return next(iter(self._drains.values()), None)
+        reasons = tuple(self._drains.values())  # one C-level copy: safe beside a release
+        return reasons[0] if reasons else None
 
     def name_estop(self, reason: str) -> str:
         """Give the latched e-stop its reason, when it arrives after the e-stop; the latch's reason.
