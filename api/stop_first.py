@@ -55,8 +55,6 @@ class MotionStopFirst:
         self.adapter = adapter
         self._signal = threading.Event()
         self._signum = 0
-        self.done = threading.Event()
-        """Set once the drain was answered (or failed)."""
         self._thread = threading.Thread(target=self._drain, name="stop-first", daemon=True)
         self._thread.start()
 
@@ -82,8 +80,6 @@ class MotionStopFirst:
             logger.info(
                 "%s: %s", name, f"execution {stopped} stopping" if stopped else "nothing was moving"
             )
-        finally:
-            self.done.set()
 
 
 class _StopFirstServer(uvicorn.Server):
