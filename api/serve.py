@@ -93,23 +93,27 @@ def _raise_terminated(signum: int, frame: FrameType | None) -> None:
 
 
 @contextlib.contextmanager
-def _sigterm_as_exception() -> Iterator[None]:
+def _stop_signals_handled() -> Iterator[None]:
     """SIGTERM raises :class:`Terminated` here (in the main thread) instead of killing us.
 
     uvicorn handles SIGTERM while it serves, shuts down gracefully, restores
     the handler it found (this one) and raises the signal again; with the
     default action that re-raise killed the process before the adapter was
-    stopped. Outside the main thread (signals cannot be set there) nothing
-    changes. The previous handler is restored on the way out.
+    stopped. SIGINT keeps Python's handler (``KeyboardInterrupt``), which the
+    clean-up may set to ignored: both are restored on the way out. Outside the
+    main thread (signals cannot be set there) nothing changes.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous_int = signal.getsignal(signal.SIGINT)
+    previous_term = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGTERM, previous_term)
+        if previous_int is not None:  # None: not set from Python, nothing to restore
+            signal.signal(signal.SIGINT, previous_int)
 
 
 def serve(
@@ -179,7 +183,7 @@ def serve(
         os.environ["PLANAR_RUN_MIGRATIONS"] = "false"  # done once, not per worker
     config = AdapterConfig.from_settings(settings)
     os.environ["PLANAR_ADAPTER_SOCKET"] = config.address  # every worker connects to this one
-    with _sigterm_as_exception():
+    with _stop_signals_handled():
         try:
             _serve_with_adapter(
                 config,
@@ -193,6 +197,8 @@ def serve(
             )
         except Terminated:
             logger.info("stopped on SIGTERM")
+        except KeyboardInterrupt:  # Ctrl-C before uvicorn ran (which handles its own)
+            logger.info("stopped on Ctrl-C (SIGINT)")
 
 
 def _serve_with_adapter(
@@ -208,8 +214,10 @@ def _serve_with_adapter(
 ) -> None:
     """Start (or find) the adapter, serve until a stop signal, then stop the adapter.
 
-    A SIGTERM while the adapter starts (:class:`Terminated`, raised here)
-    stops whatever adapter serves the address by then.
+    A SIGTERM or Ctrl-C while the adapter starts (:class:`Terminated` or
+    ``KeyboardInterrupt``, raised here) stops whatever adapter serves the
+    address by then: it runs in its own session, so Ctrl-C does not reach it,
+    and one still connecting its controllers would otherwise go on alone.
     """
     import uvicorn
 
@@ -221,9 +229,10 @@ def _serve_with_adapter(
         raise ServeConfigError(
             f"cannot start the adapter for PLANAR_CONTROLLER={settings.controller!r}: {exc}"
         ) from exc
-    except Terminated:
-        _ignore_further_sigterm()
-        logger.info("SIGTERM while the adapter started: stopping it (if not listening: idle exit)")
+    except (Terminated, KeyboardInterrupt) as exc:
+        _ignore_further_stop_signals()
+        what = "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C (SIGINT)"
+        logger.info("%s while the adapter started: stopping it (if not listening: idle exit)", what)
         stop_adapter(config.address)
         raise
     base = f"http://{_browsable(host)}:{port}"
@@ -254,10 +263,14 @@ def _serve_with_adapter(
         _stop_adapter(adapter, config.address, started)
 
 
-def _ignore_further_sigterm() -> None:
-    """Already stopping: a second SIGTERM must not leave us half-way out (main thread only)."""
+def _ignore_further_stop_signals() -> None:
+    """Already stopping: a second SIGTERM or Ctrl-C must not leave us half-way out.
+
+    Main thread only; :func:`_stop_signals_handled` restores both handlers.
+    """
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _stop_adapter(
@@ -265,8 +278,8 @@ def _stop_adapter(
     address: str,
     started: subprocess.Popen[bytes] | None,
 ) -> None:
-    """Stop the adapter serving ``address`` (any motion first); further SIGTERMs wait for it."""
-    _ignore_further_sigterm()
+    """Stop the adapter serving ``address`` (any motion first); further signals wait for it."""
+    _ignore_further_stop_signals()
     adapter.close()
     logger.info("stopping the adapter (any motion first, under control)")
     pid = stop_adapter(address)

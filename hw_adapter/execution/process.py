@@ -305,6 +305,12 @@ def connect_or_spawn(
     ------
     AdapterUnavailableError
         It could not be started or reached; the message says why.
+
+    Notes
+    -----
+    Whatever interrupts the wait for the adapter started here (an
+    ``AdapterUnavailableError`` or a ``KeyboardInterrupt`` alike) sends it
+    SIGTERM first, so that no adapter goes on starting without its caller.
     """
     with contextlib.suppress(AdapterUnavailableError):
         return connect(address), None
@@ -338,11 +344,19 @@ def connect_or_spawn(
                 pass_fds=(failure.write_fd,),
                 start_new_session=True,
             )
-            failure.spawned()
-            assert proc.stdin is not None
-            proc.stdin.write(payload)
-            proc.stdin.close()
-            return _wait_listening(address, proc, deadline, timeout, failure, last)
+            try:
+                failure.spawned()
+                assert proc.stdin is not None
+                proc.stdin.write(payload)
+                proc.stdin.close()
+                return _wait_listening(address, proc, deadline, timeout, failure, last)
+            except BaseException:
+                # Interrupted while it starts (Ctrl-C, a SIGTERM raised as an exception):
+                # it runs in its own session, where Ctrl-C does not reach it, and would go
+                # on connecting (and homing) alone. SIGTERM stops it under control, also
+                # while it connects; one that already exited is not signalled.
+                proc.terminate()
+                raise
         finally:
             failure.close()
 

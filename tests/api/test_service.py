@@ -234,32 +234,42 @@ def test_serve_on_a_port_in_use_says_so_and_starts_nothing(monkeypatch, capsys, 
     assert not (tmp_path / "adapter.sock").exists()
 
 
-def test_a_sigterm_while_the_adapter_starts_stops_it_and_exits_cleanly(
-    monkeypatch, caplog, tmp_path
+@pytest.mark.parametrize(
+    ("signum", "said"),
+    [(signal.SIGTERM, "SIGTERM"), (signal.SIGINT, "Ctrl-C (SIGINT)")],
+    ids=["sigterm", "ctrl-c"],
+)
+def test_a_stop_signal_while_the_adapter_starts_stops_it_and_exits_cleanly(
+    monkeypatch, caplog, tmp_path, signum, said
 ):
-    """SIGTERM while ``serve`` waits for its adapter to listen: serve's own handler is
-    installed by then (not the default action, which killed serve and left the adapter
-    starting); the adapter serving the address is stopped and serve returns."""
+    """SIGTERM or Ctrl-C while ``serve`` waits for its adapter to listen: serve's own
+    handler is in place by then (not SIGTERM's default action, which killed serve; nor a
+    ``KeyboardInterrupt`` out of serve, which left the adapter starting in its own
+    session, where Ctrl-C does not reach it); the adapter serving the address is stopped,
+    serve returns, and both handlers are as they were."""
     import api.serve
 
     _serve_env(monkeypatch, tmp_path)
     stopped: list[str] = []
 
     def starting(address: str, *args: object, **kwargs: object) -> None:
-        handler = signal.getsignal(signal.SIGTERM)
-        assert callable(handler), f"SIGTERM during the adapter's start: {handler!r}"
-        handler(signal.SIGTERM, None)  # what the signal does here
+        handler = signal.getsignal(signum)
+        assert callable(handler), f"signal {signum} during the adapter's start: {handler!r}"
+        handler(signum, None)  # what the signal does here
         raise AssertionError("the handler returned: the start would go on")
 
     monkeypatch.setattr(api.serve, "connect_or_spawn", starting)
     monkeypatch.setattr(api.serve, "stop_adapter", lambda address: stopped.append(address))
-    before = signal.getsignal(signal.SIGTERM)
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     with caplog.at_level(logging.INFO, logger="api.serve"):
-        api.serve.serve(port=free_port())
+        try:
+            api.serve.serve(port=free_port())
+        except KeyboardInterrupt:  # not left to end the test session
+            pytest.fail("Ctrl-C while the adapter started came out of serve")
     assert stopped == [str(tmp_path / "adapter.sock")]
-    assert "SIGTERM while the adapter started" in caplog.text
-    assert "stopped on SIGTERM" in caplog.text
-    assert signal.getsignal(signal.SIGTERM) is before  # restored on the way out
+    assert f"{said} while the adapter started" in caplog.text
+    assert f"stopped on {said}" in caplog.text
+    assert {s: signal.getsignal(s) for s in before} == before  # restored on the way out
 
 
 class _Readyz(BaseHTTPRequestHandler):

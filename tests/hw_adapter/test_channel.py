@@ -431,6 +431,37 @@ def test_a_service_that_started_its_adapter_leaves_no_spawn_file(
     assert address_files(address) == []
 
 
+@pytest.mark.parametrize("interrupt", [KeyboardInterrupt, SystemExit])
+def test_an_interrupted_start_terminates_the_adapter_it_started(
+    rig: Rig, monkeypatch: pytest.MonkeyPatch, interrupt: type[BaseException]
+) -> None:
+    """Ctrl-C (or any exit) while connect_or_spawn waits for its adapter to listen: the
+    adapter, in its own session where Ctrl-C does not reach it, gets SIGTERM (its
+    controlled stop, also while it connects) instead of going on alone; the interrupt
+    goes on up and the spawn lock is released."""
+    terminated: list[int] = []
+
+    class Spawned:
+        """What ``subprocess.Popen`` returns, for an adapter that has not listened yet."""
+
+        def __init__(self, argv: list[str], **kwargs: object) -> None:
+            self.stdin = io.BytesIO()
+            self.pid = 0
+
+        def poll(self) -> int | None:
+            raise interrupt()  # the signal, arriving while it is waited for
+
+        def terminate(self) -> None:
+            terminated.append(self.pid)
+
+    address = str(rig.folder / "adapter.sock")
+    monkeypatch.setattr(subprocess, "Popen", Spawned)
+    with pytest.raises(interrupt):
+        connect_or_spawn(address, ["adapter"], timeout=TIMEOUT)
+    assert terminated == [0]
+    assert address_files(address) == []  # the spawn lock's file too
+
+
 def test_a_shutdown_stops_a_motion_under_control(rig, adapter, monkeypatch) -> None:
     asked = threading.Event()
     request_stop = ExecutionRun.request_stop
