@@ -2070,16 +2070,24 @@ paths:
       - controller
   /v1/controller/reset:
     post:
-      description: 'Release the e-stop and clear the controllers'' faults.
+      description: 'Release the e-stop and clear the controllers'' faults, reconnecting lost links first.
 
 
-        Refused (409 ``reset-refused``, ``persisting`` naming each cause) while a
+        A controller whose link was lost (``connected`` false in ``GET
 
-        motion is still stopping or a fault''s cause persists; nothing is cleared
+        /v1/controller``) is reconnected, with the other two; the position is
 
-        then. 503 ``controller-unavailable`` (naming the ``controller``) when one
+        unknown then: ``homing_required``, and executions are refused until
 
-        does not answer.'
+        ``POST /v1/controller/home``. Refused (409 ``reset-refused``,
+
+        ``persisting`` naming each cause) while a motion is still stopping, a
+
+        fault''s cause persists, or an e-stop latched during the reset; the latch
+
+        stays then. 503 ``controller-unavailable`` (naming the ``controller``)
+
+        when one does not answer or cannot be reconnected.'
       operationId: reset_controller
       responses:
         '200':
@@ -2144,7 +2152,7 @@ paths:
           description: Not ready.
       security:
       - HTTPBearer: []
-      summary: Release the e-stop latch and clear faults.
+      summary: Reconnect lost links, release the e-stop latch and clear faults.
       tags:
       - controller
   /v1/executions:

@@ -114,7 +114,11 @@ class SimProcess:
 
     Started by the first :meth:`start` (the first controller connecting), and
     kept while this process lives: the simulated robot stays where it is
-    between connections, as hardware does.
+    between connections, as hardware does. One that ended (it crashed, or was
+    killed) is started again, with a warning and its robot at the power-up
+    pose, only by a :meth:`start` while no controller holds it: when the
+    three connect afresh (the adapter's reset after a lost link), never under
+    a connection that still holds the old one.
 
     Parameters
     ----------
@@ -148,30 +152,54 @@ class SimProcess:
         self.start_timeout = start_timeout
         self.process: subprocess.Popen[str] | None = None
         self._addresses: list[tuple[str, int]] = []
+        self._holders: set[int] = set()  # the motors whose connection holds this process
         self._lock = threading.Lock()
+        atexit.register(self.close)
 
-    def start(self) -> list[tuple[str, int]]:
+    def start(self, motor: int | None = None) -> list[tuple[str, int]]:
         """Start the process unless it runs; host and port of each controller, in motor order.
+
+        Parameters
+        ----------
+        motor : int, optional
+            The motor whose connection this is: it holds the process until
+            :meth:`release`.
 
         Raises
         ------
         SimProcessError
-            It ended (before it was ready, or since), or was not ready in time.
+            It ended (before it was ready, or since, under a connection that
+            still holds it), or was not ready in time.
         """
         with self._lock:
+            if self.process is not None and self.process.poll() is not None and not self._holders:
+                log.warning(
+                    "simulator process %d ended (exit code %s): starting a new one, its robot "
+                    "at the power-up pose",
+                    self.process.pid,
+                    self.process.returncode,
+                )
+                self.close()
+                self.process, self._addresses = None, []
             if self.process is None:
                 self._spawn()
             assert self.process is not None
             code = self.process.poll()
             if code is not None:
                 raise SimProcessError(f"ended (exit code {code})")
+            if motor is not None:
+                self._holders.add(motor)
             return list(self._addresses)
+
+    def release(self, motor: int) -> None:
+        """Motor ``motor``'s connection is closed (idempotent)."""
+        with self._lock:
+            self._holders.discard(motor)
 
     def _spawn(self) -> None:
         self.process = subprocess.Popen(
             self.command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
         )
-        atexit.register(self.close)
         lines: queue.Queue[str | None] = queue.Queue()
         threading.Thread(
             target=_read_lines, args=(self.process, lines), name="sim-process-out", daemon=True
@@ -226,9 +254,20 @@ class _SimProcessTransport(TcpTransport):
 
     def open(self, receiver: Receiver) -> None:
         """Start the simulator process (the first to open), then connect."""
-        self.host, self.port = self.sim.start()[self.index]
+        self.host, self.port = self.sim.start(self.index)[self.index]
         self.name = f"tcp://{self.host}:{self.port}"
-        super().open(receiver)
+        try:
+            super().open(receiver)
+        except BaseException:
+            self.sim.release(self.index)
+            raise
+
+    def close(self) -> None:
+        """Disconnect; the simulator process is no longer held by this motor."""
+        try:
+            super().close()
+        finally:
+            self.sim.release(self.index)
 
 
 class SimProcessController(ProtocolController):

@@ -166,16 +166,20 @@ async def estop_controller(
 @router.post(
     "/reset",
     operation_id="reset_controller",
-    summary="Release the e-stop latch and clear faults.",
+    summary="Reconnect lost links, release the e-stop latch and clear faults.",
     responses=problems(*AUTH, 409, 503),
 )
 def reset_controller(_: ExecuteAccess, service: ExecutionServiceDep) -> ControllerResource:
-    """Release the e-stop and clear the controllers' faults.
+    """Release the e-stop and clear the controllers' faults, reconnecting lost links first.
 
-    Refused (409 ``reset-refused``, ``persisting`` naming each cause) while a
-    motion is still stopping or a fault's cause persists; nothing is cleared
-    then. 503 ``controller-unavailable`` (naming the ``controller``) when one
-    does not answer.
+    A controller whose link was lost (``connected`` false in ``GET
+    /v1/controller``) is reconnected, with the other two; the position is
+    unknown then: ``homing_required``, and executions are refused until
+    ``POST /v1/controller/home``. Refused (409 ``reset-refused``,
+    ``persisting`` naming each cause) while a motion is still stopping, a
+    fault's cause persists, or an e-stop latched during the reset; the latch
+    stays then. 503 ``controller-unavailable`` (naming the ``controller``)
+    when one does not answer or cannot be reconnected.
     """
     service.reset()
     return _resource(service)

@@ -128,9 +128,11 @@ class AdapterClient:
         The adapter's Unix socket.
     authkey : bytes
     command_timeout : float
-        Longest wait for the reply to a command, s (homing: ``home_timeout``).
+        Longest wait for the reply to a command, s (homing and resets:
+        ``home_timeout``).
     home_timeout : float
-        s.
+        Longest wait for homing, or a reset (which may reconnect the
+        controllers, and start the mock's simulator again), s.
     estop_timeout : float
         Longest wait for an e-stop's acknowledgement, s: beyond it the e-stop
         counts as not delivered (and the caller says so).
@@ -359,8 +361,8 @@ class AdapterClient:
         return self._call(self._estops, Drain(reason), self.estop_timeout)
 
     def reset(self) -> None:
-        """See :meth:`ExecutionManager.reset`."""
-        self._call(self._commands, Reset())
+        """See :meth:`ExecutionManager.reset` (it may reconnect: ``home_timeout``)."""
+        self._call(self._commands, Reset(), self.home_timeout)
 
     def home(self) -> None:
         """See :meth:`ExecutionManager.home`."""

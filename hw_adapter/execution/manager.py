@@ -138,6 +138,7 @@ class ExecutionManager:
         self._current: ExecutionRun | None = None
         self._history: OrderedDict[str, ExecutionRun] = OrderedDict()
         self._estop: str | None = None
+        self._estops_latched = 0  # e-stops that set the latch: a reset clears only those it saw
         self._homing = False
         self._drains: dict[int, str] = {}  # holder -> reason: the service is shutting down
         self._priority_refused = False
@@ -472,6 +473,7 @@ class ExecutionManager:
             already = self._estop is not None
             if not already:
                 self._estop = reason
+                self._estops_latched += 1
             latched = self._estop or reason
         run = self._current
         escalated = run.estop(reason) if run is not None else None
@@ -556,19 +558,29 @@ class ExecutionManager:
         return tuple(self._estops.map(one, self.driver.controllers))
 
     def reset(self) -> None:
-        """Release the e-stop latch and clear controller faults.
+        """Release the e-stop latch and clear controller faults; reconnect lost links first.
+
+        When a controller's link was lost (a pulled cable, a drive that
+        rebooted, a simulator that ended) or the last reconnect failed, the
+        three are closed and connected again first, as at the adapter's start
+        (no drive is enabled by it). Their position is unknown then: homing is
+        required before the next execution.
 
         Raises
         ------
         ResetRefusedError
-            A motion is still stopping, or a fault cause persists; nothing is cleared.
+            A motion is still stopping, a fault cause persists, or an e-stop
+            latched during the reset; the latch is not released.
         HardwareError
-            A controller could not be asked (the latch stays).
+            A controller could not be asked, or not reconnected (the latch stays).
         """
         with self._lock:
             run = self._current
             if run is not None:
                 raise ResetRefusedError((f"execution {run.id} still {run.state.value}",))
+            with self._estop_lock:
+                seen = self._estops_latched
+            self._reconnect_lost_links()
             st = self.driver.status()
             active = st.active_faults()
             if active:
@@ -579,7 +591,35 @@ class ExecutionManager:
             if refused:
                 raise ResetRefusedError(tuple(f"motor {i}: {r}" for i, r in refused.items()))
             with self._estop_lock:
+                if self._estops_latched != seen:  # pressed meanwhile: it is not this reset's
+                    raise ResetRefusedError(("an e-stop latched during the reset",))
                 self._estop = None
+
+    def _reconnect_lost_links(self) -> None:
+        """Close and connect the three again when a link is lost or they are not connected.
+
+        Raises
+        ------
+        HardwareError
+            Connecting failed (they stay closed; the next reset tries again).
+        """
+        if self.driver.connected:
+            lost = []
+            for i, c in enumerate(self.driver.controllers):
+                try:
+                    c.check()
+                except HardwareError as exc:
+                    lost.append(f"motor {i}: {type(exc).__name__}: {exc}")
+            if not lost:
+                return
+            why = "; ".join(lost)
+        else:
+            why = "not connected (the last reconnect failed)"
+        self.homing_required = True  # a drive that rebooted, or moved unseen: position unknown
+        log.warning("reset: %s: reconnecting the controllers (homing required)", why)
+        self.driver.close()
+        self.driver.connect()
+        log.info("reset: the controllers are connected again")
 
     def home(self) -> None:
         """Home the three controllers, after checking every one of them; clears homing_required.

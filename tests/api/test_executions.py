@@ -535,6 +535,46 @@ def test_a_controller_that_stops_answering_is_a_503_naming_it(app_client, client
     time.sleep(1.6)
 
 
+def _children(pid: int) -> list[int]:
+    """The child processes of ``pid`` (Linux: every thread's ``children`` list)."""
+    kids: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids += [int(k) for k in (task / "children").read_text().split()]
+    return kids
+
+
+def test_a_reset_reconnects_the_mock_after_its_simulator_died(app_client, client, plans) -> None:
+    """``kill -9`` of the mock's simulator (the rig lost power): ``GET /v1/controller``
+    says the controllers are not connected; ``POST /v1/controller/reset`` connects them
+    again (a new simulator) and asks for homing, which the next execution needs; after
+    ``POST /v1/controller/home`` a plan runs. Before, only a restart of the service
+    brought the controllers back."""
+    adapter = adapter_of(app_client)
+    (sim,) = _children(adapter.telemetry().info.pid)
+    os.kill(sim, signal.SIGKILL)
+    end = time.monotonic() + TIMEOUT  # a liveness bound: the links see the EOF
+    while (lost := client.get("/v1/controller", headers=auth()).json())["connected"]:
+        assert time.monotonic() < end, lost
+        time.sleep(0.05)
+    assert "TransportError" in lost["error"], lost
+    r = client.post("/v1/controller/reset", headers=auth())
+    assert r.status_code == 200, r.text
+    assert r.json()["connected"] and r.json()["homing_required"], r.json()
+    assert _children(adapter.telemetry().info.pid) != [sim]
+    refused = execute(client, plans["short"])
+    assert refused.status_code == 422, refused.text
+    assert [x["check"] for x in refused.json()["refusals"]] == ["homing"], refused.json()
+    home = client.post("/v1/controller/home", headers=auth())
+    assert home.status_code == 200 and not home.json()["homing_required"], home.text
+    again = execute(client, plans["short"])
+    assert again.status_code == 202, again.text
+    done = wait_execution(client, again.json()["id"])
+    ran = done["state"] == "completed" or (
+        done["state"] == "aborted" and done["reason"] in HOST_TIMING_REASONS
+    )
+    assert ran, done
+
+
 def test_refused_beyond_start_tolerance_without_approach(client, plans) -> None:
     # After the short plan the motors are at its end, far from the long plan's start.
     first = execute(client, plans["short"])

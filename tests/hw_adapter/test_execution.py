@@ -27,6 +27,7 @@ from hw_adapter.demo import DEMO_LIMITS, demo_plan
 from hw_adapter.errors import (
     CommandRejectedError,
     ExecutionRefusedError,
+    HardwareError,
     HomingRefusedError,
     InvalidTransitionError,
     ReplyTimeoutError,
@@ -972,6 +973,56 @@ def test_estop_latches_until_reset_and_reset_refused_while_fault_persists(make, 
     m.reset()
     _, st = execute(m, plan, approach=True)
     assert st.state is ExecutionState.COMPLETED, st.detail
+
+
+def _replug(rack, transports, motor: int) -> None:
+    """Mend a :meth:`~hw_adapter.transport.LoopbackTransport.cut` link, as a cable plugged in."""
+    peer = transports[motor].peer
+    peer.broken = False
+    rack.controllers[motor].attach(peer.write)
+
+
+def test_a_reset_reconnects_a_lost_link_and_homing_is_required_after(make, plan) -> None:
+    """A pulled cable at rest: every command fails (the link is lost) until a reset,
+    which closes and connects the three again (one still unplugged: the reset fails,
+    naming it, and the next one tries again); the position is unknown then, so a start
+    is refused until homing, after which a plan runs to its end."""
+    m, rack, transports, _ = make()
+    transports[0].cut()
+    assert "link cut" in m.controller_status().error
+    with pytest.raises(HardwareError, match="motor0"):
+        m.reset()  # still unplugged
+    _replug(rack, transports, 0)
+    m.reset()
+    status = m.controller_status()
+    assert status.connected and status.homing_required, status
+    with pytest.raises(ExecutionRefusedError) as info:
+        m.start(plan, approach=True)
+    assert [r.check for r in info.value.refusals] == ["homing"], info.value.refusals
+    m.home()
+    assert not m.controller_status().homing_required
+    _, st = execute(m, plan, approach=True)
+    assert st.state is ExecutionState.COMPLETED, st.detail
+
+
+def test_a_reset_leaves_an_estop_latched_during_it(make, monkeypatch) -> None:
+    """An e-stop pressed while a reset runs (here: while it clears the controllers'
+    faults) stays latched: the reset is refused, saying so, instead of releasing it."""
+    m, _, _, _ = make()
+    clear = m.driver.reset
+
+    def pressed_meanwhile():
+        refused = clear()
+        m.estop("pressed during the reset")
+        return refused
+
+    monkeypatch.setattr(m.driver, "reset", pressed_meanwhile)
+    with pytest.raises(ResetRefusedError, match="an e-stop latched during the reset"):
+        m.reset()
+    assert m.estop_reason == "pressed during the reset"
+    monkeypatch.setattr(m.driver, "reset", clear)
+    m.reset()  # a reset after it releases it
+    assert m.estop_reason is None
 
 
 def test_homing_checks_every_controller_before_moving_any(make) -> None:

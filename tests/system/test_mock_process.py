@@ -8,15 +8,19 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from hw_adapter.demo import DEMO_LIMITS
 from hw_adapter.drivers import connect
 from hw_adapter.errors import SimProcessError
+from hw_adapter.execution import ExecutionManager
 from hw_adapter.execution.process import wait_gone
 from hw_adapter.mock import SimProcess, SimProcessController
+from hw_adapter.recorder import InMemoryRecorder
 from planner.robot import Robot
 from tests.support.processes import START_S
 
@@ -85,3 +89,37 @@ def test_a_simulator_that_cannot_start_is_a_clear_error() -> None:
         sim.start()
     with pytest.raises(SimProcessError, match="exit code 1"):  # and stays an error
         sim.start()
+
+
+def test_a_simulator_that_ended_is_started_again_by_a_reset() -> None:
+    """``kill -9`` of the simulator (a crashed rig): the links are lost; while they are
+    held nothing starts it again behind the host's back; the manager's reset connects
+    the three afresh, which starts a new one (its robot at the power-up pose), and
+    homing is required before the next motion."""
+    robot = Robot.paper()
+    driver = connect("mock", robot)
+    sim = _sim_process(driver)
+    manager = ExecutionManager(driver, robot, DEMO_LIMITS, InMemoryRecorder())
+    manager.open()
+    try:
+        manager.home()
+        old = sim.process
+        old.kill()
+        old.wait(START_S)
+        deadline = time.monotonic() + START_S  # a liveness bound: the links see the EOF
+        while not manager.controller_status().error:
+            assert time.monotonic() < deadline, "the lost links were never noticed"
+            time.sleep(0.05)
+        with pytest.raises(SimProcessError, match="ended"):
+            sim.start(0)  # held by the three connections: not started again under them
+        manager.reset()
+        assert sim.process is not old and sim.process.poll() is None
+        status = manager.controller_status()
+        assert status.connected and status.homing_required, status
+        home = robot.inverse_kinematics(robot.home_pose())
+        np.testing.assert_allclose(status.positions, home, atol=1e-7)
+        manager.home()
+        assert not manager.controller_status().homing_required
+    finally:
+        manager.close()
+        sim.close()
