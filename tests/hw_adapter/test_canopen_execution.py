@@ -444,6 +444,29 @@ def test_after_an_estop_the_reset_clears_and_a_plan_runs_again():
         assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
 
 
+def test_a_reset_reconnects_a_lost_drive_and_homing_is_required_after():
+    """A drive whose heartbeat stopped is lost (every command raises); once it beats
+    again the reset connects the three afresh (boot, SDO set-up, NMT start), asks for
+    homing, and after homing the plan runs on the drives."""
+    plan = demo_plan()
+    with executing(CSP) as (rig, m):
+        drive = rig.drive(1)
+        drive.mute_heartbeat()
+        for _ in range(1000):  # cycles of virtual time, far beyond 3 heartbeat periods
+            if "no heartbeat" in m.controller_status().error:
+                break
+            rig.step()
+        assert "node 2: no heartbeat" in m.controller_status().error
+        drive.mute_heartbeat(False)
+        m.reset()
+        status = m.controller_status()
+        assert status.connected and status.homing_required, status
+        with controllers_on_virtual_time(rig):
+            m.home()
+        st = run(m, plan)
+        assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
+
+
 # The force feed-forward (0x60B2) ------------------------------------------------
 
 

@@ -290,6 +290,7 @@ class SimulatedDrive:
         self.refuse_enable = False
         self.history: list[tuple[float, str]] = []
         self.network: canopen.Network | None = None
+        self._rpdo_callbacks = False
         self._sync_count = 0
         self._last_sync: float | None = None
         self._last_rpdo: dict[int, float] = {}
@@ -314,13 +315,27 @@ class SimulatedDrive:
     # Wiring -------------------------------------------------------------------
 
     def attach(self, network: canopen.Network) -> None:
-        """Put the node on ``network`` (not yet powered)."""
+        """Put the node on ``network`` (not yet powered); again after :meth:`detach`."""
         self.network = network
         network[self.id] = self.node
         network.subscribe(0x80, self._on_sync)
         network.subscribe(0, self._on_nmt)
-        for m in _maps(self.node.rpdo).values():
-            m.add_callback(self._on_rpdo)
+        if not self._rpdo_callbacks:  # the maps outlive a network: one callback each
+            for m in _maps(self.node.rpdo).values():
+                m.add_callback(self._on_rpdo)
+            self._rpdo_callbacks = True
+
+    def detach(self) -> None:
+        """Take the node off its network (the bus closes), so that it can boot on another."""
+        network, self.network = self.network, None
+        if network is None:
+            return
+        network.unsubscribe(0x80, self._on_sync)
+        network.unsubscribe(0, self._on_nmt)
+        if self._host_hb_id:
+            network.unsubscribe(0x700 + self._host_hb_id, self._on_host_heartbeat)
+            self._host_hb_id = 0
+        del network[self.id]
 
     def power_on(self) -> None:
         """Boot: defaults from the EDS, axes to SWITCH ON DISABLED, boot-up message."""

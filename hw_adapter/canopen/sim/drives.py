@@ -182,6 +182,7 @@ class SimulatedDrives:
         if self.network is not None:
             for d in self.drives.values():
                 d.node.nmt.stop_heartbeat()
+                d.detach()  # a later start boots them on a new bus
             try:
                 self.network.disconnect()
             except Exception as exc:  # already down
