@@ -22,6 +22,7 @@ __all__ = [
     "ParameterError",
     "PathOutsideWorkVolumeError",
     "PlanRejectedError",
+    "PlanTooLongError",
     "PlanarRobotError",
     "PlanningError",
     "PoseError",
@@ -204,6 +205,35 @@ class ForwardKinematicsError(PlanarRobotError, RuntimeError):
 
 class PlanningError(PlanarRobotError):
     """Base class of the planner's failures to produce a plan."""
+
+
+class PlanTooLongError(PlanningError, ValueError):
+    """A motion would last longer than a plan may (its samples would not fit in memory).
+
+    Raised before anything is sampled: limits far below what the path needs
+    (a velocity limit of 1 um/s) give a time law of days, whose samples at
+    1 kHz would take gigabytes.
+
+    Attributes
+    ----------
+    duration : float
+        What the motion would last, s.
+    max_duration : float
+        The longest a plan may last, s.
+    rate_hz : float
+        The rate its samples would be stored at, Hz.
+    """
+
+    def __init__(self, duration: float, max_duration: float, rate_hz: float) -> None:
+        self.duration = duration
+        self.max_duration = max_duration
+        self.rate_hz = rate_hz
+        super().__init__(
+            f"the plan would last {duration:.4g} s ({duration * rate_hz:.3g} samples at "
+            f"{rate_hz:g} Hz), longer than a plan may last ({max_duration:g} s): the limits "
+            "are far below what this path needs (raise them), or split the path into "
+            "several plans"
+        )
 
 
 class PathOutsideWorkVolumeError(PlanningError, ValueError):

@@ -18,7 +18,7 @@ from planner.model.pose import Pose
 from planner.plan.instants import instants, motor_state_once
 from planner.plan.motion import Motion, MotionState
 from planner.plan.plan import Plan
-from planner.plan.sampling import knot_sides, stored_times
+from planner.plan.sampling import check_plan_duration, knot_sides, stored_times
 from planner.robot import Robot
 
 __all__ = [
@@ -105,7 +105,14 @@ def stored_grid(motion: Motion, rate_hz: float = 1000.0) -> tuple[np.ndarray, np
     segment : ndarray of int, shape (T,)
         The motion's segment of each time (the left one of a knot's first
         sample, the right one of its second).
+
+    Raises
+    ------
+    PlanTooLongError
+        The motion lasts longer than a plan may
+        (:data:`~planner.plan.sampling.MAX_PLAN_DURATION_S`).
     """
+    check_plan_duration(motion.duration, rate_hz)
     times = stored_times(motion.duration, rate_hz, motion.knots)
     sides = knot_sides(times)
     segment = np.where(

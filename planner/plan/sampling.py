@@ -20,10 +20,26 @@ import math
 
 import numpy as np
 
-__all__ = ["END_SNAP", "knot_sides", "stored_times", "uniform_count", "uniform_times"]
+from planner.errors import PlanTooLongError
+
+__all__ = [
+    "END_SNAP",
+    "MAX_PLAN_DURATION_S",
+    "check_plan_duration",
+    "knot_sides",
+    "stored_times",
+    "uniform_count",
+    "uniform_times",
+]
 
 END_SNAP = 1e-6
 """A last grid time closer than this many steps to the duration is replaced by it."""
+MAX_PLAN_DURATION_S = 120.0
+"""The longest a plan may last, s. The robot crosses its work volume in well under a
+second at its motors' limits; a plan of minutes comes from limits far below what its
+path needs. A plan's planning and validation take about 4.5 kB of memory per stored
+sample (a 106 s plan at 1 kHz: 470 MB, 19 s): this keeps one plan within about
+0.6 GB, where a velocity limit of 1 um/s asked for gigabytes before."""
 
 
 def _check(duration: float, rate_hz: float) -> None:
@@ -69,6 +85,24 @@ def uniform_times(duration: float, rate_hz: float) -> np.ndarray:
     times = np.arange(n + 1 + int(extra), dtype=float) / rate_hz
     times[-1] = duration
     return times
+
+
+def check_plan_duration(duration: float, rate_hz: float) -> None:
+    """Refuse a motion longer than :data:`MAX_PLAN_DURATION_S`, before anything is sampled.
+
+    Parameters
+    ----------
+    duration : float
+        s.
+    rate_hz : float
+        The rate its samples would be stored at, Hz (for the message).
+
+    Raises
+    ------
+    PlanTooLongError
+    """
+    if duration > MAX_PLAN_DURATION_S:
+        raise PlanTooLongError(duration, MAX_PLAN_DURATION_S, rate_hz)
 
 
 def stored_times(duration: float, rate_hz: float, knots: np.ndarray) -> np.ndarray:

@@ -85,6 +85,13 @@ def test_real_planner_end_to_end(tmp_path):
         assert failed["status"] == "failed", failed
         assert failed["error"]["type"] == "urn:planar-robot:problem:infeasible"
         assert failed["error"]["infeasibility"]["limit"] == 0.5
+        # Limits far below what the path needs: refused before anything is sampled
+        # (a velocity limit of 1 um/s asked for gigabytes, 370 MB/s, until MemoryError).
+        crawl = {"waypoints": [HOME, GOAL], "limits": {"velocity": 1e-6}}
+        long = wait_plan(client, client.post("/v1/plans", json=crawl, headers=auth()).json()["id"])
+        assert long["status"] == "failed", long
+        assert long["error"]["status"] == 422, long["error"]
+        assert "longer than a plan may last (120 s)" in long["error"]["detail"], long["error"]
 
 
 def test_client_against_the_app(tmp_path):

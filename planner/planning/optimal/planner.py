@@ -35,7 +35,12 @@ from typing import Any
 
 import numpy as np
 
-from planner.errors import BoundaryStateUnmetError, PlanningError, PlanRejectedError
+from planner.errors import (
+    BoundaryStateUnmetError,
+    PlanningError,
+    PlanRejectedError,
+    PlanTooLongError,
+)
 from planner.model import so3
 from planner.model.limits import Limits
 from planner.model.pose import Pose
@@ -43,6 +48,7 @@ from planner.plan.build import stored_states
 from planner.plan.control_law import ControlMotion
 from planner.plan.motion import Motion
 from planner.plan.plan import Plan
+from planner.plan.sampling import MAX_PLAN_DURATION_S
 from planner.plan.validate import certified_plan
 from planner.planning.jerk import JerkLimitedPlanningError
 from planner.planning.optimal.boundary import (
@@ -347,6 +353,8 @@ def plan_time_optimal(
     # when it is needed (the fallback, or a solution slower than the law).
     timing = time_waypoints(robot, [start, *via, goal], limits)
     path_law, path_duration = timing.motion, timing.motion.duration
+    if path_duration > 2 * MAX_PLAN_DURATION_S:  # no solve: its optimum is at most a few % faster
+        raise PlanTooLongError(path_duration, MAX_PLAN_DURATION_S, rate_hz)
     t_path = _time.perf_counter() - started
 
     @functools.cache

@@ -12,6 +12,7 @@ from planner.errors import (
     InfeasiblePlanError,
     PathOutsideWorkVolumeError,
     PlanningError,
+    PlanTooLongError,
     UnreachablePoseError,
 )
 from planner.model.limits import Limits
@@ -175,3 +176,52 @@ def test_bad_requests() -> None:
         plan_path(robot, [a, a])
     with pytest.raises(PlanningError, match="rate_hz"):
         plan_path(robot, [a, Pose(np.array([0.1, 0.0, 0.14]), np.eye(3))], rate_hz=0)
+
+
+CROSSING = (
+    Pose(np.array([-0.1, 0.0, 0.14]), np.eye(3)),
+    Pose(np.array([0.1, 0.05, 0.13]), np.eye(3)),
+)
+
+
+def test_limits_far_below_what_the_path_needs_are_refused_before_anything_is_sampled(
+    monkeypatch,
+) -> None:
+    """A velocity limit of 1 um/s on a 0.2 m move: a plan of days, whose samples at 1 kHz
+    asked for gigabytes until a MemoryError (or the kernel's kill). It is refused with
+    its duration, which is at least the largest motor-axis travel over the limit (a
+    bound from the end poses' inverse kinematics alone), and nothing is sampled; the
+    optimal planner refuses it from its path law, without a solve."""
+    import planner.plan.build as build
+    from planner.plan.sampling import MAX_PLAN_DURATION_S
+    from planner.planning.optimal.planner import plan_time_optimal
+
+    def sampled(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a motion beyond the bound was sampled")
+
+    monkeypatch.setattr(build, "stored_times", sampled)
+    robot = Robot.paper()
+    start, goal = CROSSING
+    travel = np.abs(robot.inverse_kinematics(goal) - robot.inverse_kinematics(start)).max()
+    for v in (1e-6, 1e-4):
+        with pytest.raises(PlanTooLongError) as info:
+            plan_path(robot, [start, goal], Limits(velocity=v))
+        assert info.value.duration >= travel / v * (1 - 1e-9), (info.value.duration, travel / v)
+        assert info.value.max_duration == MAX_PLAN_DURATION_S == 120.0
+        assert "longer than a plan may last (120 s)" in str(info.value)
+    with pytest.raises(PlanTooLongError):
+        plan_time_optimal(robot, start, goal, Limits(velocity=1e-4))
+
+
+def test_the_duration_bound_is_on_the_plans_own_duration(monkeypatch) -> None:
+    """With the bound just above a plan's duration it plans; just below, it is refused."""
+    import planner.plan.sampling as sampling
+
+    robot = Robot.paper()
+    duration = plan_path(robot, list(CROSSING)).duration
+    monkeypatch.setattr(sampling, "MAX_PLAN_DURATION_S", duration * 1.001)
+    assert plan_path(robot, list(CROSSING)).duration == pytest.approx(duration, rel=1e-9)
+    monkeypatch.setattr(sampling, "MAX_PLAN_DURATION_S", duration * 0.999)
+    with pytest.raises(PlanTooLongError) as info:
+        plan_path(robot, list(CROSSING))
+    assert info.value.duration == pytest.approx(duration, rel=1e-9)
