@@ -16,6 +16,7 @@ PUBLIC = {
     "SingularityMeasures", "UnreachablePoseError", "Violation", "plan_many", "plan_path",
     "plan_time_optimal", "validate",
     "Payload", "PayloadError",  # issue 16
+    "PlanTooLongError",  # a plan lasts at most MAX_PLAN_DURATION_S
 }  # fmt: skip
 
 
