@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from hw_adapter.controller import Controller, ProtocolController, StreamMode
-from hw_adapter.driver import RobotDriver
+from hw_adapter.driver import RobotDriver, RobotStatus
 from hw_adapter.errors import (
     CommandRejectedError,
     EStopLatchedError,
@@ -47,6 +47,7 @@ from hw_adapter.errors import (
     HomingRefusedError,
     Refusal,
     ResetRefusedError,
+    TransportError,
     UnknownExecutionError,
 )
 from hw_adapter.execution.buffered import run_buffered
@@ -137,6 +138,12 @@ class ExecutionManager:
         self._estop_lock = threading.Lock()  # the latch only: never held while waiting
         self._current: ExecutionRun | None = None
         self._history: OrderedDict[str, ExecutionRun] = OrderedDict()
+        # The history alone: its readers (the telemetry, every status) never wait for a
+        # homing or a reset's reconnect, which hold ``_lock`` for seconds on real drives.
+        self._history_lock = threading.Lock()
+        # A reconnect closes and connects the driver: no status is asked meanwhile.
+        self._reconnecting = False
+        self._status_lock = threading.Lock()
         self._estop: str | None = None
         self._estops_latched = 0  # e-stops that set the latch: a reset clears only those it saw
         self._homing = False
@@ -340,9 +347,10 @@ class ExecutionManager:
                 on_priority_refused=self._priority_warning,
             )
             self._current = run
-            self._history[eid] = run
-            while len(self._history) > HISTORY:
-                self._history.popitem(last=False)
+            with self._history_lock:
+                self._history[eid] = run
+                while len(self._history) > HISTORY:
+                    self._history.popitem(last=False)
             if self._estop is not None:  # pressed between the checks and now
                 run.estop(self._estop)
             draining = self.draining
@@ -405,7 +413,7 @@ class ExecutionManager:
         return None if run is None else run.id
 
     def _run(self, execution_id: str | None) -> ExecutionRun:
-        with self._lock:
+        with self._history_lock:
             if execution_id is None:
                 run = self._current
                 if run is None and self._history:
@@ -427,7 +435,7 @@ class ExecutionManager:
 
     def recent(self, limit: int = HISTORY) -> list[ExecutionStatus]:
         """Statuses of the latest ``limit`` executions kept in memory, oldest first."""
-        with self._lock:
+        with self._history_lock:
             runs = list(self._history.values())[-limit:]
         return [r.status() for r in runs]
 
@@ -617,9 +625,24 @@ class ExecutionManager:
             why = "not connected (the last reconnect failed)"
         self.homing_required = True  # a drive that rebooted, or moved unseen: position unknown
         log.warning("reset: %s: reconnecting the controllers (homing required)", why)
-        self.driver.close()
-        self.driver.connect()
+        self._reconnecting = True  # first: a status asked from now on does not wait for us
+        try:
+            with self._status_lock:  # one already asked ends first
+                self.driver.close()
+                self.driver.connect()
+        finally:
+            self._reconnecting = False
         log.info("reset: the controllers are connected again")
+
+    def _status_unless_reconnecting(self) -> RobotStatus | None:
+        """The driver's status, or None while a reset reconnects it (never waiting for that)."""
+        while not self._reconnecting:
+            if self._status_lock.acquire(timeout=0.05):  # held long only by a reconnect
+                try:
+                    return self.driver.status()
+                finally:
+                    self._status_lock.release()
+        return None
 
     def home(self) -> None:
         """Home the three controllers, after checking every one of them; clears homing_required.
@@ -681,7 +704,9 @@ class ExecutionManager:
         running = self.running
         estop = self._estop
         try:
-            st = self.driver.status()
+            st = self._status_unless_reconnecting()
+            if st is None:
+                raise TransportError("controllers", "reconnecting (a reset)")
         except HardwareError as exc:
             return ControllerSummary(
                 False, False, self.homing_required, estop is not None, estop or "",

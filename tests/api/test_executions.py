@@ -549,8 +549,8 @@ def test_a_reset_reconnects_the_mock_after_its_simulator_died(app_client, client
     again (a new simulator) and asks for homing, which the next execution needs; after
     ``POST /v1/controller/home`` a plan runs. Before, only a restart of the service
     brought the controllers back."""
-    adapter = adapter_of(app_client)
-    (sim,) = _children(adapter.telemetry().info.pid)
+    pid = adapter_of(app_client).telemetry().info.pid
+    (sim,) = _children(pid)
     os.kill(sim, signal.SIGKILL)
     end = time.monotonic() + TIMEOUT  # a liveness bound: the links see the EOF
     while (lost := client.get("/v1/controller", headers=auth()).json())["connected"]:
@@ -560,7 +560,7 @@ def test_a_reset_reconnects_the_mock_after_its_simulator_died(app_client, client
     r = client.post("/v1/controller/reset", headers=auth())
     assert r.status_code == 200, r.text
     assert r.json()["connected"] and r.json()["homing_required"], r.json()
-    assert _children(adapter.telemetry().info.pid) != [sim]
+    assert _children(pid) != [sim]  # a new simulator, under the same adapter
     refused = execute(client, plans["short"])
     assert refused.status_code == 422, refused.text
     assert [x["check"] for x in refused.json()["refusals"]] == ["homing"], refused.json()

@@ -16,6 +16,7 @@ a drive's clock decides. One buffered execution on the wall clock
 from __future__ import annotations
 
 import re
+import threading
 from contextlib import ExitStack
 from dataclasses import replace
 
@@ -43,7 +44,7 @@ from hw_adapter.states import EndReason, ExecutionState, check_transition
 from planner.planning.motor_profiles import motor_acceleration_limit
 from planner.robot import Robot
 from tests.support.hw import RackTime, execute, once_at, sim_manager, virtual_execution
-from tests.support.realtime import realtime_threads
+from tests.support.realtime import TIMEOUT, realtime_threads
 
 # The watchdogs the wall-clock version of these tests had (wider than the defaults);
 # the live one is shorter than the 50 ms stall, longer than the 30 ms one.
@@ -1023,6 +1024,69 @@ def test_a_reset_leaves_an_estop_latched_during_it(make, monkeypatch) -> None:
     monkeypatch.setattr(m.driver, "reset", clear)
     m.reset()  # a reset after it releases it
     assert m.estop_reason is None
+
+
+def _in_thread(target) -> threading.Thread:
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_the_history_is_read_while_homing_holds_the_manager(make, monkeypatch) -> None:
+    """The telemetry reads the executions' history every period: it must not wait for a
+    homing (seconds on real drives; the service then said the adapter was not
+    answering)."""
+    m, _, _, _ = make()
+    inside, release = threading.Event(), threading.Event()
+    home = m.driver.home
+
+    def held_home() -> None:
+        inside.set()
+        assert release.wait(TIMEOUT), "never released"
+        home()
+
+    monkeypatch.setattr(m.driver, "home", held_home)
+    homing = _in_thread(m.home)
+    try:
+        assert inside.wait(TIMEOUT)
+        reader = _in_thread(lambda: m.recent())
+        reader.join(TIMEOUT)  # a liveness bound
+        assert not reader.is_alive(), "the history waited for the homing"
+    finally:
+        release.set()
+        homing.join(TIMEOUT)
+    assert not homing.is_alive()
+
+
+def test_the_controller_status_during_a_reconnect_says_so_at_once(make, monkeypatch) -> None:
+    """While a reset reconnects the controllers, their status is not asked (the driver is
+    being closed and connected) and does not wait: it says it is reconnecting."""
+    m, rack, transports, _ = make()
+    transports[0].cut()
+    _replug(rack, transports, 0)
+    inside, release = threading.Event(), threading.Event()
+    connect = m.driver.connect
+
+    def held_connect() -> None:
+        inside.set()
+        assert release.wait(TIMEOUT), "never released"
+        connect()
+
+    monkeypatch.setattr(m.driver, "connect", held_connect)
+    resetting = _in_thread(m.reset)
+    try:
+        assert inside.wait(TIMEOUT)
+        seen = []
+        reader = _in_thread(lambda: seen.append(m.controller_status()))
+        reader.join(TIMEOUT)  # a liveness bound
+        assert seen, "the status waited for the reconnect"
+        assert not seen[0].connected and "reconnecting" in seen[0].error, seen[0]
+        assert seen[0].homing_required
+    finally:
+        release.set()
+        resetting.join(TIMEOUT)
+    assert not resetting.is_alive()
+    assert m.controller_status().connected
 
 
 def test_homing_checks_every_controller_before_moving_any(make) -> None:
