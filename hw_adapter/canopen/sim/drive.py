@@ -5,8 +5,16 @@ host reaches it by SDO (canopen's SDO server), by its RPDOs, SYNC and NMT,
 and hears it by its TPDOs, heartbeat and EMCY messages. python-canopen's
 local node stores objects and answers SDO; the drive logic is here:
 
-* NMT: boot-up on power-on and on reset; PDOs only in OPERATIONAL; the
-  heartbeat period 0x1017; the host's heartbeat watched per 0x1016.
+* NMT: boot-up on power-on and on reset; PDOs only in OPERATIONAL; no SDO
+  answer in STOPPED; the heartbeat period 0x1017; the host's heartbeat
+  watched per 0x1016.
+* SDO as CiA 301 has it (:meth:`SimulatedDrive._check_pdo_parameter`): besides
+  canopen's server's aborts (read-only 0x06010002, no object 0x06020000, no
+  sub-index 0x06090011 - arrays too -, wrong length 0x06070010), a PDO's
+  mapping only while the PDO is not valid and its sub 0 is 0 (0x06010000),
+  entries that name a mappable object of their length (0x06040041), at most
+  64 bits (0x06040042), a PDO made valid only with a mapping and without a new
+  id (0x06090030); a mode (0x6060) the drive lacks, 0x06090030.
 * The CiA 402 state machine of :mod:`hw_adapter.canopen.cia402` per axis, on
   the controlword (0x6040, axis B 0x6840); quick stop (option code 2: ramp at
   0x6085, then SWITCH ON DISABLED) and the fault reaction (the same ramp, then
@@ -62,7 +70,7 @@ import canopen
 from canopen.nmt import NmtSlave
 from canopen.objectdictionary import ODVariable
 from canopen.pdo import PdoMap
-from canopen.sdo import SdoAbortedError
+from canopen.sdo import SdoAbortedError, SdoServer
 
 from hw_adapter.canopen.cia402 import (
     AUTOMATIC,
@@ -86,7 +94,17 @@ __all__ = ["SimulatedDrive"]
 log = logging.getLogger(__name__)
 
 ABORT_VALUE_RANGE = 0x06090030
+"""SDO abort: invalid value for the parameter (CiA 301)."""
+ABORT_UNSUPPORTED_ACCESS = 0x06010000
+"""SDO abort: unsupported access to an object (a PDO's mapping while the PDO is valid)."""
+ABORT_NO_OBJECT = 0x06020000
+ABORT_NO_SUBINDEX = 0x06090011
+ABORT_NOT_MAPPABLE = 0x06040041
+ABORT_PDO_LENGTH = 0x06040042
 NMT_OPERATIONAL = 5
+PDO_NOT_VALID = 0x80000000
+"""Bit 31 of a PDO's COB-ID 0x1400:01 / 0x1800:01: the PDO does not exist."""
+PDO_MAX_BITS = 64
 EMCY_LIMIT = 0x8612
 EMCY_UNDERFLOW = 0xFF01
 _LIVE = frozenset(
@@ -145,6 +163,19 @@ class _ClockedHeartbeat(NmtSlave):
             self.network.send_message(0x700 + self.id, bytes([self._state]))
 
 
+class _DriveSdoServer(SdoServer):
+    """canopen's SDO server, silent in NMT STOPPED (CiA 301: only NMT and the heartbeat there).
+
+    It replaces the node's own server on the network; the node's PDO maps keep
+    reading their parameters through the first one (the same object store).
+    """
+
+    def on_request(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self._node.nmt.state == "STOPPED":
+            return
+        super().on_request(can_id, data, timestamp)
+
+
 class _DriveNode(canopen.LocalNode):
     """A local node that tells its drive after each object is stored."""
 
@@ -156,11 +187,19 @@ class _DriveNode(canopen.LocalNode):
         clocked_heartbeat: bool = False,
     ) -> None:
         super().__init__(node_id, od)
+        self.sdo = _DriveSdoServer(0x600 + node_id, 0x580 + node_id, self)
         self._after_write = after_write
         if clocked_heartbeat:
             self._write_callbacks.remove(self.nmt.on_write)
             self.nmt = _ClockedHeartbeat(node_id, self)
             self.add_write_callback(self.nmt.on_write)
+
+    def _find_object(self, index: int, subindex: int) -> ODVariable:
+        # canopen makes up any sub-index 1-255 of an array; a drive has those it declares.
+        obj = self.object_dictionary[index] if index in self.object_dictionary else None
+        if obj is not None and not isinstance(obj, ODVariable) and subindex not in obj.subindices:
+            raise SdoAbortedError(ABORT_NO_SUBINDEX)
+        return super()._find_object(index, subindex)
 
     def set_data(
         self, index: int, subindex: int, data: bytes, check_writable: bool = False
@@ -402,6 +441,10 @@ class SimulatedDrive:
     # Writes (SDO and RPDO) -----------------------------------------------------
 
     def _on_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
+        if 0x1400 <= index < 0x1C00:
+            with self.lock:
+                self._check_pdo_parameter(index, subindex, _int(od.decode_raw(data)))
+            return
         with self.lock:
             self._advance()
             now = self._clock()
@@ -427,6 +470,65 @@ class SimulatedDrive:
                     if not ax.ip_access:
                         ax.fifo.clear()
                         ax.ip_last = None
+
+    def _check_pdo_parameter(self, index: int, subindex: int, value: int) -> None:
+        """Refuse (SDO abort) a PDO parameter write CiA 301 forbids.
+
+        The procedure (CiA 301 7.5.2.35-38): make the PDO not valid (bit 31 of
+        its COB-ID), set its mapping's sub 0 to 0, write the entries, set sub 0
+        to their number, make it valid. While the PDO is valid its mapping, its
+        CAN id, inhibit time and SYNC start value stay (0x06010000 for the mapping,
+        0x06090030 for the others); a mapping entry is written only while sub 0
+        is 0; an entry names an object that exists (0x06020000, 0x06090011) and
+        may be mapped in that direction with its own length (0x06040041); the
+        entries counted by sub 0 fit 64 bits (0x06040042); a PDO is made valid
+        only with a mapping (0x06090030); transmission types 241-251 are reserved.
+        """
+        pdo_map = 0x1600 <= index < 0x1800 or 0x1A00 <= index < 0x1C00
+        comm = index - 0x200 if pdo_map else index
+        od = self.node.object_dictionary
+        if comm not in od or comm + 0x200 not in od:
+            return
+        valid = not self.value(comm, 1) & PDO_NOT_VALID
+        if pdo_map:
+            if valid or (subindex > 0 and self.value(index, 0) != 0):
+                raise SdoAbortedError(ABORT_UNSUPPORTED_ACCESS)
+            if subindex > 0 and value:
+                self._check_mapping_entry(value, receive=index < 0x1800)
+            elif subindex == 0:
+                entries = self.node.object_dictionary[index]
+                if value >= len(entries):
+                    raise SdoAbortedError(ABORT_PDO_LENGTH)
+                words = [self.value(index, i) for i in range(1, value + 1)]
+                if not all(words):
+                    raise SdoAbortedError(ABORT_NOT_MAPPABLE)
+                if sum(w & 0xFF for w in words) > PDO_MAX_BITS:
+                    raise SdoAbortedError(ABORT_PDO_LENGTH)
+        elif subindex == 1:
+            if not value & PDO_NOT_VALID:
+                mapped = self.value(comm + 0x200, 0)
+                moved = (value ^ self.value(comm, 1)) & 0x1FFFFFFF
+                if mapped == 0 or (valid and moved):
+                    raise SdoAbortedError(ABORT_VALUE_RANGE)
+        elif subindex == 2 and 241 <= value <= 251:
+            raise SdoAbortedError(ABORT_VALUE_RANGE)
+        elif subindex in (3, 6) and valid:
+            raise SdoAbortedError(ABORT_VALUE_RANGE)
+
+    def _check_mapping_entry(self, word: int, receive: bool) -> None:
+        """``(index << 16) | (sub << 8) | bits`` names an object an RPDO (TPDO) may carry."""
+        index, sub, bits = word >> 16, (word >> 8) & 0xFF, word & 0xFF
+        od = self.node.object_dictionary
+        if index not in od:
+            raise SdoAbortedError(ABORT_NO_OBJECT)
+        obj = od[index]
+        if not isinstance(obj, ODVariable):
+            if sub not in obj.subindices:
+                raise SdoAbortedError(ABORT_NO_SUBINDEX)
+            obj = obj[sub]
+        allowed = obj.writable if receive else obj.readable
+        if not obj.pdo_mappable or not allowed or bits != len(obj):
+            raise SdoAbortedError(ABORT_NOT_MAPPABLE)
 
     def _after_write(self, index: int, subindex: int) -> None:
         with self.lock:
