@@ -23,6 +23,7 @@ import pytest
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from hw_adapter.addresses import CanopenAddress, parse_controller_url
+from hw_adapter.canopen.cia402 import State402, Statusword
 from hw_adapter.canopen.node import CanStats, DriveNode
 from hw_adapter.canopen.objects import EDS_PATH, OpMode
 from hw_adapter.canopen.sim.drive import SimulatedDrive
@@ -44,6 +45,8 @@ NOT_MAPPABLE = 0x06040041
 PDO_LENGTH = 0x06040042
 LENGTH_MISMATCH = 0x06070010
 INVALID_VALUE = 0x06090030
+# Controlwords (CiA 402).
+SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, QUICK_STOP = 0x06, 0x07, 0x0F, 0x0B
 
 
 @dataclass
@@ -80,6 +83,14 @@ class Bench:
         except SdoAbortedError as exc:
             return exc.code
         return 0
+
+    def state(self) -> State402:
+        return State402.decode(self.read(0x6041))
+
+    def later(self, seconds: float = 0.01) -> None:
+        """Move the drive's clock on and let it run its monitoring (ramps, watchdogs)."""
+        self.clock.t += seconds
+        self.drives.watch()
 
 
 @pytest.fixture
@@ -239,3 +250,95 @@ def test_a_stopped_node_answers_no_sdo(bench):
         assert len(frames.of(0x580 + NODE)) == 1
     finally:
         frames.close()
+
+
+# The CiA 402 state machine --------------------------------------------------------------
+
+
+def enable(bench: Bench) -> None:
+    for word in (SHUTDOWN, SWITCH_ON, ENABLE_OPERATION):
+        bench.write(0x6040, 0, word)
+    assert bench.state() is State402.OPERATION_ENABLED
+
+
+def test_quick_stop_option_2_does_not_return_to_operation(bench):
+    """0x605A = 2: ramp, then SWITCH ON DISABLED; transition 16 needs options 5-8."""
+    assert bench.read(0x605A) == 2
+    enable(bench)
+    bench.write(0x6040, 0, QUICK_STOP)
+    assert bench.state() is State402.QUICK_STOP_ACTIVE
+    bench.write(0x6040, 0, ENABLE_OPERATION)  # while the ramp runs
+    assert bench.state() is State402.QUICK_STOP_ACTIVE
+    bench.later()
+    assert bench.state() is State402.SWITCH_ON_DISABLED
+
+
+def test_quick_stop_option_6_stays_and_may_return(bench):
+    bench.write(0x605A, 0, 6)
+    enable(bench)
+    bench.write(0x6040, 0, QUICK_STOP)
+    bench.later()
+    word = bench.read(0x6041)
+    assert State402.decode(word) is State402.QUICK_STOP_ACTIVE
+    assert word & Statusword.TARGET_REACHED  # the quick stop is done, the axis held
+    bench.write(0x6040, 0, SHUTDOWN)  # no transition from QUICK STOP ACTIVE
+    assert bench.state() is State402.QUICK_STOP_ACTIVE
+    bench.write(0x6040, 0, ENABLE_OPERATION)  # transition 16
+    assert bench.state() is State402.OPERATION_ENABLED
+
+
+def test_a_quick_stop_option_the_drive_lacks_is_refused(bench):
+    for option in (-1, 0, 1, 3, 4, 5, 7, 8, 9):
+        assert bench.abort_of(0x605A, 0, option) == INVALID_VALUE, option
+    assert bench.read(0x605A) == 2
+
+
+def test_fault_reset_needs_the_rising_edge_of_bit_7(bench):
+    enable(bench)
+    bench.drive.inject_fault(0x2310, slot=0)
+    bench.later()
+    assert bench.state() is State402.FAULT
+    bench.write(0x6040, 0, 0x80)  # the edge: FAULT -> SWITCH ON DISABLED
+    assert bench.state() is State402.SWITCH_ON_DISABLED
+    bench.drive.inject_fault(0x2310, slot=0)
+    assert bench.state() is State402.FAULT
+    bench.write(0x6040, 0, 0x80)  # bit 7 still set: no edge, no reset
+    assert bench.state() is State402.FAULT
+    bench.write(0x6040, 0, 0x00)
+    bench.write(0x6040, 0, 0x80)
+    assert bench.state() is State402.SWITCH_ON_DISABLED
+
+
+def test_an_undefined_command_leaves_the_state(bench):
+    bench.write(0x6040, 0, SWITCH_ON)  # from SWITCH ON DISABLED: not defined
+    assert bench.state() is State402.SWITCH_ON_DISABLED
+    bench.write(0x6040, 0, ENABLE_OPERATION)
+    assert bench.state() is State402.SWITCH_ON_DISABLED
+    bench.write(0x6040, 0, 0x0002)  # quick stop in SWITCH ON DISABLED: nothing
+    assert bench.state() is State402.SWITCH_ON_DISABLED
+    bench.write(0x6040, 0, SHUTDOWN)
+    bench.write(0x6040, 0, SHUTDOWN | 0x80)  # a fault reset edge outside FAULT: nothing
+    assert bench.state() is State402.READY_TO_SWITCH_ON
+
+
+def test_bit_13_in_homing_is_the_homing_error_not_the_following_error(bench):
+    """A lagging axis sets bit 13 (following error) in CSP, not in homing (homing error)."""
+    axes = bench.drive.motors[0]
+    true_measured = axes.measured
+
+    def lagging(axis: int) -> tuple[float, float]:
+        p, v = true_measured(axis)
+        return p - 0.001, v  # 1 mm behind: beyond the window
+
+    bench.write(0x6065, 0, 1000)  # 0.1 mm at 1e7 units/m
+    bench.write(0x6066, 0, 60000)  # and a long timeout: no fault in this test
+    for mode, bit13 in ((OpMode.HOMING, False), (OpMode.CYCLIC_SYNCHRONOUS_POSITION, True)):
+        bench.write(0x6060, 0, int(mode))
+        enable(bench)
+        axes.measured = lagging
+        bench.later()
+        axes.measured = true_measured
+        word = bench.read(0x6041)
+        assert State402.decode(word) is State402.OPERATION_ENABLED
+        assert bool(word & Statusword.MODE_13) is bit13, mode.name
+        bench.write(0x6040, 0, 0x00)  # disable voltage

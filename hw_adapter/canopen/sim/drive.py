@@ -14,11 +14,14 @@ local node stores objects and answers SDO; the drive logic is here:
   mapping only while the PDO is not valid and its sub 0 is 0 (0x06010000),
   entries that name a mappable object of their length (0x06040041), at most
   64 bits (0x06040042), a PDO made valid only with a mapping and without a new
-  id (0x06090030); a mode (0x6060) the drive lacks, 0x06090030.
+  id (0x06090030); a mode (0x6060) or quick-stop option (0x605A) the drive
+  lacks, 0x06090030.
 * The CiA 402 state machine of :mod:`hw_adapter.canopen.cia402` per axis, on
-  the controlword (0x6040, axis B 0x6840); quick stop (option code 2: ramp at
-  0x6085, then SWITCH ON DISABLED) and the fault reaction (the same ramp, then
-  FAULT).
+  the controlword (0x6040, axis B 0x6840); quick stop per 0x605A (2: ramp at
+  0x6085, then SWITCH ON DISABLED; 6: the ramp, then QUICK STOP ACTIVE,
+  holding, until enable operation - transition 16, only with these options)
+  and the fault reaction (the same ramp, then FAULT). Statusword bit 13 is the
+  following error in CSP and IP, in homing the homing error only.
 * Cyclic synchronous position (mode 8): the target received before a SYNC
   is latched at that SYNC (with the velocity offset 0x60B1 as slope, or the
   backward difference of the targets) and the force offset 0x60B2 with it,
@@ -105,6 +108,9 @@ NMT_OPERATIONAL = 5
 PDO_NOT_VALID = 0x80000000
 """Bit 31 of a PDO's COB-ID 0x1400:01 / 0x1800:01: the PDO does not exist."""
 PDO_MAX_BITS = 64
+QUICK_STOP_OPTIONS = frozenset({2, 6})
+"""Quick-stop option codes 0x605A the simulated drive has: the quick-stop ramp 0x6085,
+then SWITCH ON DISABLED (2) or staying in QUICK STOP ACTIVE (6)."""
 EMCY_LIMIT = 0x8612
 EMCY_UNDERFLOW = 0xFF01
 _LIVE = frozenset(
@@ -458,6 +464,9 @@ class SimulatedDrive:
                     ax.mode = mode
                     ax.homing, ax.ip_active = None, False
                     self._store(ax.index(Obj.MODES_DISPLAY), 0, mode)
+                elif index == ax.index(Obj.QUICK_STOP_OPTION):
+                    if _int(od.decode_raw(data)) not in QUICK_STOP_OPTIONS:
+                        raise SdoAbortedError(ABORT_VALUE_RANGE)
                 elif index == ax.index(Obj.TARGET_POSITION):
                     ax.received = _int(od.decode_raw(data))
                 elif index == ax.index(Obj.IP_DATA_RECORD) and subindex == 1:
@@ -608,8 +617,10 @@ class SimulatedDrive:
                 sw |= Statusword.MODE_12
             elif ax.mode == OpMode.CYCLIC_SYNCHRONOUS_POSITION:
                 sw |= Statusword.MODE_12
-        if ax.over_since is not None:
-            sw |= Statusword.MODE_13
+        if ax.state is State402.QUICK_STOP_ACTIVE and ax.ramp is None:
+            sw |= Statusword.TARGET_REACHED  # options 5-8: the quick stop is done
+        if ax.over_since is not None and ax.mode != OpMode.HOMING:
+            sw |= Statusword.MODE_13  # in homing, bit 13 is the homing error
         word = int(sw)
         if word != ax.statusword:
             ax.statusword = word
@@ -633,6 +644,9 @@ class SimulatedDrive:
                 self._store(Comm.ERROR_REGISTER, 0, 0)
                 self._send_emcy(0)
         new = next_state(st, cmd)
+        if st is State402.QUICK_STOP_ACTIVE and new is State402.OPERATION_ENABLED:
+            if not self._quick_stop_stays(ax):
+                new = st  # transition 16 only with quick-stop options 5-8
         if cmd is Command.SWITCH_ON and st is State402.READY_TO_SWITCH_ON and self.refuse_enable:
             new = st  # no DC-link voltage: switching on is not possible
         if new is State402.OPERATION_ENABLED and st is not State402.OPERATION_ENABLED:
@@ -645,6 +659,10 @@ class SimulatedDrive:
             self._begin_ramp(ax, now)
         self._mode_bits(ax, previous, word, new, now)
         self._set_state(ax, new, cmd.name if cmd else "", now)
+
+    def _quick_stop_stays(self, ax: _Axis) -> bool:
+        """The quick-stop option 0x605A keeps the axis in QUICK STOP ACTIVE (5-8)."""
+        return 5 <= self.value(ax.index(Obj.QUICK_STOP_OPTION)) <= 8
 
     def _enable(self, ax: _Axis, now: float) -> None:
         """OPERATION ENABLED: hold where the axis is; the CSP target becomes the actual."""
@@ -804,7 +822,10 @@ class SimulatedDrive:
                 if done:
                     ax.ramp = None
                     nxt = AUTOMATIC.get(ax.state)
-                    if nxt is not None and ax.state in (
+                    stays = ax.state is State402.QUICK_STOP_ACTIVE and self._quick_stop_stays(ax)
+                    if stays:  # options 5-8: powered, holding, until the host commands
+                        self._update_statusword(ax, now)
+                    elif nxt is not None and ax.state in (
                         State402.QUICK_STOP_ACTIVE,
                         State402.FAULT_REACTION_ACTIVE,
                     ):
