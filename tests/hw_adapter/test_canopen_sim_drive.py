@@ -321,6 +321,24 @@ def test_an_undefined_command_leaves_the_state(bench):
     assert bench.state() is State402.READY_TO_SWITCH_ON
 
 
+def test_enable_operation_from_ready_to_switch_on_is_switch_on_and_enable(bench):
+    """CiA 402's command table: "switch on + enable operation" (0x0F) gives transitions 3 + 4."""
+    bench.write(0x6040, 0, SHUTDOWN)
+    assert bench.state() is State402.READY_TO_SWITCH_ON
+    bench.write(0x6040, 0, ENABLE_OPERATION)
+    assert bench.state() is State402.OPERATION_ENABLED
+    bench.write(0x6040, 0, SHUTDOWN)  # transition 8
+    bench.drive.refuse_enable = True  # no DC-link voltage: neither 3 nor 3 + 4
+    bench.write(0x6040, 0, ENABLE_OPERATION)
+    assert bench.state() is State402.READY_TO_SWITCH_ON
+
+
+def test_an_interpolation_sub_mode_the_drive_lacks_is_refused(bench):
+    for submode in (-1, -2, 1):  # variable-time linear, PVT (Copley, Kollmorgen), reserved
+        assert bench.abort_of(0x60C0, 0, submode) == INVALID_VALUE
+    assert bench.abort_of(0x60C0, 0, 0) == 0  # linear interpolation, constant period
+
+
 def test_bit_13_in_homing_is_the_homing_error_not_the_following_error(bench):
     """A lagging axis sets bit 13 (following error) in CSP, not in homing (homing error)."""
     axes = bench.drive.motors[0]

@@ -14,13 +14,15 @@ local node stores objects and answers SDO; the drive logic is here:
   mapping only while the PDO is not valid and its sub 0 is 0 (0x06010000),
   entries that name a mappable object of their length (0x06040041), at most
   64 bits (0x06040042), a PDO made valid only with a mapping and without a new
-  id (0x06090030); a mode (0x6060) or quick-stop option (0x605A) the drive
-  lacks, 0x06090030.
+  id (0x06090030); a mode (0x6060), interpolation sub-mode (0x60C0, linear 0
+  only) or quick-stop option (0x605A) the drive lacks, 0x06090030.
 * The CiA 402 state machine of :mod:`hw_adapter.canopen.cia402` per axis, on
   the controlword (0x6040, axis B 0x6840); quick stop per 0x605A (2: ramp at
   0x6085, then SWITCH ON DISABLED; 6: the ramp, then QUICK STOP ACTIVE,
   holding, until enable operation - transition 16, only with these options)
-  and the fault reaction (the same ramp, then FAULT). Statusword bit 13 is the
+  and the fault reaction (the same ramp, then FAULT). Enable operation in
+  READY TO SWITCH ON is "switch on + enable operation" (transitions 3 and 4,
+  as the standard's command table has it). Statusword bit 13 is the
   following error in CSP and IP, in homing the homing error only.
 * Cyclic synchronous position (mode 8): the target received before a SYNC
   is latched at that SYNC (with the velocity offset 0x60B1 as slope, or the
@@ -464,6 +466,9 @@ class SimulatedDrive:
                     ax.mode = mode
                     ax.homing, ax.ip_active = None, False
                     self._store(ax.index(Obj.MODES_DISPLAY), 0, mode)
+                elif index == ax.index(Obj.IP_SUBMODE):
+                    if _int(od.decode_raw(data)) != 0:  # linear interpolation only
+                        raise SdoAbortedError(ABORT_VALUE_RANGE)
                 elif index == ax.index(Obj.QUICK_STOP_OPTION):
                     if _int(od.decode_raw(data)) not in QUICK_STOP_OPTIONS:
                         raise SdoAbortedError(ABORT_VALUE_RANGE)
@@ -647,8 +652,11 @@ class SimulatedDrive:
         if st is State402.QUICK_STOP_ACTIVE and new is State402.OPERATION_ENABLED:
             if not self._quick_stop_stays(ax):
                 new = st  # transition 16 only with quick-stop options 5-8
-        if cmd is Command.SWITCH_ON and st is State402.READY_TO_SWITCH_ON and self.refuse_enable:
-            new = st  # no DC-link voltage: switching on is not possible
+        if st is State402.READY_TO_SWITCH_ON and cmd is Command.ENABLE_OPERATION:
+            new = State402.OPERATION_ENABLED  # "switch on + enable operation": 3 then 4
+        if st is State402.READY_TO_SWITCH_ON and new is not st and self.refuse_enable:
+            if cmd in (Command.SWITCH_ON, Command.ENABLE_OPERATION):
+                new = st  # no DC-link voltage: switching on is not possible
         if new is State402.OPERATION_ENABLED and st is not State402.OPERATION_ENABLED:
             self._enable(ax, now)
         elif st.powered and not new.powered:
