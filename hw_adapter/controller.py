@@ -8,6 +8,7 @@ in-process mock all run the same code.
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import logging
 import time
@@ -76,6 +77,27 @@ class Controller(ABC):
     @abstractmethod
     def connect(self) -> None:
         """Open the link and check the protocol version."""
+
+    @property
+    def concurrent_connect(self) -> bool:
+        """Whether :meth:`connect` may run on a thread of its own while the others connect.
+
+        True only for a controller whose connection shares nothing with the
+        robot's other controllers (not a bus, not a simulator):
+        :meth:`RobotDriver.connect <hw_adapter.driver.RobotDriver.connect>`
+        then connects it at the same time as them, so that unreachable
+        controllers cost one connect timeout, not one each. False here.
+        """
+        return False
+
+    def connecting(self) -> contextlib.AbstractContextManager[object]:
+        """A context held while the robot's controllers are tried, one after another.
+
+        :meth:`RobotDriver.connect <hw_adapter.driver.RobotDriver.connect>`
+        holds it so that what they share (a CAN bus) stays open between them,
+        whichever fails. Nothing here.
+        """
+        return contextlib.nullcontext()
 
     @abstractmethod
     def close(self) -> None:
@@ -281,6 +303,11 @@ class ProtocolController(Controller):
             self.link.close()
             raise
         log.info("%s: connected (%s)", self.name, " ".join(self.info))
+
+    @property
+    def concurrent_connect(self) -> bool:
+        """Its transport is :attr:`~hw_adapter.transport.Transport.independent` (TCP, serial)."""
+        return self.link.transport.independent
 
     def close(self) -> None:
         """See :meth:`Controller.close`."""

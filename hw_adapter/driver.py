@@ -9,8 +9,10 @@ clock skew between the controllers.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -19,7 +21,7 @@ from types import TracebackType
 import numpy as np
 
 from hw_adapter.controller import Controller, StreamMode
-from hw_adapter.errors import CommandRejectedError, HardwareError
+from hw_adapter.errors import CommandRejectedError, ConnectFailures, HardwareError
 from hw_adapter.link import LinkStats, SetpointRefusal
 from hw_adapter.protocol import DriveState, Event, Fault, Feedback, StatusReport
 
@@ -148,16 +150,44 @@ class RobotDriver:
     # Lifecycle --------------------------------------------------------------
 
     def connect(self) -> None:
-        """Connect all three (closing those connected if one fails)."""
-        done: list[Controller] = []
-        try:
+        """Connect all three; if any fails, close those that connected and raise one error.
+
+        Every controller is tried, so that the error names each one that
+        failed, with its own cause. Those whose
+        :attr:`~hw_adapter.controller.Controller.concurrent_connect` holds
+        (TCP, serial: a socket or port of their own) connect at the same time,
+        each on a thread of its own, so that three unreachable ones cost one
+        connect timeout (``TcpTransport.connect_timeout``, 2 s), not three; the
+        others (the CiA 402 controllers sharing one CAN bus, the mock's sharing
+        its simulator) connect one after another on this thread. Any other
+        exception (a bug, ``KeyboardInterrupt``) closes those connected and is
+        raised at once, without trying the rest; a controller still connecting
+        on its thread then closes itself when it is done.
+
+        Raises
+        ------
+        HardwareError
+            Of the class of the first failing motor's error (a
+            ``TransportError`` when its link could not be made, a
+            ``CommandRejectedError`` when it refused, ...), with that error's
+            fields and as its cause; its message names every motor that failed
+            with its cause and those that connected
+            (:meth:`~hw_adapter.errors.ConnectFailures.describe`), and its
+            ``connect_failures`` holds each motor's own error.
+        """
+        with contextlib.ExitStack() as held:  # a shared bus stays open between them
             for c in self.controllers:
-                c.connect()
-                done.append(c)
-        except BaseException:
-            for c in done:
-                c.close()
-            raise
+                held.enter_context(c.connecting())
+            attempt = _Connecting(self.controllers)
+            try:
+                attempt.run()
+            except BaseException:
+                attempt.abandon()
+                raise
+            if attempt.failed:
+                failures = ConnectFailures(tuple(sorted(attempt.failed.items())), attempt.motors())
+                attempt.abandon()
+                raise failures.error() from failures.failed[0][1]
         self.connected = True
 
     def close(self) -> None:
@@ -407,6 +437,92 @@ class RobotDriver:
                 break
             time.sleep(poll)
         return StopWait(tuple(sorted(failed)), tuple(sorted(pending)))
+
+
+class _Connecting:
+    """One :meth:`RobotDriver.connect`: which controllers connected, which failed, and why.
+
+    Run on the caller's thread and on one thread per concurrent controller;
+    every outcome is recorded under one lock.
+    """
+
+    def __init__(self, controllers: Sequence[Controller]) -> None:
+        self.controllers = controllers
+        self.failed: dict[int, HardwareError] = {}
+        self._connected: dict[int, Controller] = {}
+        self._fatal: BaseException | None = None
+        self._running = 0
+        self._abandoned = False
+        self._changed = threading.Condition()
+
+    def run(self) -> None:
+        """Try every controller; return once each has connected or failed.
+
+        Raises what is not a :class:`HardwareError` at once (from this thread
+        or any controller's), leaving the others to :meth:`abandon`.
+        """
+        alone = [(i, c) for i, c in enumerate(self.controllers) if c.concurrent_connect]
+        with self._changed:
+            self._running = len(alone)
+        for i, c in alone:
+            threading.Thread(
+                target=self._on_thread, args=(i, c), name=f"connect-{c.name}", daemon=True
+            ).start()
+        for i, c in enumerate(self.controllers):
+            if not c.concurrent_connect:
+                self._connect(i, c)
+        with self._changed:
+            while self._running and self._fatal is None:
+                self._changed.wait()
+            if self._fatal is not None:
+                raise self._fatal
+
+    def _connect(self, motor: int, c: Controller) -> None:
+        try:
+            c.connect()
+        except HardwareError as exc:
+            with self._changed:
+                self.failed[motor] = exc
+            return
+        with self._changed:
+            late = self._abandoned
+            if not late:
+                self._connected[motor] = c
+        if late:  # connect already gave up on the others: nobody else will close it
+            _close(c)
+
+    def _on_thread(self, motor: int, c: Controller) -> None:
+        try:
+            self._connect(motor, c)
+        except BaseException as exc:  # raised by run, on the caller's thread
+            with self._changed:
+                self._fatal = self._fatal or exc
+        finally:
+            with self._changed:
+                self._running -= 1
+                self._changed.notify_all()
+
+    def motors(self) -> tuple[int, ...]:
+        """The motors connected so far, in order."""
+        with self._changed:
+            return tuple(sorted(self._connected))
+
+    def abandon(self) -> None:
+        """Close every controller connected; one still connecting closes itself when done."""
+        with self._changed:
+            self._abandoned = True
+            connected = [c for _, c in sorted(self._connected.items())]
+            self._connected.clear()
+        for c in connected:
+            _close(c)
+
+
+def _close(c: Controller) -> None:
+    """Close ``c``; a :class:`HardwareError` is logged (as :meth:`RobotDriver.close` does)."""
+    try:
+        c.close()
+    except HardwareError as exc:
+        log.warning("%s: close failed: %s", c.name, exc)
 
 
 def _answered(waits: list[Callable[[], object]]) -> None:

@@ -16,9 +16,11 @@ from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
+    "CONNECT_CAUSE_CHARS",
     "AdapterBusyError",
     "AdapterUnavailableError",
     "CommandRejectedError",
+    "ConnectFailures",
     "ControllerFaultError",
     "EStopLatchedError",
     "ExecutionRefusedError",
@@ -53,11 +55,82 @@ class HardwareError(Exception):
     """
 
     controller: str = ""
+    connect_failures: ConnectFailures | None = None
+    """On the error :meth:`RobotDriver.connect <hw_adapter.driver.RobotDriver.connect>`
+    raises: every controller that failed, with its own error, and those that
+    connected (None on any other error)."""
 
     def __reduce__(self) -> tuple[Any, ...]:
         # The subclasses' __init__ signatures differ from their args: rebuild
         # from the message and the structured fields instead.
         return (_rebuild, (type(self), str(self), dict(self.__dict__)))
+
+
+CONNECT_CAUSE_CHARS = 400
+"""Each motor's part of :meth:`ConnectFailures.describe` is cut to this many characters:
+three of them fit in the 2000 bytes of an adapter's start-failure report
+(:data:`hw_adapter.execution.start_failure.MAX_CAUSE_BYTES`)."""
+
+
+@dataclass(frozen=True)
+class ConnectFailures:
+    """The controllers of a robot that failed to connect, each with its own error.
+
+    Attributes
+    ----------
+    failed : tuple of (int, HardwareError)
+        Motor index and error of each controller that failed, in motor order
+        (at least one).
+    connected : tuple of int
+        Motors whose controller connected (and was closed again), in order.
+    """
+
+    failed: tuple[tuple[int, HardwareError], ...]
+    connected: tuple[int, ...] = ()
+
+    def describe(self) -> str:
+        """One sentence naming every motor that failed with its cause, and those that connected.
+
+        ``"2 of 3 controllers failed to connect: motor 0 (tcp://10.0.0.7:5000):
+        cannot connect: [Errno 111] Connection refused; motor 2: ...; motor 1
+        connected (closed again)"``. A cause that names a controller other than
+        the motor (a TCP address, a CAN interface) shows it in brackets; each
+        motor's part is cut to :data:`CONNECT_CAUSE_CHARS`.
+        """
+        total = len(self.failed) + len(self.connected)
+        parts = [_motor_cause(motor, exc) for motor, exc in self.failed]
+        text = f"{len(self.failed)} of {total} controllers failed to connect: " + "; ".join(parts)
+        if self.connected:
+            motors = ", ".join(str(m) for m in self.connected)
+            text += (
+                f"; motor{'s' if len(self.connected) > 1 else ''} {motors} connected (closed again)"
+            )
+        return text
+
+    def error(self) -> HardwareError:
+        """The one error to raise: of the first failure's class, its message :meth:`describe`.
+
+        It keeps that failure's fields (``controller`` among them) and carries
+        this object as ``connect_failures``, so that whatever caught the first
+        failure's error catches it (``except TransportError``, and
+        ``ConnectionError``/``OSError`` for a link that could not be made).
+        """
+        first = self.failed[0][1]
+        fields = {**first.__dict__, "connect_failures": self}
+        return _rebuild(type(first), self.describe(), fields)
+
+
+def _motor_cause(motor: int, exc: HardwareError) -> str:
+    """``motor 0 (tcp://...): cannot connect: ...``, naming a controller other than the motor."""
+    text = " ".join(str(exc).split())
+    where = exc.controller
+    if where and text.startswith(f"{where}: "):
+        text = text[len(where) + 2 :]
+    named = f" ({where})" if where and where != f"motor{motor}" else ""
+    part = f"motor {motor}{named}: {text}"
+    if len(part) > CONNECT_CAUSE_CHARS:
+        part = part[: CONNECT_CAUSE_CHARS - 3] + "..."
+    return part
 
 
 class TransportError(HardwareError, ConnectionError):

@@ -219,6 +219,8 @@ def _read_lines(process: subprocess.Popen[str], lines: queue.Queue[str | None]) 
 class _SimProcessTransport(TcpTransport):
     """TCP to controller ``index`` of a :class:`SimProcess`, which opening starts."""
 
+    independent = False  # the three share the simulator process the first one starts
+
     def __init__(self, sim: SimProcess, index: int) -> None:
         super().__init__("127.0.0.1", 0)
         self.sim, self.index = sim, index

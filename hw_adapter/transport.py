@@ -41,9 +41,20 @@ class Receiver(Protocol):
 
 
 class Transport(ABC):
-    """A bidirectional byte stream to one controller."""
+    """A bidirectional byte stream to one controller.
+
+    Attributes
+    ----------
+    independent : bool
+        Opening it shares nothing with the transports of the robot's other
+        controllers (its own socket or port, no common simulator), so that the
+        three may be opened at the same time, on threads of their own
+        (:meth:`hw_adapter.driver.RobotDriver.connect`). False unless a
+        transport says so.
+    """
 
     name: str = "transport"
+    independent: bool = False
 
     @abstractmethod
     def open(self, receiver: Receiver) -> None:
@@ -124,6 +135,7 @@ class TcpTransport(_ThreadedReader):
     """
 
     connect_timeout = 2.0
+    independent = True  # its own socket
 
     def __init__(self, host: str, port: int) -> None:
         super().__init__()
@@ -184,6 +196,7 @@ class SerialTransport(_ThreadedReader):
     """
 
     read_timeout = 0.01
+    independent = True  # its own port
 
     def __init__(self, port: str, baudrate: int = 2_000_000) -> None:
         super().__init__()
@@ -290,6 +303,7 @@ class RecordingTransport(Transport):
     def __init__(self, inner: Transport) -> None:
         self.inner = inner
         self.name = inner.name
+        self.independent = inner.independent
         self.sent = bytearray()
         self.received = bytearray()
         self._lock = threading.Lock()

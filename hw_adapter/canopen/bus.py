@@ -28,11 +28,12 @@ with an injected clock.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Protocol
 
 import can
@@ -110,6 +111,7 @@ class CanopenBus:
         self._participants: list[CycleParticipant] = []
         self._lock = threading.Lock()
         self._users = 0
+        self._holds = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._ticker = Ticker(self.period)
@@ -125,9 +127,9 @@ class CanopenBus:
     # Lifecycle -----------------------------------------------------------------
 
     def acquire(self, participant: CycleParticipant) -> None:
-        """One more controller on the bus (the first opens it)."""
+        """One more controller on the bus (the first opens it, unless it is still :meth:`held`)."""
         with self._lock:
-            if self._users == 0:
+            if self.network is None:
                 self._open()
             self._users += 1
             self._participants.append(participant)
@@ -138,8 +140,29 @@ class CanopenBus:
             if participant in self._participants:
                 self._participants.remove(participant)
                 self._users -= 1
-            if self._users == 0 and self.network is not None:
+            if self._users == 0 and self._holds == 0 and self.network is not None:
                 self._close()
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """Keep the bus open (once a controller opened it) until the block ends.
+
+        :meth:`RobotDriver.connect <hw_adapter.driver.RobotDriver.connect>`
+        holds it while it tries the robot's controllers one after another, so
+        that one that fails (and releases the bus) does not close it for the
+        next one to open again, restarting the simulated drives of
+        ``simulate=1``. Nesting is allowed; the last to end closes a bus no
+        controller is on.
+        """
+        with self._lock:
+            self._holds += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._holds -= 1
+                if self._users == 0 and self._holds == 0 and self.network is not None:
+                    self._close()
 
     def _open(self) -> None:
         if self._simulator_factory is not None:

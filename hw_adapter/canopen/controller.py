@@ -43,6 +43,7 @@ Timeouts are class attributes in seconds (tests change them).
 from __future__ import annotations
 
 import collections
+import contextlib
 import functools
 import logging
 import math
@@ -260,6 +261,15 @@ class Cia402Controller(Controller):
                 if ax.state is State402.FAULT:
                     code = int(node.read(ax.ref.index(Obj.ERROR_CODE)))
                     self._latch(fault_of(code) or Fault.DRIVE, f"{ax.ref.label}: {describe(code)}")
+
+    def connecting(self) -> contextlib.AbstractContextManager[object]:
+        """The shared bus, :meth:`~hw_adapter.canopen.bus.CanopenBus.held`.
+
+        See :meth:`Controller.connecting`. The three connect one after another
+        (:attr:`Controller.concurrent_connect` is False): they share one
+        ``canopen.Network`` and its bus.
+        """
+        return self.bus.held()
 
     def close(self) -> None:
         """Disable powered axes and leave the bus (see :meth:`Controller.close`).

@@ -6,8 +6,11 @@ adapter whose start fails (its controllers cannot be reached, its store
 cannot be opened) writes one line there, the error that stopped it, before
 it exits; once it listens it closes its end. The starter adds that line to
 "the adapter exited with status N", so that the one line a user reads names
-the cause (``tcp://10.0.0.7:5000: cannot connect: [Errno 111] Connection
-refused``), not only the status.
+the cause (``3 of 3 controllers failed to connect: motor 0
+(tcp://10.0.0.7:5000): cannot connect: [Errno 111] Connection refused; motor
+1 ...``: :meth:`~hw_adapter.driver.RobotDriver.connect` names every controller
+that failed, each cut so that three fit :data:`MAX_CAUSE_BYTES`), not only
+the status.
 """
 
 from __future__ import annotations

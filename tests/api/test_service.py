@@ -170,7 +170,8 @@ def test_serve_refuses_bad_options(argv, capsys):
 
 
 def test_serve_refuses_to_start_without_the_controllers(monkeypatch, capsys, tmp_path):
-    """Controllers that cannot be reached: the adapter cannot start, nor can the server."""
+    """Controllers that cannot be reached: the adapter cannot start, nor can the server;
+    its one line names each controller and why."""
     addresses = "tcp://127.0.0.1:1,tcp://127.0.0.1:2,tcp://127.0.0.1:3"
     monkeypatch.setenv("PLANAR_CONTROLLER", addresses)
     monkeypatch.setenv("PLANAR_API_TOKEN", "x" * 20)
@@ -180,8 +181,10 @@ def test_serve_refuses_to_start_without_the_controllers(monkeypatch, capsys, tmp
     err = capsys.readouterr().err
     last = err.strip().splitlines()[-1]  # the one line: what failed and why
     assert "cannot start the adapter" in last and "PLANAR_CONTROLLER" in last, err
-    assert "the adapter exited with status 1: TransportError: tcp://127.0.0.1:1" in last, err
-    assert "cannot connect" in last and "Connection refused" in last, err
+    assert "the adapter exited with status 1: TransportError: 3 of 3 controllers" in last, err
+    for motor in range(3):  # every controller tried, each named with its own cause
+        cause = f"motor {motor} (tcp://127.0.0.1:{motor + 1}): cannot connect: [Errno 111] "
+        assert cause + "Connection refused" in last, err
 
 
 @pytest.mark.parametrize(

@@ -128,6 +128,25 @@ def test_a_missing_node_does_not_boot():
             pass
 
 
+def test_the_others_are_tried_on_the_same_bus_when_the_first_node_does_not_boot():
+    # The bus stays open between the controllers (RobotDriver.connect holds it):
+    # motor 0 failing does not close it, nor restart the simulated drives, for motor 1.
+    rig = Rig("nodes=1,2,3&mode=csp&rate_hz=250")
+    del rig.drives.drives[1]
+    rig.controllers[0].boot_timeout = 0.3
+    try:
+        with pytest.raises(TransportError) as info:
+            rig.driver.connect()
+        assert str(info.value) == (
+            "1 of 3 controllers failed to connect: motor 0: node 1 sent no boot-up message "
+            "within 0.3 s of NMT reset communication (on the bus? at 1000000 bit/s?); "
+            "motors 1, 2 connected (closed again)"
+        )
+        assert rig.bus.network is None and rig.bus.simulator is None  # closed in the end
+    finally:
+        rig.frames.close()
+
+
 def test_a_node_that_is_not_a_cia_402_drive_is_refused():
     # The test's own node on the channel: connect does not claim it.
     rig = Rig("nodes=1,2,3&mode=csp&rate_hz=250")
