@@ -991,7 +991,7 @@ def test_a_reset_reconnects_a_lost_link_and_homing_is_required_after(make, plan)
     m, rack, transports, _ = make()
     transports[0].cut()
     assert "link cut" in m.controller_status().error
-    with pytest.raises(HardwareError, match="motor0"):
+    with pytest.raises(HardwareError, match="motor 0: no reply to HELLO"):
         m.reset()  # still unplugged
     _replug(rack, transports, 0)
     m.reset()
