@@ -1926,7 +1926,11 @@ paths:
 
         (``escalated`` names what it was). New executions are refused until
 
-        ``POST /v1/controller/reset``. 503 when the adapter process could not be
+        ``POST /v1/controller/reset``. Any valid token may e-stop, whatever its
+
+        scopes (a ``read`` token watching the page too); only a missing or wrong
+
+        token is refused (401). 503 when the adapter process could not be
 
         reached: the e-stop was not delivered (the controllers'' watchdogs stop a
 
@@ -1966,15 +1970,6 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
           description: Missing or invalid API token.
-        '403':
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: The token lacks the scope.
         '503':
           content:
             application/json:
@@ -2450,12 +2445,18 @@ paths:
       - executions
   /v1/executions/{execution_id}/stop:
     post:
-      description: 'Ask for a controlled stop (a ruckig stopping profile, then disable); 202 at once.
+      description: 'Ask for a controlled stop (a ruckig stopping profile, then disable); 202.
 
 
-        The execution goes ``stopping`` then ``stopped``; one that has already
+        The execution goes ``stopping`` then ``stopped``; the answer shows it once
 
-        ended (completed, stopped, aborted) is a 409 ``execution-not-running``.'
+        its loop has taken the stop (``stopping``, or already ended; at most
+
+        1 s, then as it is). One that has already ended (completed, stopped,
+
+        aborted) is a 409 ``execution-not-running``. Any valid token may stop,
+
+        whatever its scopes: whoever can see the robot can stop it.'
       operationId: stop_execution
       parameters:
       - description: Execution id.
@@ -2473,7 +2474,7 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ExecutionResource'
-          description: Stopping.
+          description: Stopping (or already stopped).
         '400':
           content:
             application/json:
@@ -2492,15 +2493,6 @@ paths:
               schema:
                 $ref: '#/components/schemas/Problem'
           description: Missing or invalid API token.
-        '403':
-          content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-            application/problem+json:
-              schema:
-                $ref: '#/components/schemas/Problem'
-          description: The token lacks the scope.
         '404':
           content:
             application/json:

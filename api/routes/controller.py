@@ -10,7 +10,7 @@ from fastapi import APIRouter, Request
 from pydantic import ValidationError
 from starlette.requests import ClientDisconnect
 
-from api.deps import ExecuteAccess, ExecutionServiceDep, ReadAccess
+from api.deps import ExecuteAccess, ExecutionServiceDep, ReadAccess, StopAccess
 from api.errors import ProblemError, json_nesting_detail
 from api.executions import ExecutionService
 from api.routes import AUTH, problems
@@ -108,7 +108,7 @@ async def _reason_of(request: Request) -> tuple[str | None, str]:
     "/estop",
     operation_id="estop_controller",
     summary="E-stop: latch, and stop any motion; never refused for its body.",
-    responses={**problems(401, 403, 503), 200: {"model": EStopResult}},
+    responses={**problems(401, 503), 200: {"model": EStopResult}},
     openapi_extra={
         "requestBody": {
             "required": False,
@@ -124,7 +124,7 @@ async def _reason_of(request: Request) -> tuple[str | None, str]:
     },
 )
 async def estop_controller(
-    request: Request, _: ExecuteAccess, service: ExecutionServiceDep
+    request: Request, _: StopAccess, service: ExecutionServiceDep
 ) -> EStopResult:
     """Latch the e-stop, then read the body for its reason; what it did.
 
@@ -134,7 +134,9 @@ async def estop_controller(
     ``body`` says what became of it). A running execution ends ``aborted``
     (reason ``estop``); a stop already under way becomes an e-stop
     (``escalated`` names what it was). New executions are refused until
-    ``POST /v1/controller/reset``. 503 when the adapter process could not be
+    ``POST /v1/controller/reset``. Any valid token may e-stop, whatever its
+    scopes (a ``read`` token watching the page too); only a missing or wrong
+    token is refused (401). 503 when the adapter process could not be
     reached: the e-stop was not delivered (the controllers' watchdogs stop a
     motion whose adapter is gone).
     """

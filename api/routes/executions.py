@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict
 from datetime import UTC, datetime
 from typing import Annotated
@@ -14,6 +15,7 @@ from api.deps import (
     ExecutionServiceDep,
     ExecutionStoreDep,
     ReadAccess,
+    StopAccess,
     single_valued_query,
 )
 from api.errors import ProblemError, not_found, with_next_steps
@@ -31,6 +33,7 @@ from api.schemas import (
 )
 from api.store import ExecutionRow, SetpointSeries
 from hw_adapter import ExecutionRefusedError, ExecutionStatus, UnknownExecutionError
+from hw_adapter.states import ExecutionState
 from planner.model.jsonable import finite_or_none, jsonable
 
 __all__ = ["router"]
@@ -302,20 +305,23 @@ def get_execution_tracking(
     operation_id="stop_execution",
     summary="Stop an execution under control.",
     responses={
-        **problems(*AUTH, 404, 409),
-        202: {"description": "Stopping.", "model": ExecutionResource},
+        **problems(400, 401, 422, 404, 409),
+        202: {"description": "Stopping (or already stopped).", "model": ExecutionResource},
     },
 )
 def stop_execution(
     execution_id: ExecutionId,
-    _: ExecuteAccess,
+    _: StopAccess,
     store: ExecutionStoreDep,
     service: ExecutionServiceDep,
 ) -> ExecutionResource:
-    """Ask for a controlled stop (a ruckig stopping profile, then disable); 202 at once.
+    """Ask for a controlled stop (a ruckig stopping profile, then disable); 202.
 
-    The execution goes ``stopping`` then ``stopped``; one that has already
-    ended (completed, stopped, aborted) is a 409 ``execution-not-running``.
+    The execution goes ``stopping`` then ``stopped``; the answer shows it once
+    its loop has taken the stop (``stopping``, or already ended; at most
+    1 s, then as it is). One that has already ended (completed, stopped,
+    aborted) is a 409 ``execution-not-running``. Any valid token may stop,
+    whatever its scopes: whoever can see the robot can stop it.
     """
     row = store.get(execution_id)
     if row is None:
@@ -341,4 +347,28 @@ def stop_execution(
                 f"execution {execution_id} is not run by this service's adapter; "
                 "POST /v1/controller/estop on the service that runs it",
             ) from None
+    _wait_taken(service, execution_id)
     return _get(store, service, execution_id)
+
+
+STOP_TAKEN_S = 1.0
+"""Longest the stop's answer waits for the execution's loop to take the stop, s."""
+_BEFORE_A_STOP = frozenset(
+    {ExecutionState.PENDING, ExecutionState.APPROACHING, ExecutionState.RUNNING}
+)
+
+
+def _wait_taken(service: ExecutionServiceDep, execution_id: str) -> None:
+    """Wait until the execution's loop took the stop (at most :data:`STOP_TAKEN_S`).
+
+    The answer then shows ``stopping``, not the state before. The loop takes
+    a stop in its next cycle (a few ms); the wait is for the adapter's
+    telemetry, which the service reads. A loop that does not take it within
+    the bound is answered as it is (the stop stays asked).
+    """
+    deadline = time.monotonic() + STOP_TAKEN_S
+    while time.monotonic() < deadline:
+        live = service.live(execution_id)
+        if live is None or live.state not in _BEFORE_A_STOP:
+            return
+        time.sleep(0.01)

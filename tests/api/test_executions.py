@@ -270,9 +270,11 @@ def test_stop_midway(client, plans) -> None:
     assert busy.headers["content-type"].startswith("application/problem+json")
     assert busy.json()["running"] == eid
 
-    stop = client.post(f"/v1/executions/{eid}/stop", headers=auth())
+    # A read token stops it too (whoever can see the robot can stop it); the answer
+    # shows the stop taken (it showed "running", the state before the stop).
+    stop = client.post(f"/v1/executions/{eid}/stop", headers=auth(READER))
     assert stop.status_code == 202, stop.text
-    assert stop.json()["state"] in ("running", "stopping", "stopped")
+    assert stop.json()["state"] in ("stopping", "stopped"), stop.json()
     ended = wait_execution(client, eid)
     assert ended["state"] == "stopped", ended
     assert ended["reason"] == "stop_requested"
@@ -587,15 +589,22 @@ def test_refused_beyond_start_tolerance_without_approach(client, plans) -> None:
     assert problem["refusals"][0]["detail"]
 
 
-def test_read_token_cannot_execute(client, plans) -> None:
+def test_read_token_cannot_execute_but_may_stop(client, plans) -> None:
+    """Starting, resetting and homing need ``execute``; stopping and the e-stop take any
+    valid token (and none is still a 401)."""
     for token in (READER, PLANNER):
         assert execute(client, plans["short"], token=token).status_code == 403
-        for path in ("/v1/controller/estop", "/v1/controller/reset", "/v1/controller/home"):
+        for path in ("/v1/controller/reset", "/v1/controller/home"):
             r = client.post(path, headers=auth(token))
             assert r.status_code == 403, (path, r.text)
             assert r.json()["required_scope"] == "execute"
         stop = client.post("/v1/executions/x/stop", headers=auth(token))
-        assert stop.status_code == 403
+        assert stop.status_code == 404, stop.text  # admitted: there is no such execution
+        estop = client.post("/v1/controller/estop", json={"reason": token[:4]}, headers=auth(token))
+        assert estop.status_code == 200 and estop.json()["reason"], estop.text
+        assert client.post("/v1/controller/reset", headers=auth()).status_code == 200
+    assert client.post("/v1/controller/estop").status_code == 401
+    assert client.post("/v1/executions/x/stop").status_code == 401
     assert client.get("/v1/controller", headers=auth(READER)).status_code == 200
     assert client.get("/v1/executions", headers=auth(READER)).status_code == 200
     assert client.get("/v1/controller").status_code == 401
