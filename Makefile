@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+PORT ?= 8000
+
 run: setup
-	$(BIN)/planar-robot serve --database-url sqlite:///build/planar-robot.sqlite3
+	$(BIN)/planar-robot serve --port $(PORT) --database-url sqlite:///build/planar-robot.sqlite3
 
 lint: setup
 	$(BIN)/ruff check .

@@ -48,6 +48,8 @@ GRACEFUL_SHUTDOWN_S = 5.0
 """Default time the requests in flight get to finish once the server is stopped, s."""
 ADAPTER_STOP_S = 30.0
 """Longest wait for the adapter this server started to exit once it was stopped, s."""
+SECRET_SETTINGS = frozenset({"api_token", "tokens"})
+"""Settings whose refused values :func:`settings_error` does not echo (they hold tokens)."""
 READY_PROBE = "/readyz?probe=ready-banner"
 """The announcer's readiness probe: left out of uvicorn's access log (it is not traffic)."""
 
@@ -316,6 +318,8 @@ def settings_error(exc: ValidationError) -> str:
         where = f"{variable} (setting {name})" if variable else f"setting {name}"
         if error["type"] == "missing":
             parts.append(f"{where}: {expected}")
+        elif field in SECRET_SETTINGS:  # a token, or a list of them: never echoed
+            parts.append(f"{where}=<not shown: it holds a token>: {expected}")
         else:
             parts.append(f"{where}={error['input']!r}: {expected}")
     return "invalid settings: " + "; ".join(" ".join(p.split()) for p in parts)

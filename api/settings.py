@@ -53,9 +53,17 @@ class TokenConfig(BaseModel):
     @field_validator("token")
     @classmethod
     def _long_enough(cls, v: SecretStr) -> SecretStr:
-        if len(v.get_secret_value()) < 16:
-            raise ValueError("a token needs at least 16 characters")
-        return v
+        return _long_enough_token(v)
+
+
+TOKEN_MIN_CHARS = 16
+"""The shortest token accepted (``PLANAR_API_TOKEN`` and every ``PLANAR_TOKENS`` entry)."""
+
+
+def _long_enough_token(v: SecretStr) -> SecretStr:
+    if len(v.get_secret_value()) < TOKEN_MIN_CHARS:
+        raise ValueError(f"a token needs at least {TOKEN_MIN_CHARS} characters")
+    return v
 
 
 class Settings(BaseSettings):
@@ -70,7 +78,7 @@ class Settings(BaseSettings):
     )
     run_migrations: bool = Field(True, description="Apply Alembic migrations at start.")
     api_token: SecretStr | None = Field(
-        None, description="One token with every scope (PLANAR_API_TOKEN)."
+        None, description="One token with every scope (PLANAR_API_TOKEN); at least 16 characters."
     )
     tokens: list[TokenConfig] = Field(
         default_factory=list, description="Scoped tokens (PLANAR_TOKENS as a JSON list)."
@@ -182,6 +190,11 @@ class Settings(BaseSettings):
     start_method: str = Field(
         "spawn", pattern="^(spawn|forkserver|fork)$", description="multiprocessing start method."
     )
+
+    @field_validator("api_token")
+    @classmethod
+    def _api_token_long_enough(cls, v: SecretStr | None) -> SecretStr | None:
+        return None if v is None else _long_enough_token(v)
 
     @field_validator("controller")
     @classmethod

@@ -219,6 +219,30 @@ def test_serve_names_a_bad_setting_in_one_line(
     assert not (tmp_path / "store.sqlite3").exists()
 
 
+@pytest.mark.parametrize(
+    ("variable", "value"),
+    [
+        ("PLANAR_API_TOKEN", "short-secret"),
+        ("PLANAR_TOKENS", '[{"name": "cell", "token": "cell-token-456", "scopes": ["read"]}]'),
+        ("PLANAR_TOKENS", '[{"name": "cell", "token": "cell-token-456789", "scopes": ["fly"]}]'),
+    ],
+)
+def test_a_refused_token_setting_is_named_but_never_echoed(
+    variable, value, monkeypatch, capsys, tmp_path
+):
+    """A token that is too short (or a token list refused for another member) is named
+    with its variable and what is expected, without the token itself on stderr."""
+    _serve_env(monkeypatch, tmp_path)
+    monkeypatch.delenv("PLANAR_API_TOKEN", raising=False)
+    monkeypatch.setenv(variable, value)
+    code = cli_main(["serve", "--port", str(free_port())])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert variable in err and "<not shown: it holds a token>" in err, err
+    secret = "short-secret" if variable == "PLANAR_API_TOKEN" else "cell-token-456"
+    assert secret not in err, err
+
+
 def _serve_env(monkeypatch, tmp_path: Path) -> None:
     """An environment for ``serve`` whose side effects, if any, stay in ``tmp_path``."""
     monkeypatch.setenv("PLANAR_API_TOKEN", "x" * 20)
