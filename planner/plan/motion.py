@@ -127,9 +127,15 @@ class Motion(ABC):
         Returns
         -------
         ndarray of int, shape (N,)
+
+        Raises
+        ------
+        ValueError
+            ``side`` is neither ``"left"`` nor ``"right"``.
         """
-        how: Literal["left", "right"] = "right" if side == "right" else "left"
-        k = np.searchsorted(self.knots, np.asarray(t, dtype=float), side=how) - 1
+        if side not in ("left", "right"):
+            raise ValueError(f'side must be "left" or "right", got {side!r}')
+        k = np.searchsorted(self.knots, np.asarray(t, dtype=float), side=side) - 1
         return np.clip(k, 0, self.segments - 1)
 
     def state(

@@ -394,12 +394,18 @@ class Plan:
         t : float or ndarray, shape (N,)
         side : {"right", "left"}
             At a time exactly on a knot, the acceleration of the segment
-            starting there (right, the default) or ending there (left).
+            starting there (right, the default) or ending there (left); any
+            other value is a ``ValueError`` (never silently one of them).
 
         Returns
         -------
         PlanSample
             Without a leading dimension for a scalar ``t``.
+
+        Raises
+        ------
+        ValueError
+            ``t`` not finite, or ``side`` neither ``"left"`` nor ``"right"``.
         """
         ts = np.atleast_1d(np.asarray(t, dtype=float))
         if not np.isfinite(ts).all():

@@ -68,6 +68,19 @@ def test_the_plan_carries_the_planners_law(plan: Plan) -> None:
     assert counts.max() == 2
 
 
+@pytest.mark.parametrize("side", ["middle", "Right", "", None, 1])
+def test_an_unknown_side_is_refused_not_taken_as_left(plan: Plan, side: object) -> None:
+    """It was silently "left": the acceleration of the segment ending at a knot."""
+    knot = plan.motion.knots[1]
+    for call in (
+        lambda: plan.sample(knot, side=side),  # type: ignore[arg-type]
+        lambda: plan.motion.state(np.array([knot]), side=side),  # type: ignore[arg-type]
+        lambda: plan.motion.segment_of(np.array([knot]), side=side),  # type: ignore[arg-type]
+    ):
+        with pytest.raises(ValueError, match=r'side must be "left" or "right", got '):
+            call()
+
+
 def test_sample_never_interpolates_across_a_knot(plan: Plan) -> None:
     law = plan.motion.law
     k = int(np.argmax(np.abs(np.diff(law.s_ddot)))) + 1  # the knot with the largest step
