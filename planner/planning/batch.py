@@ -26,7 +26,7 @@ from planner.errors import PlanarRobotError
 from planner.model.limits import Limits
 from planner.model.pose import Pose
 from planner.plan.plan import Plan
-from planner.planning.dispatch import Method
+from planner.planning.dispatch import METHODS, Method
 from planner.planning.workers import (
     DefaultPool,
     JobResult,
@@ -50,18 +50,55 @@ class PlanRequest:
     Attributes
     ----------
     waypoints : sequence of Pose
-        Start, optional intermediate poses, goal.
+        Start, optional intermediate poses, goal: at least two single poses
+        (a batch :class:`Pose` is taken as its poses). Stored as a tuple.
     method : {"path", "optimal"}
         The planner (see :func:`~planner.planning.dispatch.plan_waypoints`).
     limits : Limits
     name : str
         A label carried to the outcome.
+
+    Raises
+    ------
+    TypeError
+        A field of the wrong type, naming it (and the waypoint's index):
+        ``waypoints[1] must be a Pose, got str 'x'``.
+    ValueError
+        Fewer than two waypoints, or an unknown method (naming the known ones).
     """
 
     waypoints: Sequence[Pose]
     method: Method = "path"
     limits: Limits = field(default_factory=Limits)
     name: str = ""
+
+    def __post_init__(self) -> None:
+        waypoints = self.waypoints
+        if isinstance(waypoints, Pose):
+            if not waypoints.is_batch:
+                raise TypeError("waypoints must be a sequence of poses, got a single Pose")
+            waypoints = [waypoints[i] for i in range(len(waypoints))]
+        if isinstance(waypoints, str | bytes) or not isinstance(waypoints, Iterable):
+            raise TypeError(
+                f"waypoints must be a sequence of poses, got {type(waypoints).__name__}"
+            )
+        poses = tuple(waypoints)
+        for i, pose in enumerate(poses):
+            if not isinstance(pose, Pose):
+                raise TypeError(
+                    f"waypoints[{i}] must be a Pose, got {type(pose).__name__} {pose!r:.60}"
+                )
+            if pose.is_batch:
+                raise TypeError(f"waypoints[{i}] must be a single Pose, got a batch of {len(pose)}")
+        if len(poses) < 2:
+            raise ValueError(f"waypoints must hold at least two poses, got {len(poses)}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {list(METHODS)}, got {self.method!r}")
+        if not isinstance(self.limits, Limits):
+            raise TypeError(f"limits must be a Limits, got {type(self.limits).__name__}")
+        if not isinstance(self.name, str):
+            raise TypeError(f"name must be a str, got {type(self.name).__name__}")
+        object.__setattr__(self, "waypoints", poses)
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,7 +191,10 @@ def plan_many(
     Returns
     -------
     list of PlanOutcome
-        Failures carry their error; none is lost and none aborts the batch.
+        Exactly one per request, in order. Failures carry their error; none is
+        lost and none aborts the batch: a request that cannot even be sent (not
+        a :class:`PlanRequest`, or one altered after its checks) fails alone,
+        with its exception's type and message.
 
     Examples
     --------
@@ -165,15 +205,23 @@ def plan_many(
     robot = Robot.paper() if robot is None else robot
     items = list(requests)
     spec = RobotSpec.of(robot)
-    jobs = [_job(i, r, spec) for i, r in enumerate(items)]
     outcomes: list[PlanOutcome | None] = [None] * len(items)
     bar = _progress(len(items), progress)
 
+    def name_of(index: int) -> str:
+        name = getattr(items[index], "name", "")
+        return name if isinstance(name, str) else ""
+
     def collect(result: JobResult) -> None:
-        plan = None if result.record is None else Plan.from_record(result.record)
+        plan = None
+        if result.record is not None:
+            try:
+                plan = Plan.from_record(result.record)
+            except (PlanarRobotError, ValueError) as exc:  # its outcome, not the batch's
+                result = JobResult.failed(result.index, exc, result.seconds)
         outcome = PlanOutcome(
             result.index,
-            items[result.index].name,
+            name_of(result.index),
             plan,
             result.error,
             result.error_type,
@@ -186,6 +234,16 @@ def plan_many(
             on_result(outcome)
 
     try:
+        jobs = []
+        for i, request in enumerate(items):
+            try:
+                if not isinstance(request, PlanRequest):
+                    raise TypeError(
+                        f"request {i} must be a PlanRequest, got {type(request).__name__}"
+                    )
+                jobs.append(_job(i, request, spec))
+            except (TypeError, ValueError, AttributeError) as exc:  # never the others' loss
+                collect(JobResult.failed(i, exc))
         if jobs and scheduler is not None:
             _run_dask(scheduler, jobs, collect)
         elif jobs:
@@ -193,6 +251,11 @@ def plan_many(
     finally:
         if bar is not None:
             bar.close()
+    for i, o in enumerate(outcomes):  # one outcome per request, whatever happened
+        if o is None:
+            outcomes[i] = PlanOutcome(
+                i, name_of(i), None, "no result came back for this request", "LostResult", 0.0
+            )
     return [o for o in outcomes if o is not None]
 
 

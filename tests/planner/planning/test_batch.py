@@ -228,3 +228,53 @@ def test_a_script_without_the_main_guard_is_told_why_its_workers_died(tmp_path) 
     assert done.returncode != 0
     assert "planning workers did not start" in done.stderr
     assert 'if __name__ == "__main__":' in done.stderr
+
+
+# Requests checked when made; a bad one never costs the others -------------------
+
+_A = Pose(np.array([-0.05, 0.0, 0.14]), np.eye(3))
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "error", "match"),
+    [
+        (([_A, "x"],), {}, TypeError, r"waypoints\[1\] must be a Pose, got str 'x'"),
+        ((["x", "y"],), {}, TypeError, r"waypoints\[0\] must be a Pose, got str"),
+        (("xy",), {}, TypeError, r"waypoints must be a sequence of poses, got str"),
+        ((_A,), {}, TypeError, r"waypoints must be a sequence of poses, got a single Pose"),
+        (([_A],), {}, ValueError, r"at least two poses, got 1"),
+        (([_A, _A],), {"method": "fastest"}, ValueError,
+         r"method must be one of \['path', 'optimal'\], got 'fastest'"),
+        (([_A, _A],), {"limits": {"force": 4.0}}, TypeError, r"limits must be a Limits, got dict"),
+        (([_A, _A],), {"name": 3}, TypeError, r"name must be a str, got int"),
+    ],
+)  # fmt: skip
+def test_a_plan_request_is_checked_when_made(args, kwargs, error, match) -> None:
+    with pytest.raises(error, match=match):
+        PlanRequest(*args, **kwargs)
+
+
+def test_a_plan_request_takes_any_iterable_of_poses_and_a_batch() -> None:
+    b = Pose(np.array([0.05, 0.02, 0.14]), np.eye(3))
+    assert PlanRequest(iter([_A, b])).waypoints == (_A, b)
+    batch = PlanRequest(Pose.stack([_A, b])).waypoints
+    assert len(batch) == 2 and np.array_equal(batch[1].position, b.position)
+
+
+def test_a_request_that_cannot_be_sent_fails_alone(pool: PlanPool) -> None:
+    """It raised AttributeError ('str' object has no attribute 'position'): the batch was lost."""
+    requests: list = _requests()
+    tampered = PlanRequest([_A, _A], name="tampered")
+    object.__setattr__(tampered, "waypoints", (_A, "x"))  # past the constructor's checks
+    requests.insert(1, tampered)
+    requests.insert(3, [_A, _A])  # not a PlanRequest at all
+    seen: list[int] = []
+    outcomes = plan_many(
+        requests, pool=pool, progress=False, on_result=lambda o: seen.append(o.index)
+    )
+    assert [o.index for o in outcomes] == list(range(6)) and sorted(seen) == list(range(6))
+    assert outcomes[1].name == "tampered" and not outcomes[1].ok
+    assert outcomes[1].error_type == "AttributeError" and "position" in outcomes[1].error
+    assert not outcomes[3].ok and outcomes[3].error_type == "TypeError"
+    assert "request 3 must be a PlanRequest, got list" in outcomes[3].error
+    _check_outcomes([o for k, o in enumerate(outcomes) if k not in (1, 3)])
