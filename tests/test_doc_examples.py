@@ -3,12 +3,18 @@
 The ```python blocks of one file run in order in one namespace (a later
 block may use what an earlier one defined), in a temporary working folder.
 A block preceded by the line ``<!-- doc-examples: not run (why) -->`` is
-skipped; the reason is required.
+skipped; the reason is required. The namespace's ``__name__`` is
+``"__main__"``, as in a script: a block's ``if __name__ == "__main__":``
+body runs. A block that starts planning workers (``PlanPool(``,
+``plan_many(``) must also run verbatim saved alone as a script, since the
+spawned workers import the script (the guard is what lets them).
 """
 
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,7 +62,7 @@ def blocks(path: Path) -> list[Block]:
 
 def run_examples(path: Path) -> int:
     """Run the Python blocks of ``path`` in order, in one namespace; the number run."""
-    namespace: dict[str, object] = {"__name__": f"doc_example_{path.stem}"}
+    namespace: dict[str, object] = {"__name__": "__main__"}
     ran = 0
     for block in blocks(path):
         if block.language != "python" or block.not_run:
@@ -96,3 +102,31 @@ def test_a_failing_example_fails_with_its_line_and_a_marked_one_is_skipped(
     frames = [f for f in info.traceback if str(f.path) == str(doc)]
     assert frames and frames[-1].lineno + 1 == 18  # the second assert, line 18 of doc.md
     assert [b.not_run for b in blocks(doc)] == [None, "a sketch", None, None]
+
+
+STARTS_WORKERS = re.compile(r"\b(PlanPool|plan_many)\(")
+WORKER_BLOCKS = [
+    (path, block)
+    for path in WITH_EXAMPLES
+    for block in blocks(path)
+    if block.language == "python" and not block.not_run and STARTS_WORKERS.search(block.code)
+]
+
+
+def test_the_plan_many_example_is_among_the_scripts() -> None:
+    assert any(p.name == "planning.md" for p, _ in WORKER_BLOCKS)
+
+
+@pytest.mark.parametrize(
+    ("path", "block"), WORKER_BLOCKS, ids=[f"{p.name}:{b.line}" for p, b in WORKER_BLOCKS]
+)
+def test_an_example_that_starts_workers_runs_saved_as_a_script(
+    path: Path, block: Block, tmp_path: Path
+) -> None:
+    """Without the main guard each spawned worker re-ran the script and died starting."""
+    script = tmp_path / "example.py"
+    script.write_text(block.code + "\n")
+    done = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, f"{path.name}:{block.line}:\n{done.stderr[-3000:]}"
