@@ -789,14 +789,15 @@ components:
         two); a 422 names the member and the rule it breaks.'
       properties:
         com_m:
-          description: Centre of mass in the platform frame K, from K*, m.
+          description: 'Centre of mass in the platform frame K, from K*, m; at most 1 m from K* (not mm:
+            a part''s is centimetres from K*).'
           examples:
           - - 0.0
             - 0.0
             - 0.03
           items:
-            maximum: 100.0
-            minimum: -100.0
+            maximum: 1000000.0
+            minimum: -1000000.0
             type: number
           maxItems: 3
           minItems: 3

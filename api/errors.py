@@ -204,7 +204,8 @@ def problem_from_error(exc: PlanarRobotError, *, pointer_base: str = "") -> dict
             "detail": detail,
             "errors": [{"pointer": f"/limits/{exc.name}", "detail": detail}],
         }
-    if isinstance(exc, PayloadError):
+    if isinstance(exc, PayloadError):  # named by its JSON member: payload.com_m
+        detail = f"payload.{exc.key}: {' '.join(exc.reason.split())}"
         return {
             "type": problem_type("validation"),
             "title": "Invalid payload",

@@ -237,7 +237,9 @@ class LimitsModel(ApiModel):
 
 InertiaEntry = Annotated[float, Field(ge=-1e3, le=1e3)]
 InertiaRow = Annotated[list[InertiaEntry], Field(min_length=3, max_length=3)]
-CentreOfMass = Annotated[list[Coordinate], Field(min_length=3, max_length=3)]
+CentreOfMass = Annotated[
+    list[Annotated[float, Field(ge=-1e6, le=1e6)]], Field(min_length=3, max_length=3)
+]  # wide: the payload's own bound (1 m from K*) answers with the not-metres hint
 
 
 TwistEntry = Annotated[float, Field(ge=-100.0, le=100.0)]
@@ -254,7 +256,8 @@ class PayloadModel(ApiModel):
 
     mass_kg: float = Field(gt=0.0, le=1e3, description="Mass, kg.", examples=[0.2])
     com_m: CentreOfMass = Field(
-        description="Centre of mass in the platform frame K, from K*, m.",
+        description="Centre of mass in the platform frame K, from K*, m; at most 1 m from K* "
+        "(not mm: a part's is centimetres from K*).",
         examples=[[0.0, 0.0, 0.03]],
     )
     inertia_kg_m2: Annotated[list[InertiaRow], Field(min_length=3, max_length=3)] | None = Field(

@@ -25,6 +25,7 @@ from planner.errors import ParameterError
 from planner.model.rigid_body import RigidBody
 
 __all__ = [
+    "COM_BOUND",
     "INERTIA_RTOL",
     "Payload",
     "PayloadError",
@@ -40,6 +41,21 @@ principal moment, and a principal moment above the sum of the other two are
 accepted up to this much, as the rounding of a matrix computed elsewhere."""
 
 
+COM_BOUND = 1.0
+"""Farthest a payload's centre of mass may be from K*, m (``|com|``).
+
+A centre of mass lies inside the convex hull of its body, so a payload whose
+centre of mass is over 1 m from K* reaches at least 1 m from the platform.
+The paper's robot holds its platform by joints 0.06 m from K* on links of
+0.2 m: K* never rises more than 0.26 m above a table of 0.93 x 0.66 m (half
+diagonal 0.57 m). A body reaching 1 m from it, four times the robot's
+height and past every edge of the table, is no payload of this robot;
+the centre of mass of a real part is centimetres from K*. Millimetres typed
+as metres land far above the bound (30 mm read as 30 m), which is what the
+bound is for; the message says so.
+"""
+
+
 class PayloadRule(StrEnum):
     """The rule a payload field broke (the value is what the API shows)."""
 
@@ -50,6 +66,7 @@ class PayloadRule(StrEnum):
     SYMMETRIC = "symmetric"
     POSITIVE_SEMIDEFINITE = "positive_semidefinite"
     TRIANGLE_INEQUALITY = "triangle_inequality"
+    NOT_METRES = "not_metres"
     KNOWN_KEYS = "known_keys"
     REQUIRED = "required"
 
@@ -68,6 +85,9 @@ class PayloadError(ParameterError):
     key : str
         The field's key in the JSON form (``"mass_kg"``, ``"com_m"``,
         ``"inertia_kg_m2"``; ``field`` itself otherwise).
+    reason : str
+        The message without the ``payload.<field>: `` prefix (what the API
+        shows after ``payload.<key>: ``).
     """
 
     def __init__(self, field: str, rule: PayloadRule, message: str) -> None:
@@ -75,6 +95,7 @@ class PayloadError(ParameterError):
         self.field = field
         self.rule = rule
         self.key = _FIELD_KEYS.get(field, field)
+        self.reason = message
 
 
 _KEYS = {"mass_kg": "mass", "com_m": "com", "inertia_kg_m2": "inertia"}
@@ -90,7 +111,9 @@ class Payload(RigidBody):
     mass : float
         kg, positive and finite.
     com : array_like, shape (3,)
-        Centre of mass in the platform frame K, from K*, m; finite.
+        Centre of mass in the platform frame K, from K*, m; finite and at most
+        :data:`COM_BOUND` (1 m) from K* (farther is millimetres typed as
+        metres, and the message says so).
     inertia : array_like, shape (3, 3), optional
         Inertia about the payload's own centre of mass, in K, kg m^2: symmetric,
         positive semi-definite, with principal moments meeting the triangle
@@ -199,7 +222,20 @@ def _check_mass(value: object) -> float:
 
 
 def _check_com(value: object) -> np.ndarray:
-    return _as_array("com", value, (3,))
+    c = _as_array("com", value, (3,))
+    distance = float(np.linalg.norm(c))
+    if distance > COM_BOUND:
+        shown = ", ".join(f"{v:g}" for v in c)
+        in_m = ", ".join(f"{v / 1000:g}" for v in c)
+        raise PayloadError(
+            "com",
+            PayloadRule.NOT_METRES,
+            f"the centre of mass is in metres: [{shown}] is {distance:g} m from K*, more than "
+            f"{COM_BOUND:g} m (if [{shown}] is in mm, it is [{in_m}] m); a payload is fixed "
+            "to a platform whose joints are 0.06 m from K*, on 0.2 m links above a "
+            "0.93 x 0.66 m table",
+        )
+    return c
 
 
 def _check_inertia(value: object) -> np.ndarray:

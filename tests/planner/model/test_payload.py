@@ -9,7 +9,7 @@ import pytest
 
 from planner import ParameterError, Pose, Robot, RobotParams
 from planner.dynamics import inverse_dynamics
-from planner.model.payload import INERTIA_RTOL, Payload, PayloadError, PayloadRule
+from planner.model.payload import COM_BOUND, INERTIA_RTOL, Payload, PayloadError, PayloadRule
 from planner.model.rigid_body import RigidBody, combine_rigid_bodies
 from tests.support.payloads import off_centre_payload
 
@@ -47,6 +47,39 @@ def test_every_field_is_validated_naming_the_field_and_rule(
     assert info.value.key == {"mass": "mass_kg", "com": "com_m", "inertia": "inertia_kg_m2"}[field]
     assert str(info.value).startswith(f"payload.{field}: ")
     assert isinstance(info.value, ParameterError)
+
+
+@pytest.mark.parametrize(
+    ("com", "distance", "in_m"),
+    [([0, 0, 30], "30", "0, 0, 0.03"), ([12, -8, 33], "36.0139", "0.012, -0.008, 0.033"),
+     ([0.6, 0.6, 0.6], "1.03923", "0.0006, 0.0006, 0.0006")],
+)  # fmt: skip
+def test_a_centre_of_mass_metres_away_is_refused_as_not_metres(
+    com: list, distance: str, in_m: str
+) -> None:
+    """It was accepted: a 0.2 kg part 30 m above K* planned in 2.37 s."""
+    for make in (
+        lambda: Payload(0.2, com),
+        lambda: Payload.from_dict({"mass_kg": 0.2, "com_m": com}),
+    ):
+        with pytest.raises(PayloadError) as info:
+            make()
+        e = info.value
+        assert (e.field, e.key, e.rule) == ("com", "com_m", PayloadRule.NOT_METRES)
+        assert str(e).startswith("payload.com: the centre of mass is in metres: ")
+        assert f"is {distance} m from K*, more than 1 m" in str(e)
+        assert f"is in mm, it is [{in_m}] m" in str(e)
+        assert e.reason == str(e).removeprefix("payload.com: ")
+
+
+def test_the_centre_of_mass_bound_is_the_distance_from_k_star() -> None:
+    assert COM_BOUND == 1.0
+    Payload(0.2, [0.0, 0.0, 1.0])  # on the bound: accepted
+    Payload(0.2, [0.57, 0.57, 0.57])  # |c| = 0.987 m
+    with pytest.raises(PayloadError, match="more than 1 m"):
+        Payload(0.2, [0.0, 0.0, -1.0001])
+    with pytest.raises(PayloadError, match="more than 1 m"):
+        Robot.paper().with_payload(Payload(0.2, [0.0, 0.0, 30.0]))
 
 
 def test_inertia_checks_accept_rounding_within_the_stated_tolerance() -> None:
