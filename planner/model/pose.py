@@ -15,9 +15,25 @@ import numpy as np
 from planner.errors import PoseError
 from planner.model import so3
 
-__all__ = ["Pose", "rotation_about", "rotation_from_quaternion", "rotation_from_rpy"]
+__all__ = [
+    "UNIT_QUATERNION_TOLERANCE",
+    "Pose",
+    "rotation_about",
+    "rotation_from_quaternion",
+    "rotation_from_rpy",
+]
 
 _ORTHO_TOL = 1e-8
+
+UNIT_QUATERNION_TOLERANCE = 1e-6
+"""Largest ``abs(|q| - 1)`` :meth:`Pose.from_quaternion` accepts (then normalises).
+
+A quaternion computed in float64 is unit to 1e-15, one computed in float32
+to 1e-7; one that is further off was not meant as a rotation ([0, 0, 0, 2],
+or angles typed into it: [0, 0, 90, 1]) or was rounded when printed (four
+decimals leave up to 1e-4): normalise it first. The HTTP API's limit is the
+same (``api.schemas.UNIT_QUATERNION_TOLERANCE``).
+"""
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,9 +105,29 @@ class Pose:
         position : array_like, shape (3,) or (N, 3)
             Position of K* in N, m.
         quaternion : array_like, shape (4,) or (N, 4)
-            Rotation of K in N, scalar last; normalized here, must not be zero.
+            Rotation of K in N, scalar last, unit length within
+            :data:`UNIT_QUATERNION_TOLERANCE` (1e-6, the round-off of
+            float arithmetic); normalised here.
+
+        Raises
+        ------
+        PoseError
+            (a ``ValueError``) a quaternion whose norm is further than 1e-6
+            from 1, naming ``|q|``: it is refused, never silently normalised.
         """
-        return cls(position, rotation_from_quaternion(quaternion))
+        q = np.array(quaternion, dtype=float)
+        if q.shape[-1:] == (4,) and q.ndim in (1, 2) and np.isfinite(q).all():
+            norm = np.atleast_1d(np.linalg.norm(q, axis=-1))
+            off = (np.abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE) & (norm >= 1e-9)  # 0: below
+            if off.any():
+                i = int(np.flatnonzero(off)[0])
+                where = "" if q.ndim == 1 else f" {i}"
+                raise PoseError(
+                    f"quaternion{where} is not unit length (|q| = {norm[i]:.7g}); give "
+                    f"[x, y, z, w] with |q| within {UNIT_QUATERNION_TOLERANCE:g} of 1 "
+                    "(normalise it, q / |q|, if it was rounded), or angles with Pose.from_rpy"
+                )
+        return cls(position, rotation_from_quaternion(q))
 
     @classmethod
     def from_rpy(cls, position: np.ndarray, rpy: np.ndarray) -> Pose:

@@ -7,7 +7,7 @@ import numpy as np
 from planner import Pose, Robot
 from planner.model.pose import rotation_about, rotation_from_rpy
 
-__all__ = ["OPTIMAL_BENCHMARK_MOVES", "VARIANTS", "random_poses", "reachable_poses"]
+__all__ = ["OPTIMAL_BENCHMARK_MOVES", "VARIANTS", "random_poses", "reachable_poses", "unit"]
 
 VARIANTS = ("revolute_at_motor", "spherical_at_motor")
 
@@ -28,6 +28,13 @@ OPTIMAL_BENCHMARK_MOVES = {
 }
 """Issue 11's three moves for plan_time_optimal (start, goal): the suite's size sweep and
 ``benchmarks/bench_optimal.py``."""
+
+
+def unit(q: list[float]) -> np.ndarray:
+    """A quaternion printed to a few decimals made unit again (``Pose.from_quaternion``
+    refuses one more than 1e-6 off)."""
+    a = np.asarray(q, dtype=float)
+    return a / np.linalg.norm(a)
 
 
 def random_poses(

@@ -124,6 +124,30 @@ def test_quaternion_scalar_last() -> None:
 
 
 @pytest.mark.parametrize(
+    ("q", "norm"),
+    [([0, 0, 0, 2], "2"), ([0, 0, 90, 1], "90.00556"), ([0, 0, 0, 1 + 2e-6], "1.000002"),
+     ([0.1082, -0.1508, -0.1468, 0.9716 + 1e-4], "1.0001")],
+)  # fmt: skip
+def test_a_quaternion_off_unit_length_is_refused_naming_its_norm(q: list, norm: str) -> None:
+    """It was normalised silently: [0, 0, 0, 2] was the identity (HTTP refused it)."""
+    with pytest.raises(PoseError, match=rf"^quaternion is not unit length \(\|q\| = {norm}\)"):
+        Pose.from_quaternion([0, 0, 0.13], q)
+    batch = [[0, 0, 0, 1], q]
+    with pytest.raises(ValueError, match=rf"^quaternion 1 is not unit length \(\|q\| = {norm}\)"):
+        Pose.from_quaternion([[0, 0, 0.13]] * 2, batch)
+
+
+def test_a_quaternion_within_round_off_of_unit_length_is_normalised() -> None:
+    """float32 arithmetic leaves |q| - 1 near 1e-7: accepted, and the rotation is proper."""
+    s = math.sqrt(0.5)
+    for scale in (1 + 9e-7, 1 - 9e-7):
+        pose = Pose.from_quaternion([0, 0, 0.13], np.array([0, 0, s, s]) * scale)
+        np.testing.assert_allclose(pose.rotation @ [1, 0, 0], [0, 1, 0], atol=1e-15)
+    q32 = np.array([0.1082, -0.1508, -0.1468, 0.9716], dtype=np.float32)
+    Pose.from_quaternion(np.zeros(3), q32 / np.linalg.norm(q32))
+
+
+@pytest.mark.parametrize(
     ("position", "rotation", "message"),
     [
         ([0, 0], np.eye(3), "shape"),

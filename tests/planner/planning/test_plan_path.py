@@ -18,6 +18,7 @@ from planner.model.limits import Limits
 from planner.model.pose import rotation_about
 from planner.planning.toppra.planner import plan_path
 from tests.support.oracles import bang_bang_duration
+from tests.support.poses import unit
 
 TRANSLATIONS = [
     ([-0.1, 0.0, 0.1414], [0.1, 0.0, 0.1414]),
@@ -138,10 +139,10 @@ def test_singularity_margin_blocks_the_path() -> None:
     # start is within the direct-singularity margin: the path check refuses it.
     robot = Robot.paper()
     a = Pose.from_quaternion(
-        np.array([0.0476, -0.0584, 0.0931]), np.array([0.1082, -0.1508, -0.1468, 0.9716])
+        np.array([0.0476, -0.0584, 0.0931]), unit([0.1082, -0.1508, -0.1468, 0.9716])
     )
     b = Pose.from_quaternion(
-        np.array([-0.0499, 0.1078, 0.1495]), np.array([-0.0084, 0.1291, 0.0669, 0.9893])
+        np.array([-0.0499, 0.1078, 0.1495]), unit([-0.0084, 0.1291, 0.0669, 0.9893])
     )
     assert np.all(robot.solve_inverse(Pose.stack([a, b])).reachable)
     with pytest.raises(PathOutsideWorkVolumeError) as info:

@@ -31,7 +31,7 @@ from planner.planning.path_check import check_path
 from planner.planning.toppra.planner import plan_path
 from tests.support.close import assert_close
 from tests.support.path_old_route import old_check_path, old_path_route
-from tests.support.poses import VARIANTS
+from tests.support.poses import VARIANTS, unit
 
 ROBOT = Robot.paper()
 WALL_TIMES = ("terms_s", "toppra_s", "planning_s")
@@ -116,11 +116,11 @@ REFUSED: dict[str, tuple[Callable[[], object], type[PlanningError]]] = {
             [
                 Pose.from_quaternion(
                     np.array([0.0476, -0.0584, 0.0931]),
-                    np.array([0.1082, -0.1508, -0.1468, 0.9716]),
+                    unit([0.1082, -0.1508, -0.1468, 0.9716]),
                 ),
                 Pose.from_quaternion(
                     np.array([-0.0499, 0.1078, 0.1495]),
-                    np.array([-0.0084, 0.1291, 0.0669, 0.9893]),
+                    unit([-0.0084, 0.1291, 0.0669, 0.9893]),
                 ),
             ],
         ),
@@ -132,11 +132,11 @@ REFUSED: dict[str, tuple[Callable[[], object], type[PlanningError]]] = {
             [
                 Pose.from_quaternion(
                     np.array([-0.0047, 0.0958, 0.1176]),
-                    np.array([-0.1635, -0.0012, 0.2848, 0.9446]),
+                    unit([-0.1635, -0.0012, 0.2848, 0.9446]),
                 ),
                 Pose.from_quaternion(
                     np.array([-0.1135, 0.0535, 0.0948]),
-                    np.array([0.1785, 0.1265, -0.2664, 0.9387]),
+                    unit([0.1785, 0.1265, -0.2664, 0.9387]),
                 ),
             ],
         ),
