@@ -23,7 +23,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
+from api.errors import ProblemError
+from api.poses import Reach, check_path
+from api.schemas import PoseModel
 from api.serve import GRACEFUL_SHUTDOWN_S, ServeConfigError, serve
 from planner.errors import PlanarRobotError
 from planner.model.limits import Limits
@@ -334,7 +338,8 @@ def _add_plan(subparsers: argparse._SubParsersAction) -> None:
         "--waypoints",
         type=Path,
         help='JSON list of poses {"position": [x, y, z], "rpy_deg": [r, p, y]} '
-        'or {"position": ..., "quaternion": [x, y, z, w]}',
+        'or {"position": ..., "quaternion": [x, y, z, w]}, or level with neither; '
+        "checked as the HTTP API checks its waypoints (position in m, unit quaternion)",
     )
     p.add_argument("--method", choices=METHODS, default="path")
     p.add_argument("--variant", choices=[o.value for o in JointOrder], default="revolute_at_motor")
@@ -394,7 +399,15 @@ def _payload_of(args: argparse.Namespace) -> Payload | None:
     return Payload(args.payload_mass, com, inertia)
 
 
-def _waypoints_from_file(path: Path) -> list[Pose]:
+def _waypoints_from_file(path: Path, robot: Robot) -> list[Pose]:
+    """The poses of a ``--waypoints`` file, by the HTTP API's rules for its waypoints.
+
+    Each pose is a :class:`~api.schemas.PoseModel` (unknown members refused
+    naming the closest known one, a unit quaternion or ``rpy_deg`` but not
+    both, level with neither); a position that cannot be in metres is refused
+    as :func:`api.poses.Reach.misread` says; coincident consecutive poses as
+    :func:`api.poses.check_path` says.
+    """
     try:
         items = json.loads(path.read_text())
     except OSError as exc:
@@ -403,22 +416,36 @@ def _waypoints_from_file(path: Path) -> list[Pose]:
         raise CliError(f"{path} is not JSON: {exc}") from None
     if not isinstance(items, list) or len(items) < 2:
         raise CliError(f"{path} must hold a list of at least two poses")
+    reach = Reach.of(robot)
     poses = []
     for i, item in enumerate(items):
-        if not isinstance(item, dict) or "position" not in item:
-            raise CliError(f"{path}: pose {i} needs a position")
-        if "quaternion" in item:
-            poses.append(Pose.from_quaternion(item["position"], item["quaternion"]))
-        elif "rpy_deg" in item:
-            poses.append(Pose.from_rpy(item["position"], np.radians(item["rpy_deg"])))
-        else:
-            raise CliError(f"{path}: pose {i} needs a quaternion or rpy_deg")
+        try:
+            model = PoseModel.model_validate(item)
+        except ValidationError as exc:
+            why = "; ".join(
+                ".".join(str(part) for part in e["loc"]) + ": " + e["msg"] if e["loc"] else e["msg"]
+                for e in exc.errors()
+            )
+            raise CliError(f"{path}: pose {i}: {why}") from None
+        misread = reach.misread(model.position)
+        if misread is not None:
+            raise CliError(f"{path}: pose {i} position: {misread}")
+        try:
+            poses.append(model.to_pose())
+        except PlanarRobotError as exc:
+            raise CliError(f"{path}: pose {i}: {exc}") from None
+    try:
+        check_path(Pose.stack(poses), "")
+    except ProblemError as exc:
+        raise CliError(f"{path}: {exc.problem['errors'][0]['detail']}") from None
     return poses
 
 
 def _run_plan(args: argparse.Namespace) -> int:
+    payload = _payload_of(args)
+    robot = Robot.paper(args.variant).with_payload(payload)
     if args.waypoints is not None:
-        waypoints = _waypoints_from_file(args.waypoints)
+        waypoints = _waypoints_from_file(args.waypoints, robot)
     elif args.start is not None and args.goal is not None:
         waypoints = [
             Pose.from_rpy(np.array(v[:3]), np.radians(v[3:])) for v in (args.start, args.goal)
@@ -428,8 +455,6 @@ def _run_plan(args: argparse.Namespace) -> int:
     limits = Limits(
         force=args.force, velocity=args.velocity, acceleration=args.acceleration, jerk=args.jerk
     )
-    payload = _payload_of(args)
-    robot = Robot.paper(args.variant).with_payload(payload)
     for flag, value in (("--start-speed", args.start_speed), ("--end-speed", args.end_speed)):
         if not (np.isfinite(value) and value >= 0):
             raise CliError(f"{flag} must be a speed >= 0 in m/s, got {value}")

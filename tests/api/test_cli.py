@@ -168,6 +168,47 @@ def test_plan_command_waypoint_file_and_errors(tmp_path: Path, capsys) -> None:
     assert main(["plan", "--out", str(tmp_path)]) == 2
 
 
+_GOAL = {"position": [0.05, 0.0, 0.13]}
+
+
+@pytest.mark.parametrize(
+    ("first", "message"),
+    [
+        ({"position": [0, 0, 0.13], "rpy": [0, 0, 30]},
+         "pose 0: rpy: unknown member 'rpy'; did you mean 'rpy_deg'?"),
+        ({"position": [0, 0, 0.13], "rpy_deg": [0, 0, 30], "quaternion": [0, 0, 0, 1]},
+         "pose 0: Value error, give either quaternion or rpy_deg, not both"),
+        ({"position": [0, 0, 0.13], "quaternion": [0, 0, 0, 2]},
+         "pose 0: quaternion: quaternion is not unit length (|q| = 2.0)"),
+        ({"position": [0, 0, 130]},
+         "pose 0 position: positions are in metres: z = 130 m is far outside the robot's reach "
+         "(if [0, 0, 130] is in mm, it is [0, 0, 0.13] m)"),
+        ({"quaternion": [0, 0, 0, 1]}, "pose 0: position: Field required"),
+        (_GOAL, "the start equals the goal: there is no motion to plan"),
+    ],
+)  # fmt: skip
+def test_a_waypoint_file_is_checked_as_the_api_checks_waypoints(
+    tmp_path: Path, capsys, first: dict, message: str
+) -> None:
+    """It ignored unknown members, took the quaternion of two orientations, normalised |q| = 2."""
+    wp = tmp_path / "wp.json"
+    wp.write_text(json.dumps([first, _GOAL]))
+    assert main(["plan", "--waypoints", str(wp), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"{wp}: {message}" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_waypoint_file_pose_without_an_orientation_is_level(tmp_path: Path) -> None:
+    """Over HTTP a position alone is a level pose; the file refused it ('needs a quaternion')."""
+    wp = tmp_path / "wp.json"
+    wp.write_text(json.dumps([{"position": [-0.05, 0.0, 0.13]}, _GOAL]))
+    assert main(["plan", "--waypoints", str(wp), "--out", str(tmp_path / "o")]) == 0
+    plan = Plan.from_json((tmp_path / "o" / "plan.json").read_text())
+    np.testing.assert_array_equal(plan.rotations[0], np.eye(3))
+    np.testing.assert_array_equal(plan.rotations[-1], np.eye(3))
+
+
 def test_plan_command_carries_a_payload(tmp_path: Path, capsys) -> None:
     move = ["plan", "--from", "-0.1", "0", "0.12", "0", "0", "0", "--to", "0.1", "0", "0.12",
             "0", "0", "0"]  # fmt: skip
