@@ -140,14 +140,19 @@ class PoseFailure:
         Index of the pose in the batch (0 for a single pose).
     violations : tuple of Violation
         Every violated constraint, in the order of :class:`Constraint`.
+    hint : str
+        The likely input mistake behind it (millimetres for metres, a
+        scalar-first quaternion: :mod:`planner.model.units`), or ``""``.
     """
 
     index: int
     violations: tuple[Violation, ...]
+    hint: str = ""
 
     def describe(self, noun: str = "pose") -> str:
-        """Sentence naming the pose (a ``noun``: ``"waypoint"``) and its violations."""
-        return f"{noun} {self.index}: " + "; ".join(v.describe() for v in self.violations)
+        """Sentence naming the pose (a ``noun``: ``"waypoint"``), its violations and the hint."""
+        text = f"{noun} {self.index}: " + "; ".join(v.describe() for v in self.violations)
+        return f"{text} ({self.hint})" if self.hint else text
 
 
 class UnreachablePoseError(PlanarRobotError, ValueError):

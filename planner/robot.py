@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.dynamics import DynamicTerms, dynamic_terms, inverse_dynamics, mass_matrix
-from planner.errors import ParameterError
+from planner.errors import ParameterError, UnreachablePoseError
 from planner.kinematics import forward
 from planner.kinematics.geometry import geometry_of
 from planner.kinematics.inverse import (
@@ -25,6 +25,7 @@ from planner.kinematics.once import PoseKinematics, motor_state_of, pose_kinemat
 from planner.model.params import JointOrder, RobotParams
 from planner.model.payload import Payload
 from planner.model.pose import Pose
+from planner.model.units import with_hints
 
 __all__ = ["Robot"]
 
@@ -173,10 +174,16 @@ class Robot:
         Raises
         ------
         UnreachablePoseError
-            Naming, for every failed pose, the link, the constraint and the margin.
+            Naming, for every failed pose, the link, the constraint and the margin,
+            and the likely mistake where a pose looks mistyped (millimetres for
+            metres, a scalar-first quaternion: :func:`planner.model.units.with_hints`).
         """
         m = self._mode if mode is None else check_mode(mode)
-        return motor_positions(self._geom, _as_pose(pose), m, check)
+        pose = _as_pose(pose)
+        try:
+            return motor_positions(self._geom, pose, m, check)
+        except UnreachablePoseError as exc:
+            raise with_hints(exc, pose, self._params) from None
 
     def link_elevations(self, pose: Pose, mode: Mode | None = None) -> np.ndarray:
         """Link elevations (rad), shape (3,) or (N, 3); see ``InverseKinematicsSolution``."""

@@ -138,9 +138,31 @@ class Pose:
         position : array_like, shape (3,) or (N, 3)
             Position of K* in N, m.
         rpy : array_like, shape (3,) or (N, 3)
-            Roll, pitch, yaw, rad: ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
+            Roll, pitch, yaw, rad: ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``;
+            each within one turn, ``|angle| <= 2 pi``.
+
+        Raises
+        ------
+        PoseError
+            (a ``ValueError``) an angle over one turn: no rotation needs one,
+            and degrees given as radians are (30 rad is 1719 deg); the message
+            gives the reading in degrees and ``np.radians`` of the input.
         """
-        return cls(position, rotation_from_rpy(rpy))
+        a = np.array(rpy, dtype=float)
+        if a.shape[-1:] == (3,) and a.ndim in (1, 2) and np.isfinite(a).all():
+            over = np.abs(a) > 2 * np.pi
+            if over.any():
+                k = tuple(int(i) for i in np.argwhere(over)[0])
+                row = a if a.ndim == 1 else a[k[0]]
+                where = "" if a.ndim == 1 else f" of pose {k[0]}"
+                name = ("roll", "pitch", "yaw")[k[-1]]
+                shown = ", ".join(f"{v:g}" for v in row)
+                raise PoseError(
+                    f"rpy are in radians, each within one turn (2 pi): {name}{where} = "
+                    f"{row[k[-1]]:g} rad ({np.degrees(row[k[-1]]):.0f} deg); if [{shown}] is in "
+                    f"degrees, give np.radians([{shown}])"
+                )
+        return cls(position, rotation_from_rpy(a))
 
     @classmethod
     def stack(cls, poses: list[Pose]) -> Pose:
