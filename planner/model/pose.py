@@ -15,9 +15,25 @@ import numpy as np
 from planner.errors import PoseError
 from planner.model import so3
 
-__all__ = ["Pose", "rotation_about", "rotation_from_quaternion", "rotation_from_rpy"]
+__all__ = [
+    "UNIT_QUATERNION_TOLERANCE",
+    "Pose",
+    "rotation_about",
+    "rotation_from_quaternion",
+    "rotation_from_rpy",
+]
 
 _ORTHO_TOL = 1e-8
+
+UNIT_QUATERNION_TOLERANCE = 1e-6
+"""Largest ``abs(|q| - 1)`` :meth:`Pose.from_quaternion` accepts (then normalises).
+
+A quaternion computed in float64 is unit to 1e-15, one computed in float32
+to 1e-7; one that is further off was not meant as a rotation ([0, 0, 0, 2],
+or angles typed into it: [0, 0, 90, 1]) or was rounded when printed (four
+decimals leave up to 1e-4): normalise it first. The HTTP API's limit is the
+same (``api.schemas.UNIT_QUATERNION_TOLERANCE``).
+"""
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,9 +105,29 @@ class Pose:
         position : array_like, shape (3,) or (N, 3)
             Position of K* in N, m.
         quaternion : array_like, shape (4,) or (N, 4)
-            Rotation of K in N, scalar last; normalized here, must not be zero.
+            Rotation of K in N, scalar last, unit length within
+            :data:`UNIT_QUATERNION_TOLERANCE` (1e-6, the round-off of
+            float arithmetic); normalised here.
+
+        Raises
+        ------
+        PoseError
+            (a ``ValueError``) a quaternion whose norm is further than 1e-6
+            from 1, naming ``|q|``: it is refused, never silently normalised.
         """
-        return cls(position, rotation_from_quaternion(quaternion))
+        q = np.array(quaternion, dtype=float)
+        if q.shape[-1:] == (4,) and q.ndim in (1, 2) and np.isfinite(q).all():
+            norm = np.atleast_1d(np.linalg.norm(q, axis=-1))
+            off = (np.abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE) & (norm >= 1e-9)  # 0: below
+            if off.any():
+                i = int(np.flatnonzero(off)[0])
+                where = "" if q.ndim == 1 else f" {i}"
+                raise PoseError(
+                    f"quaternion{where} is not unit length (|q| = {norm[i]:.7g}); give "
+                    f"[x, y, z, w] with |q| within {UNIT_QUATERNION_TOLERANCE:g} of 1 "
+                    "(normalise it, q / |q|, if it was rounded), or angles with Pose.from_rpy"
+                )
+        return cls(position, rotation_from_quaternion(q))
 
     @classmethod
     def from_rpy(cls, position: np.ndarray, rpy: np.ndarray) -> Pose:
@@ -102,9 +138,31 @@ class Pose:
         position : array_like, shape (3,) or (N, 3)
             Position of K* in N, m.
         rpy : array_like, shape (3,) or (N, 3)
-            Roll, pitch, yaw, rad: ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
+            Roll, pitch, yaw, rad: ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``;
+            each within one turn, ``|angle| <= 2 pi``.
+
+        Raises
+        ------
+        PoseError
+            (a ``ValueError``) an angle over one turn: no rotation needs one,
+            and degrees given as radians are (30 rad is 1719 deg); the message
+            gives the reading in degrees and ``np.radians`` of the input.
         """
-        return cls(position, rotation_from_rpy(rpy))
+        a = np.array(rpy, dtype=float)
+        if a.shape[-1:] == (3,) and a.ndim in (1, 2) and np.isfinite(a).all():
+            over = np.abs(a) > 2 * np.pi
+            if over.any():
+                k = tuple(int(i) for i in np.argwhere(over)[0])
+                row = a if a.ndim == 1 else a[k[0]]
+                where = "" if a.ndim == 1 else f" of pose {k[0]}"
+                name = ("roll", "pitch", "yaw")[k[-1]]
+                shown = ", ".join(f"{v:g}" for v in row)
+                raise PoseError(
+                    f"rpy are in radians, each within one turn (2 pi): {name}{where} = "
+                    f"{row[k[-1]]:g} rad ({np.degrees(row[k[-1]]):.0f} deg); if [{shown}] is in "
+                    f"degrees, give np.radians([{shown}])"
+                )
+        return cls(position, rotation_from_rpy(a))
 
     @classmethod
     def stack(cls, poses: list[Pose]) -> Pose:
