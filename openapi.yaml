@@ -1200,8 +1200,8 @@ components:
         rpy_deg:
           anyOf:
           - items:
-              maximum: 3600.0
-              minimum: -3600.0
+              maximum: 360.0
+              minimum: -360.0
               type: number
             maxItems: 3
             minItems: 3

@@ -26,7 +26,7 @@ from pydantic_core import ErrorDetails, InitErrorDetails, PydanticCustomError
 from api.planning.states import PlanStatus
 from planner.model.limits import Limits
 from planner.model.payload import Payload
-from planner.model.pose import Pose
+from planner.model.pose import UNIT_QUATERNION_TOLERANCE, Pose
 from planner.planning.dispatch import Method
 
 __all__ = [
@@ -126,10 +126,9 @@ Coordinate = Annotated[float, Field(ge=-100.0, le=100.0)]
 Position = Annotated[
     list[Annotated[float, Field(ge=-1e6, le=1e6)]], Field(min_length=3, max_length=3)
 ]
-Angle = Annotated[float, Field(ge=-3600.0, le=3600.0)]
-
-UNIT_QUATERNION_TOLERANCE = 1e-6
-"""Largest ``abs(|q| - 1)`` of a quaternion accepted (and then normalized)."""
+Angle = Annotated[float, Field(ge=-360.0, le=360.0)]
+"""A person's angle, degrees: beyond a full turn it was not meant (the planner's
+``Pose.from_rpy`` refuses more than 2 pi rad, as radians typed for degrees)."""
 
 
 class PoseModel(ApiModel):

@@ -31,8 +31,8 @@ UNIT_QUATERNION_TOLERANCE = 1e-6
 A quaternion computed in float64 is unit to 1e-15, one computed in float32
 to 1e-7; one that is further off was not meant as a rotation ([0, 0, 0, 2],
 or angles typed into it: [0, 0, 90, 1]) or was rounded when printed (four
-decimals leave up to 1e-4): normalise it first. The HTTP API's limit is the
-same (``api.schemas.UNIT_QUATERNION_TOLERANCE``).
+decimals leave up to 1e-4): normalise it first. The HTTP API checks its
+quaternions against this one.
 """
 
 
