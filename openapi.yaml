@@ -920,7 +920,8 @@ components:
             maximum: 3600.0
             type: number
           - type: 'null'
-          description: Longest planning may take, s (capped by the server).
+          description: Longest planning may take, s; the server's cap when omitted. Above the cap (PLANAR_PLAN_TIME_BUDGET_S)
+            the request is a 422 naming it.
           title: Time Budget S
         waypoints:
           description: Start, intermediate poses, goal.

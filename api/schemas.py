@@ -312,7 +312,11 @@ class PlanCreate(ApiModel):
     )
     name: str | None = Field(None, max_length=200, description="A label to find the plan by.")
     time_budget_s: float | None = Field(
-        None, gt=0.0, le=3600.0, description="Longest planning may take, s (capped by the server)."
+        None,
+        gt=0.0,
+        le=3600.0,
+        description="Longest planning may take, s; the server's cap when omitted. Above "
+        "the cap (PLANAR_PLAN_TIME_BUDGET_S) the request is a 422 naming it.",
     )
 
 

@@ -316,7 +316,7 @@ class _Slot:
                 return _failure(
                     "time-budget-exceeded",
                     "Planning took longer than its time budget",
-                    f"planning was stopped after its time budget of {job.budget_s:g} s",
+                    _budget_detail(job),
                     now - started,
                 )
             if now > next_check:
@@ -324,6 +324,22 @@ class _Slot:
                 if not self.pool.hooks.wanted(job.plan_id):
                     self.kill()
                     return None
+
+
+def _budget_detail(job: _Job) -> str:
+    """Why planning stopped: the budget and where it came from (asked, or the server's cap)."""
+    detail = f"planning was stopped after its time budget of {job.budget_s:g} s"
+    asked = job.request.get("time_budget_s")
+    if asked is None:
+        return (
+            detail + " (the server's cap, PLANAR_PLAN_TIME_BUDGET_S; time_budget_s asks for less)"
+        )
+    if float(asked) > job.budget_s:  # a plan taken over by an instance with a lower cap
+        return detail + (
+            f" (time_budget_s asked {float(asked):g} s; this server's cap, "
+            "PLANAR_PLAN_TIME_BUDGET_S, is lower)"
+        )
+    return detail + " (its time_budget_s)"
 
 
 def _outcome(answer: tuple[Any, ...]) -> JobOutcome:

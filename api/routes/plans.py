@@ -143,6 +143,27 @@ def create_plan(
             f"at most {settings.max_waypoints} waypoints",
             errors=[{"pointer": "/waypoints", "detail": "too many waypoints"}],
         )
+    cap = settings.plan_time_budget_s
+    if body.time_budget_s is not None and body.time_budget_s > cap:
+        # Refused, not cut to the cap: a plan that ran for less than it was
+        # given would fail with a budget nobody asked for.
+        raise ProblemError(
+            422,
+            "validation",
+            f"time_budget_s {body.time_budget_s:g} s is above this server's cap of {cap:g} s "
+            f"(setting plan_time_budget_s, PLANAR_PLAN_TIME_BUDGET_S): ask for at most "
+            f"{cap:g} s, or omit it for the cap, or raise the cap",
+            errors=[
+                {
+                    "pointer": "/time_budget_s",
+                    "detail": f"at most {cap:g} s (PLANAR_PLAN_TIME_BUDGET_S)",
+                    "code": "less_than_equal",
+                    "value": body.time_budget_s,
+                    "limit": cap,
+                    "setting": "PLANAR_PLAN_TIME_BUDGET_S",
+                }
+            ],
+        )
     if body.limits is not None:
         body.limits.to_limits()  # LimitsError: 422 pointing at the limit
     if body.payload is not None:

@@ -317,7 +317,27 @@ def test_time_budget(client):
     assert failed["status"] == "failed"
     assert failed["error"]["type"] == "urn:planar-robot:problem:time-budget-exceeded"
     assert "0.5 s" in failed["error"]["detail"]
+    assert "(its time_budget_s)" in failed["error"]["detail"]
     assert failed["error"]["status"] == 422
+
+
+def test_time_budget_above_the_cap_is_refused_naming_the_cap(client):
+    """Above the server's cap (120 s, settings_for) is a 422 at submission, nothing stored;
+    it used to be accepted, stored as asked, and cut to the cap when planning."""
+    body = assert_problem(create(client, name="over-cap", time_budget_s=121), 422, "validation")
+    for word in ("time_budget_s", "121 s", "120 s", "PLANAR_PLAN_TIME_BUDGET_S"):
+        assert word in body["detail"], body["detail"]
+    (error,) = body["errors"]
+    assert error["pointer"] == "/time_budget_s"
+    assert (error["value"], error["limit"]) == (121, 120)
+    assert error["setting"] == "PLANAR_PLAN_TIME_BUDGET_S"
+    stored = client.get("/v1/plans", params={"name": "over-cap"}, headers=auth()).json()
+    assert stored["total"] == 0
+    # At the cap is accepted and kept as asked.
+    r = create(client, name="at-cap", time_budget_s=120)
+    assert r.status_code == 202, r.text
+    request = client.get(f"/v1/plans/{r.json()['id']}/request", headers=auth()).json()
+    assert request["time_budget_s"] == 120
 
 
 def test_delete_cancels_running_plan(client):
