@@ -67,6 +67,7 @@ __all__ = [
     "ProblemError",
     "install_problem_handlers",
     "json_nesting_detail",
+    "plan_not_done",
     "plan_problem",
     "problem_from_error",
     "problem_from_hardware",
@@ -288,6 +289,53 @@ def not_found(kind: str, identifier: str) -> ProblemError:
     if canonical != identifier:
         detail += f" (ids are lower-case UUIDs with dashes: {canonical!r}?)"
     return ProblemError(404, "not-found", detail)
+
+
+def plan_not_done(
+    plan_id: str, status: str, error: dict[str, Any] | None, wanted: str
+) -> ProblemError:
+    """The 409 ``plan-not-done`` for a plan that has no trajectory (yet, or ever).
+
+    Parameters
+    ----------
+    plan_id : str
+    status : str
+        ``queued``, ``running`` or ``failed``.
+    error : dict or None
+        A failed plan's problem (its ``type``, ``title``, ``detail``).
+    wanted : str
+        What was asked of the plan, for the detail: ``"a trajectory"``,
+        ``"a trajectory to execute"``.
+
+    Returns
+    -------
+    ProblemError
+        With ``status_of_plan``, and for a failed plan ``plan_error`` (the
+        failure's ``type``, ``title`` and ``detail``): a failed plan never gets
+        a trajectory, so the detail says to make a new plan.
+    """
+    if status == "failed":
+        error = error or {}
+        kind = str(error.get("type", "")).removeprefix(PROBLEM_BASE) or "unknown"
+        title = error.get("title") or "no reason recorded"
+        summary = {k: error.get(k) for k in ("type", "title", "detail")}
+        return ProblemError(
+            409,
+            "plan-not-done",
+            f"the plan failed ({title}: {kind}) and has no {wanted.removeprefix('a ')}; "
+            f"a failed plan never gets one: correct its request (GET /v1/plans/{plan_id}"
+            f"/request; why it failed is its error, GET /v1/plans/{plan_id}) and make a "
+            "new plan with POST /v1/plans",
+            status_of_plan=status,
+            plan_error=summary,
+        )
+    return ProblemError(
+        409,
+        "plan-not-done",
+        f"the plan is {status}; it has {wanted} once done: poll GET /v1/plans/{plan_id} "
+        "until its status is done (or failed)",
+        status_of_plan=status,
+    )
 
 
 class ProblemError(Exception):

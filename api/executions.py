@@ -26,6 +26,7 @@ import asyncio
 import logging
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 from api.adapter import AdapterConfig, adapter_command
 from api.settings import Settings
@@ -60,11 +61,16 @@ class PlanNotExecutableError(LookupError):
     status : str or None
         The plan's status when it exists but is not done (``queued``,
         ``running``, ``failed``); None when there is no such plan.
+    error : dict or None
+        A failed plan's problem (why it failed).
     """
 
-    def __init__(self, plan_id: str, status: str | None = None) -> None:
+    def __init__(
+        self, plan_id: str, status: str | None = None, error: dict[str, Any] | None = None
+    ) -> None:
         self.plan_id = plan_id
         self.status = status
+        self.error = error
         super().__init__(plan_id if status is None else f"{plan_id} ({status})")
 
 
@@ -277,7 +283,7 @@ class ExecutionService:
             raise PlanNotExecutableError(plan_id)
         blob = self.plans.get_blob(plan_id)  # a plan has one once done
         if blob is None:
-            raise PlanNotExecutableError(plan_id, row.status.value)
+            raise PlanNotExecutableError(plan_id, row.status.value, row.error)
         plan = Plan.from_bytes(blob)
         if plan.params.payload != payload:
             raise PayloadMismatchError(plan_id, plan.params.payload, payload, payload_from)

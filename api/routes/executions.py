@@ -16,7 +16,7 @@ from api.deps import (
     ReadAccess,
     single_valued_query,
 )
-from api.errors import ProblemError, not_found, with_next_steps
+from api.errors import ProblemError, not_found, plan_not_done, with_next_steps
 from api.executions import PayloadMismatchError, PlanNotExecutableError
 from api.routes import AUTH, problems
 from api.schemas import (
@@ -170,11 +170,8 @@ def create_execution(
     except PlanNotExecutableError as exc:
         if exc.status is None:
             raise not_found("plan", body.plan_id) from None
-        raise ProblemError(
-            409,
-            "plan-not-done",
-            f"the plan is {exc.status}; it has a trajectory to execute once done",
-            status_of_plan=exc.status,
+        raise plan_not_done(
+            body.plan_id, exc.status, exc.error, "a trajectory to execute"
         ) from None
     except ExecutionRefusedError as exc:
         if any(r.check == "busy" for r in exc.refusals):

@@ -26,7 +26,7 @@ from api.deps import (
 )
 from api.encoding import trajectory
 from api.encoding.negotiation import choose
-from api.errors import ProblemError, not_found, plan_problem
+from api.errors import ProblemError, not_found, plan_not_done, plan_problem
 from api.planning.service import IdempotencyConflictError, QueueFullError
 from api.planning.states import TRANSITIONS, PlanStatus
 from api.poses import check_path, to_poses
@@ -384,12 +384,7 @@ def _done_plan(store: StoreDep, plan_id: str) -> Plan:
     if row is None:
         raise _not_found(plan_id)
     if row.status is not PlanStatus.DONE:
-        raise ProblemError(
-            409,
-            "plan-not-done",
-            f"the plan is {row.status.value}; it has a trajectory once done",
-            status_of_plan=row.status.value,
-        )
+        raise plan_not_done(plan_id, row.status.value, row.error, "a trajectory")
     blob = store.get_blob(plan_id)
     if blob is None:
         raise _not_found(plan_id)

@@ -617,8 +617,39 @@ def test_unknown_ids_are_404(app_client, client) -> None:
         assert r.json()["type"].endswith("plan-not-done")
         assert r.json()["status_of_plan"] == "queued"
         assert "the plan is queued" in r.json()["detail"]
+        assert "once done" in r.json()["detail"]
     finally:
         store.delete(queued)
+
+
+def test_executing_a_failed_plan_says_it_failed_and_to_make_a_new_one(client, app_client):
+    """A failed plan never becomes done: the 409 names its failure, not "once done"."""
+    store = app_client[0].state.services.store
+    failed = _queued_plan(store)
+    error = {
+        "type": "urn:planar-robot:problem:infeasible",
+        "title": "No feasible plan",
+        "detail": "force: needs 26 N, limit 13 N",
+        "status": 422,
+    }
+    assert store.mark_failed(failed, error=error, planning_time=0.1)
+    try:
+        r = execute(client, failed)
+        assert r.status_code == 409, r.text
+        body = r.json()
+        assert body["type"].endswith("plan-not-done") and body["status_of_plan"] == "failed"
+        assert "once done" not in body["detail"]
+        assert "the plan failed (No feasible plan: infeasible)" in body["detail"], body
+        assert "make a new plan with POST /v1/plans" in body["detail"]
+        assert body["plan_error"] == {k: error[k] for k in ("type", "title", "detail")}
+        # Its trajectory says the same.
+        r = client.get(f"/v1/plans/{failed}/trajectory", headers=auth())
+        assert r.status_code == 409, r.text
+        assert "the plan failed (No feasible plan: infeasible)" in r.json()["detail"]
+        assert "once done" not in r.json()["detail"]
+        assert r.json()["plan_error"]["type"] == error["type"]
+    finally:
+        store.delete(failed)
 
 
 def test_home(client) -> None:
