@@ -430,6 +430,29 @@ def json_nesting_detail() -> str:
     )
 
 
+def not_unicode_error(exc: UnicodeDecodeError) -> dict[str, Any]:
+    """The ``errors`` item for a JSON body whose bytes are not text in its encoding.
+
+    ``json.loads`` decodes the body (UTF-8, or UTF-16/32 by its first bytes)
+    before parsing. The item is a ``json_invalid`` like any unparsable body:
+    ``position`` is the character offset of the bad byte (the characters
+    decoded before it), ``byte_offset`` its offset in the body, in bytes.
+    """
+    raw = bytes(exc.object)
+    character = len(raw[: exc.start].decode(exc.encoding, errors="replace"))
+    bad = raw[exc.start : exc.end].hex(" ")
+    return {
+        "detail": (
+            f"the body is not valid JSON: it is not {exc.encoding.upper()} text (byte "
+            f"0x{bad} at byte {exc.start}: {exc.reason}) at character {character}"
+        ),
+        "code": "json_invalid",
+        "pointer": "",
+        "position": character,
+        "byte_offset": exc.start,
+    }
+
+
 def _validation_errors(
     exc: RequestValidationError, content_type: str | None
 ) -> list[dict[str, Any]]:
@@ -571,6 +594,9 @@ def install_problem_handlers(app: FastAPI) -> None:
                 "nesting_limit": sys.getrecursionlimit(),
             }
             return _invalid_response(request, [too_deep])
+        if status == 400 and isinstance(exc.__cause__, UnicodeDecodeError):
+            # json.loads decodes the bytes first; FastAPI answers that error with a bare 400.
+            return _invalid_response(request, [not_unicode_error(exc.__cause__)])
         headers = dict(exc.headers or {})
         if status == 405:  # every method of the path, not only those of one route
             headers = {k: v for k, v in headers.items() if k.lower() != "allow"}

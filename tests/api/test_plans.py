@@ -519,6 +519,27 @@ def test_malformed_json_says_where_the_parser_stopped(client):
 
 
 @pytest.mark.parametrize("path", ["/v1/plans", "/v1/kinematics/inverse", "/v1/plans/validate"])
+def test_json_body_that_is_not_utf8_is_a_json_invalid_422_with_its_position(client, path):
+    """A raw Latin-1 byte in the body: FastAPI answered a bare 400 "error parsing the body"."""
+    prefix = '{"name": "caf\u00e9 ok", "method": "path", "x": "caf'.encode()  # 2-byte é
+    raw = prefix + b"\xe9" + b'"}'
+    # Independently: where Python's own UTF-8 decoder stops, in bytes and in characters.
+    with pytest.raises(UnicodeDecodeError) as info:
+        raw.decode("utf-8")
+    assert info.value.start == len(prefix)
+    characters = len(prefix.decode("utf-8"))
+    assert characters == len(prefix) - 1  # the earlier é is two bytes, one character
+    headers = {**auth(), "Content-Type": "application/json"}
+    problem = assert_problem(client.post(path, content=raw, headers=headers), 422, "validation")
+    (error,) = problem["errors"]
+    assert error["code"] == "json_invalid" and error["pointer"] == ""
+    assert error["position"] == characters and error["byte_offset"] == len(prefix)
+    assert error["detail"].startswith("the body is not valid JSON: it is not UTF-8 text")
+    assert "0xe9" in error["detail"] and error["detail"].endswith(f"at character {characters}")
+    assert problem["detail"] == f"body: {error['detail']}"
+
+
+@pytest.mark.parametrize("path", ["/v1/plans", "/v1/kinematics/inverse", "/v1/plans/validate"])
 @pytest.mark.parametrize("depth", [10_000, 400_000])
 def test_json_nested_too_deep_is_a_422_naming_the_limit(client, path, depth):
     text = "[" * depth + "]" * depth  # under 1 MiB: not a 413
