@@ -13,13 +13,14 @@ Stopping profiles remain ruckig moves of the six motor axes (:func:`stop_track`)
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hw_adapter.approach import JOIN_TOLERANCE, approach_plan
 from hw_adapter.errors import ExecutionRefusedError, Refusal
-from planner.errors import PlanarRobotError, PlanRejectedError
+from planner.errors import PlanarRobotError, PlanRejectedError, Rejection
 from planner.model.limits import Limits
 from planner.plan.plan import Certificate, Plan, PlanSample
 from planner.plan.sampling import uniform_times
@@ -28,6 +29,7 @@ from planner.planning.motor_profiles import MotorProfile, stopping_profile
 from planner.robot import Robot
 
 __all__ = [
+    "LIMIT_NAMES",
     "Preflight",
     "SafetyConfig",
     "SetpointTrack",
@@ -38,6 +40,7 @@ __all__ = [
     "preflight",
     "profile_track",
     "stop_track",
+    "validation_refusal",
 ]
 
 
@@ -304,6 +307,52 @@ class Preflight:
     approach_certificate: Certificate | None = None
 
 
+_RATIO_AXIS = re.compile(r"^(motor [0-2] [xy]|platform) at ")
+"""The axis a limit rejection's detail starts with (``_judged`` in planner.plan.validate)."""
+
+
+def validation_refusal(rejection: Rejection, limits: Limits) -> Refusal:
+    """The refusal ``"validate"`` for one of the validator's rejections.
+
+    For a limit the plan goes over (``check`` ``force``, ``velocity``,
+    ``acceleration``, ``jerk``, ``platform_speed``, ``platform_angular_speed``)
+    the structured fields are the validator's worst ratio of that limit:
+    ``motor_axis`` (``"motor 2 x"``, ``"platform"``), ``value`` (the ratio
+    times the limit: the peak in continuous time, in the limit's unit: N, m/s,
+    m/s^2, m/s^3, or rad/s), ``limit`` (that of ``limits``) and ``time`` (when,
+    s). Other rejections keep ``""`` and None there; ``detail`` always says it all.
+
+    Parameters
+    ----------
+    rejection : planner.errors.Rejection
+    limits : Limits
+        The limits the plan was validated against.
+    """
+    refusal = Refusal("validate", rejection.describe(), rejection.time)
+    bound = getattr(limits, rejection.check, None) if rejection.check in LIMIT_NAMES else None
+    match = _RATIO_AXIS.match(rejection.detail)
+    if bound is None or rejection.ratio is None or match is None:
+        return refusal
+    value = rejection.ratio * float(bound)
+    return replace(
+        refusal,
+        motor_axis=match.group(1),
+        value=value if np.isfinite(value) else None,
+        limit=float(bound),
+    )
+
+
+LIMIT_NAMES = (
+    "force",
+    "velocity",
+    "acceleration",
+    "jerk",
+    "platform_speed",
+    "platform_angular_speed",
+)
+"""The rejections of a limit, named as the member of :class:`Limits` they go over."""
+
+
 def preflight(
     plan: Plan,
     robot: Robot,
@@ -345,7 +394,7 @@ def preflight(
         validate(plan, robot, limits)
     except PlanRejectedError as exc:
         raise ExecutionRefusedError(
-            tuple(Refusal("validate", r.describe(), r.time) for r in exc.rejections)
+            tuple(validation_refusal(r, limits) for r in exc.rejections)
         ) from None
     except PlanarRobotError as exc:  # a plan the validator cannot even read
         raise ExecutionRefusedError((Refusal("validate", str(exc)),)) from None
