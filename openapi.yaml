@@ -530,13 +530,27 @@ components:
       title: ForwardRequest
       type: object
     ForwardResponse:
-      description: Every real assembly mode, platform above the table first.
+      description: Every real assembly mode, platform above the table first; why there is none.
       properties:
+        out_of_reach:
+          description: Motor pairs farther apart than any assembly allows (each one alone rules out every
+            pose), farthest over first; empty when poses is not empty.
+          items:
+            $ref: '#/components/schemas/OutOfReachModel'
+          title: Out Of Reach
+          type: array
         poses:
           items:
             $ref: '#/components/schemas/PoseOut'
           title: Poses
           type: array
+        reason:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'Why the links cannot close when poses is empty (null otherwise): the motor pairs
+            farther apart than the links reach, with how much, and motors off the table.'
+          title: Reason
       required:
       - poses
       title: ForwardResponse
@@ -776,6 +790,34 @@ components:
       - trajectory
       - request
       title: Links
+      type: object
+    OutOfReachModel:
+      description: Two motors too far apart for their links to meet the platform.
+      properties:
+        distance_m:
+          description: Distance between the two motor centres, m.
+          title: Distance M
+          type: number
+        excess_m:
+          description: distance_m - reach_m, m (positive).
+          title: Excess M
+          type: number
+        links:
+          description: The two links (and motors), 0 to 2.
+          items:
+            type: integer
+          title: Links
+          type: array
+        reach_m:
+          description: 'Most it can be: two link lengths plus the platform''s joint spacing, m.'
+          title: Reach M
+          type: number
+      required:
+      - links
+      - distance_m
+      - reach_m
+      - excess_m
+      title: OutOfReachModel
       type: object
     PayloadModel:
       additionalProperties: false
@@ -2621,7 +2663,9 @@ paths:
       description: 'Every real assembly mode for the motor centres, the platform above the table first.
 
 
-        An empty list means the links cannot close for these motors.'
+        An empty list means the links cannot close for these motors; ``reason``
+
+        then says why (and ``out_of_reach`` lists the motor pairs too far apart).'
       operationId: forward_kinematics
       requestBody:
         content:

@@ -535,10 +535,32 @@ class ForwardRequest(ApiModel):
     ] = Field(description="Shape (3, 2): motor centres (x, y) in N, m.")
 
 
+class OutOfReachModel(BaseModel):
+    """Two motors too far apart for their links to meet the platform."""
+
+    links: list[int] = Field(description="The two links (and motors), 0 to 2.")
+    distance_m: float = Field(description="Distance between the two motor centres, m.")
+    reach_m: float = Field(
+        description="Most it can be: two link lengths plus the platform's joint spacing, m."
+    )
+    excess_m: float = Field(description="distance_m - reach_m, m (positive).")
+
+
 class ForwardResponse(BaseModel):
-    """Every real assembly mode, platform above the table first."""
+    """Every real assembly mode, platform above the table first; why there is none."""
 
     poses: list[PoseOut]
+    reason: str | None = Field(
+        None,
+        description="Why the links cannot close when poses is empty (null otherwise): the "
+        "motor pairs farther apart than the links reach, with how much, and motors off the "
+        "table.",
+    )
+    out_of_reach: list[OutOfReachModel] = Field(
+        default_factory=list,
+        description="Motor pairs farther apart than any assembly allows (each one alone "
+        "rules out every pose), farthest over first; empty when poses is not empty.",
+    )
 
 
 class ValidateStoredRequest(ApiModel):

@@ -119,6 +119,56 @@ def test_forward_degenerate_motors(client):
     assert_problem(r, 422, "invalid-geometry")
 
 
+def test_forward_without_assembly_says_which_links_cannot_close_and_by_how_much(client):
+    """A motor off the table (x = 0.9 m): 200, no poses, and why (it was a bare empty list)."""
+    from planner.model.pose import Pose
+    from planner.robot import Robot
+
+    robot = Robot.paper()
+    home = np.asarray(robot.inverse_kinematics(robot.home_pose()))
+    motors = home.copy()
+    motors[0] = [0.9, 0.0]
+    r = client.post("/v1/kinematics/forward", json={"motors": motors.tolist()}, headers=auth())
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["poses"] == []
+    # By hand: two rods of 0.2 m and the joints 0.06 * sqrt(3) m apart on the platform.
+    reach = 2 * 0.2 + 0.06 * 3**0.5
+    expected = sorted(
+        (
+            (i, j, float(np.hypot(*(motors[i] - motors[j]))))
+            for i, j in ((0, 1), (0, 2), (1, 2))
+            if np.hypot(*(motors[i] - motors[j])) > reach
+        ),
+        key=lambda e: -e[2],
+    )
+    assert [o["links"] for o in body["out_of_reach"]] == [[i, j] for i, j, _ in expected]
+    assert len(expected) == 2  # motor 0 is too far from both others
+    for o, (_, _, d) in zip(body["out_of_reach"], expected, strict=True):
+        assert o["distance_m"] == pytest.approx(d, abs=1e-12)
+        assert o["excess_m"] == pytest.approx(d - reach, abs=1e-12)
+    first = body["out_of_reach"][0]
+    assert body["reason"].startswith("the links cannot close: motors 0 and")
+    assert f"{first['excess_m']:.4g} m more than links" in body["reason"]
+    assert "motor 0 at (0.9, 0) m is off the 0.93 x 0.66 m table" in body["reason"]
+    # The bound is a true necessary condition: no reachable pose puts two motors farther.
+    rng = np.random.default_rng(7)
+    base = robot.home_pose()
+    n = 400
+    poses = Pose.from_rpy(
+        base.position + rng.uniform([-0.15, -0.15, -0.08], [0.15, 0.15, 0.06], (n, 3)),
+        np.radians(rng.uniform(-30, 30, (n, 3))),
+    )
+    solved = robot.solve_inverse(poses)
+    ok = solved.motors[np.atleast_1d(solved.reachable)]
+    assert len(ok) > 50
+    pair = np.linalg.norm(ok[:, [0, 0, 1]] - ok[:, [1, 2, 2]], axis=-1)
+    assert pair.max() < reach
+    # With an assembly, no reason.
+    r = client.post("/v1/kinematics/forward", json={"motors": home.tolist()}, headers=auth())
+    assert r.json()["poses"] and r.json()["reason"] is None and r.json()["out_of_reach"] == []
+
+
 # plan lifecycle ---------------------------------------------------------------
 
 
