@@ -21,7 +21,7 @@ from __future__ import annotations
 import io
 import time
 import uuid
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import httpx
@@ -78,6 +78,11 @@ def _retry_after(response: httpx.Response) -> float | None:
     except ValueError:  # the HTTP-date form: the service never sends it
         return None
     return seconds if seconds is not None and seconds >= 0 else None
+
+
+def _vector(value: Sequence[float] | np.ndarray | None) -> list[float] | None:
+    """A twist as a JSON list of floats (shape (6,)), or None."""
+    return None if value is None else np.asarray(value, dtype=float).ravel().tolist()
 
 
 class PlanFailedError(Exception):
@@ -193,24 +198,73 @@ class PlanningClient:
 
     def create_plan(
         self,
-        waypoints: Sequence[dict[str, Any]],
+        waypoints: Sequence[Mapping[str, Any]],
         *,
         method: str = "path",
-        limits: dict[str, Any] | None = None,
+        limits: Mapping[str, Any] | None = None,
+        payload: Mapping[str, Any] | None = None,
+        start_speed: float | None = None,
+        end_speed: float | None = None,
+        start_twist: Sequence[float] | np.ndarray | None = None,
+        end_twist: Sequence[float] | np.ndarray | None = None,
         name: str | None = None,
+        time_budget_s: float | None = None,
         idempotency_key: str | None = None,
         retry_for_s: float = 30.0,
     ) -> PlanResource:
         """Queue a plan; a full queue (429) is retried after ``Retry-After`` for ``retry_for_s``.
 
         The same idempotency key is sent with every retry (a random one when
-        none is given), so a retry never makes a second plan.
+        none is given), so a retry never makes a second plan. Planning moves
+        nothing, so it is safe to retry. The members are those of
+        ``POST /v1/plans`` (:class:`api.schemas.PlanCreate`); each one left
+        None is not sent (the service's default).
+
+        Parameters
+        ----------
+        waypoints : sequence of dict
+            Start, any intermediate poses, goal: ``{"position": [x, y, z]}`` (m)
+            with ``"quaternion"`` ``[x, y, z, w]`` or ``"rpy_deg"``.
+        method : str
+            ``"path"`` (along the path through the waypoints) or ``"optimal"``.
+        limits : dict, optional
+            ``planner.Limits`` members, SI (``force`` N, ``velocity`` m/s, ...).
+        payload : dict, optional
+            What the platform carries, ``Payload.to_dict()`` form
+            (``mass_kg``, ``com_m``, ``inertia_kg_m2``).
+        start_speed, end_speed : float, optional
+            Method ``"path"``: path speed ``ds/dt`` at the start and at the
+            goal, m/s of the path parameter; at rest when omitted.
+        start_twist, end_twist : array_like, shape (6,), optional
+            Method ``"optimal"``: the platform's twist ``(v, omega)`` in N at the
+            start and at the goal, m/s and rad/s; at rest when omitted.
+        name : str, optional
+            A label to find the plan by.
+        time_budget_s : float, optional
+            Longest planning may take, s; at most the server's cap
+            (``PLANAR_PLAN_TIME_BUDGET_S``: above it, an :class:`ApiError` 422).
+        idempotency_key : str, optional
+        retry_for_s : float
+            How long a full queue or a lost connection is retried, s.
+
+        Raises
+        ------
+        ApiError
+            422 for a request the service refuses (its ``errors`` point at the
+            member), 409 ``idempotency-conflict``, 429 after ``retry_for_s``.
         """
-        body: dict[str, Any] = {"method": method, "waypoints": list(waypoints)}
-        if limits is not None:
-            body["limits"] = limits
-        if name is not None:
-            body["name"] = name
+        body: dict[str, Any] = {"method": method, "waypoints": [dict(w) for w in waypoints]}
+        options: dict[str, Any] = {
+            "limits": None if limits is None else dict(limits),
+            "payload": None if payload is None else dict(payload),
+            "start_speed": start_speed,
+            "end_speed": end_speed,
+            "start_twist": _vector(start_twist),
+            "end_twist": _vector(end_twist),
+            "name": name,
+            "time_budget_s": time_budget_s,
+        }
+        body.update({k: v for k, v in options.items() if v is not None})
         key = idempotency_key or str(uuid.uuid4())
         end = time.monotonic() + retry_for_s
         while True:
@@ -250,15 +304,30 @@ class PlanningClient:
                 raise TimeoutError(f"plan {plan_id} still {plan.status.value} after {timeout} s")
             time.sleep(poll_s)
 
-    def trajectory(self, plan_id: str, rate_hz: float | None = None) -> np.ndarray:
+    def trajectory(
+        self, plan_id: str, rate_hz: float | None = None, *, knots: bool = False
+    ) -> np.ndarray:
         """A done plan's samples as a structured array (fields ``t``, ``x``, ..., ``m2y_f``).
+
+        Parameters
+        ----------
+        plan_id : str
+        rate_hz : float, optional
+            Resample uniformly at this rate, Hz; the stored samples when omitted.
+        knots : bool
+            With ``rate_hz``: add both sides of every knot of the motion (two
+            rows at a knot's time: its left and right limits). Without
+            ``rate_hz`` the service refuses it (422: the stored samples hold
+            every knot already).
 
         Returns
         -------
         ndarray, shape (T,)
             Structured, one float64 field per column (see :mod:`api.encoding.trajectory`).
         """
-        params = {} if rate_hz is None else {"rate_hz": rate_hz}
+        params: dict[str, Any] = {} if rate_hz is None else {"rate_hz": rate_hz}
+        if knots:
+            params["knots"] = "true"
         r = self._request(
             "GET",
             f"/v1/plans/{plan_id}/trajectory",
@@ -273,22 +342,52 @@ class PlanningClient:
 
     def validate(
         self,
-        plan: dict[str, Any],
+        plan: Mapping[str, Any],
         *,
-        limits: dict[str, Any] | None = None,
+        limits: Mapping[str, Any] | None = None,
         rate_hz: float = 1000.0,
-        payload: dict[str, Any] | None = None,
+        payload: Mapping[str, Any] | None = None,
+        start: Mapping[str, Any] | None = None,
+        goal: Mapping[str, Any] | None = None,
+        start_twist: Sequence[float] | np.ndarray | None = None,
+        end_twist: Sequence[float] | np.ndarray | None = None,
     ) -> ValidateResponse:
-        """Check a plan document (``Plan.to_dict()``) independently.
+        """Check a plan document (``Plan.to_dict()``) independently (``POST /v1/plans/validate``).
 
-        ``payload`` (``Payload.to_dict()`` form) is what the platform carries;
-        the one the plan was made for when omitted.
+        Parameters
+        ----------
+        plan : dict
+            The plan, ``{"format": "planar-robot/plan", ...}``.
+        limits : dict, optional
+            The limits to check against; the plan's own when omitted.
+        rate_hz : float
+            Rate of the check's uniform first pass, Hz.
+        payload : dict, optional
+            What the platform carries (``Payload.to_dict()`` form); the one the
+            plan was made for when omitted.
+        start, goal : dict, optional
+            The requested first and last pose (as a waypoint): the motion must
+            begin and end there (within 1e-5 m and 1e-5 rad), at rest unless
+            the twist is given. Not compared when omitted.
+        start_twist, end_twist : array_like, shape (6,), optional
+            The requested twist ``(v, omega)`` in N at that end, m/s and rad/s.
+
+        Returns
+        -------
+        ValidateResponse
+            ``valid``, the ``certificate``, and the ``rejections`` (an end away
+            from the request is check ``"start"`` or ``"goal"``).
         """
-        body: dict[str, Any] = {"plan": plan, "rate_hz": rate_hz}
-        if limits is not None:
-            body["limits"] = limits
-        if payload is not None:
-            body["payload"] = payload
+        body: dict[str, Any] = {"plan": dict(plan), "rate_hz": rate_hz}
+        options: dict[str, Any] = {
+            "limits": None if limits is None else dict(limits),
+            "payload": None if payload is None else dict(payload),
+            "start": None if start is None else dict(start),
+            "goal": None if goal is None else dict(goal),
+            "start_twist": _vector(start_twist),
+            "end_twist": _vector(end_twist),
+        }
+        body.update({k: v for k, v in options.items() if v is not None})
         r = self._request("POST", "/v1/plans/validate", json=body)
         return ValidateResponse.model_validate(r.json())
 

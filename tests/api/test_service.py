@@ -119,6 +119,66 @@ def test_client_against_the_app(tmp_path):
         api.delete_plan(plan.id)
 
 
+def test_client_sends_every_plan_validate_and_trajectory_option(tmp_path):
+    """create_plan, validate and trajectory take every member the HTTP API takes.
+
+    What was sent is read back from the service (the stored request, the
+    validator's verdict, the rows), not from the client.
+    """
+    from planner import Pose, Robot
+    from planner.planning.toppra.planner import plan_path
+
+    settings = settings_for(sqlite_url(tmp_path / "o.sqlite3"), plan_time_budget_s=50.0)
+    with running_client(settings) as (_, tc):
+        api = PlanningClient("http://testserver", ADMIN, transport=tc._transport)
+        part = {"mass_kg": 0.2, "com_m": [0.0, 0.0, 0.02]}
+        path = api.create_plan(
+            [HOME, GOAL], limits={"force": 13.0, "velocity": 1.0}, payload=part,
+            start_speed=0.05, end_speed=0.02, name="all-path", time_budget_s=40.0,
+        )  # fmt: skip
+        sent = tc.get(f"/v1/plans/{path.id}/request", headers=auth()).json()
+        assert (sent["start_speed"], sent["end_speed"]) == (0.05, 0.02)
+        assert sent["time_budget_s"] == 40.0 and sent["name"] == "all-path"
+        assert sent["payload"]["mass_kg"] == 0.2 and sent["payload"]["com_m"] == [0, 0, 0.02]
+        twist = np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.1])
+        optimal = api.create_plan(
+            [HOME, GOAL], method="optimal", start_twist=twist, end_twist=[0.0] * 6
+        )
+        sent = tc.get(f"/v1/plans/{optimal.id}/request", headers=auth()).json()
+        assert sent["method"] == "optimal"
+        assert sent["start_twist"] == twist.tolist() and sent["end_twist"] == [0.0] * 6
+        # The service's own refusals reach the caller: a budget over its cap (50 s).
+        with pytest.raises(ApiError) as err:
+            api.create_plan([HOME, GOAL], time_budget_s=60.0)
+        assert err.value.status == 422
+        assert err.value.problem["errors"][0]["pointer"] == "/time_budget_s"
+        with pytest.raises(ApiError) as err:  # twists are for method "optimal"
+            api.create_plan([HOME, GOAL], start_twist=twist)
+        assert err.value.problem["errors"][0]["pointer"] == "/start_twist"
+
+        # validate: the requested ends are compared.
+        robot = Robot.paper()
+        ends = [Pose(np.array(p), np.eye(3)) for p in ([-0.05, 0, 0.13], [0.04, 0.02, 0.13])]
+        doc = plan_path(robot, ends).to_dict()
+        start, goal = {"position": [-0.05, 0, 0.13]}, {"position": [0.04, 0.02, 0.13]}
+        assert api.validate(doc, start=start, goal=goal, end_twist=[0.0] * 6).valid
+        away = api.validate(doc, start=start, goal={"position": [0.04, 0.03, 0.13]})
+        assert not away.valid and [r.check for r in away.rejections] == ["goal"]
+        moving = api.validate(doc, start_twist=twist)
+        assert not moving.valid and [r.check for r in moving.rejections] == ["start"]
+
+        # trajectory: knots adds both sides of each knot (two rows at one time).
+        done = api.wait_for_plan(path.id)
+        plain = api.trajectory(done.id, rate_hz=100)
+        both = api.trajectory(done.id, rate_hz=100, knots=True)
+        assert len(np.unique(plain["t"])) == len(plain)
+        assert len(both) > len(plain) and len(np.unique(both["t"])) < len(both)
+        assert set(plain["t"]) <= set(both["t"])
+        with pytest.raises(ApiError) as err:
+            api.trajectory(done.id, knots=True)
+        assert err.value.status == 422
+
+
 def test_settings_file_and_environment(tmp_path, monkeypatch):
     toml = tmp_path / "s.toml"
     toml.write_text('database_url = "sqlite:///from-file.db"\nqueue_size = 3\n')
