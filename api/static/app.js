@@ -45,10 +45,21 @@ function pct(ratio, digits = 1) {
   return ratio === null || ratio === undefined ? "—" : `${(ratio * 100).toFixed(digits)} %`;
 }
 
+/** A time stamp in UTC, to the second, saying so: "2026-12-18 03:04:05 UTC" (the API's times are UTC). */
 function when(iso) {
   if (!iso) return "—";
   const d = new Date(iso);
-  return Number.isNaN(d.getTime()) ? iso : d.toLocaleString();
+  return Number.isNaN(d.getTime()) ? iso : `${d.toISOString().slice(0, 19).replace("T", " ")} UTC`;
+}
+
+/** SI units of the members of planner.Limits (the singularity margin is a pure number). */
+const LIMIT_UNITS = { force: "N", velocity: "m/s", acceleration: "m/s²", jerk: "m/s³", platform_speed: "m/s",
+  platform_angular_speed: "rad/s", table_margin: "m", singularity_margin: "" };
+
+/** Every limit that is set, with its unit: "force 13 N, velocity 1 m/s, jerk 500 m/s³". */
+function limitsText(limits) {
+  return Object.entries(limits || {}).filter(([, v]) => v !== null && v !== undefined)
+    .map(([k, v]) => `${k.replaceAll("_", " ")} ${v}${LIMIT_UNITS[k] ? ` ${LIMIT_UNITS[k]}` : ""}`).join(", ") || "—";
 }
 
 function badge(status) {
@@ -427,7 +438,7 @@ function summary(plan) {
     ["Waypoints", String(plan.waypoints)],
     ["Samples", plan.samples === null ? "—" : String(plan.samples)],
     ["Planning time", plan.planning_time === null ? "—" : `${num(plan.planning_time * 1000, 1)} ms`],
-    ["Limits", `force ${plan.limits.force} N, speed ${plan.limits.velocity} m/s`],
+    ["Limits", limitsText(plan.limits)],
     ["Payload", payloadText(plan.payload)],
     ["Created", when(plan.created_at)],
   ];
@@ -454,10 +465,7 @@ function requestView(request, problem, box) {
   const n = request.waypoints.length;
   const orientation = (w) => w.quaternion ? `q [${w.quaternion.map((v) => num(v, 4)).join(", ")}]`
     : w.rpy_deg ? `rpy [${w.rpy_deg.map((v) => num(v, 2)).join(", ")}]°` : "level";
-  const units = { force: "N", velocity: "m/s", acceleration: "m/s²", jerk: "m/s³", platform_speed: "m/s",
-    platform_angular_speed: "rad/s", table_margin: "m", singularity_margin: "" };
-  const limits = Object.entries(request.limits).filter(([, v]) => v !== null)
-    .map(([k, v]) => `${k.replaceAll("_", " ")} ${v}${units[k] ? ` ${units[k]}` : ""}`).join(", ");
+  const limits = limitsText(request.limits);
   clear(box).append(
     h("h2", { id: "request-heading", text: "The request that failed" }),
     h("dl.summary", {},
@@ -504,7 +512,7 @@ function certificateView(cert, plan) {
           h("td.num", { text: r.time === null ? "—" : `${num(r.time, 3)} s` }),
           h("td", { text: r.axis }))))),
     h("dl.summary", {}, margins.map(([k, v]) => [h("dt", { text: k }), h("dd", { text: v })])),
-    plan ? h("p.meta", { text: `Limits: ${Object.entries(plan.limits).filter(([, v]) => v !== null).map(([k, v]) => `${k} ${v}`).join(", ")}` }) : null);
+    plan ? h("p.meta", { id: "cert-limits", text: `Limits: ${limitsText(plan.limits)}` }) : null);
 }
 
 /** What the force plot draws at its peak, beside what the certificate says. */

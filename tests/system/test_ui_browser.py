@@ -279,6 +279,45 @@ def test_plan_page_renders_plots_3d_view_and_certificate(server, page):
     page.console.check()
 
 
+def test_plan_page_shows_every_limit_with_units_and_dates_in_utc(server, page):
+    """A plan with acceleration, jerk and platform limits set, created at 03:04:05 UTC:
+    the Limits row showed only force and speed, the certificate's line had no units,
+    and the date was the browser's local time without its zone."""
+    import json
+
+    plan_id = server.plans[0]
+    headers = {"Authorization": f"Bearer {ADMIN}"}
+    plan = httpx.get(f"{server.url}/v1/plans/{plan_id}", headers=headers).json()
+    plan["limits"].update(
+        {"acceleration": 2.0, "jerk": 500.0, "platform_speed": 0.5, "platform_angular_speed": 3.0}
+    )
+    plan["created_at"] = "2026-12-18T03:04:05.250000Z"
+    body = json.dumps(plan)
+
+    def fulfil(route) -> None:
+        route.fulfill(status=200, content_type="application/json", body=body)
+
+    page.route(f"**/v1/plans/{plan_id}", fulfil)
+    open_with_token(page, server, f"/ui/plans/{plan_id}")
+    page.wait_for_selector("main[data-ready=plan]", state="attached")
+    force, velocity = plan["limits"]["force"], plan["limits"]["velocity"]
+    wanted = [
+        f"force {force:g} N",
+        f"velocity {velocity:g} m/s",
+        "acceleration 2 m/s²",
+        "jerk 500 m/s³",
+        "platform speed 0.5 m/s",
+        "platform angular speed 3 rad/s",
+    ]
+    row = page.inner_text("dd[data-key=limits]")
+    line = page.inner_text("#cert-limits")
+    for text in wanted:
+        assert text in row, (text, row)
+        assert text in line, (text, line)
+    assert page.inner_text("dd[data-key=created]") == "2026-12-18 03:04:05 UTC"
+    page.console.check()
+
+
 def test_certificate_rows_are_red_only_beyond_the_tolerance(server, page):
     """A certificate at 100.05 % force (within 0.1 %) and 100.3 % velocity (beyond)."""
     import json
