@@ -67,6 +67,7 @@ __all__ = [
     "ProblemError",
     "install_problem_handlers",
     "json_nesting_detail",
+    "plan_not_done",
     "plan_problem",
     "problem_from_error",
     "problem_from_hardware",
@@ -291,6 +292,53 @@ def not_found(kind: str, identifier: str) -> ProblemError:
     return ProblemError(404, "not-found", detail)
 
 
+def plan_not_done(
+    plan_id: str, status: str, error: dict[str, Any] | None, wanted: str
+) -> ProblemError:
+    """The 409 ``plan-not-done`` for a plan that has no trajectory (yet, or ever).
+
+    Parameters
+    ----------
+    plan_id : str
+    status : str
+        ``queued``, ``running`` or ``failed``.
+    error : dict or None
+        A failed plan's problem (its ``type``, ``title``, ``detail``).
+    wanted : str
+        What was asked of the plan, for the detail: ``"a trajectory"``,
+        ``"a trajectory to execute"``.
+
+    Returns
+    -------
+    ProblemError
+        With ``status_of_plan``, and for a failed plan ``plan_error`` (the
+        failure's ``type``, ``title`` and ``detail``): a failed plan never gets
+        a trajectory, so the detail says to make a new plan.
+    """
+    if status == "failed":
+        error = error or {}
+        kind = str(error.get("type", "")).removeprefix(PROBLEM_BASE) or "unknown"
+        title = error.get("title") or "no reason recorded"
+        summary = {k: error.get(k) for k in ("type", "title", "detail")}
+        return ProblemError(
+            409,
+            "plan-not-done",
+            f"the plan failed ({title}: {kind}) and has no {wanted.removeprefix('a ')}; "
+            f"a failed plan never gets one: correct its request (GET /v1/plans/{plan_id}"
+            f"/request; why it failed is its error, GET /v1/plans/{plan_id}) and make a "
+            "new plan with POST /v1/plans",
+            status_of_plan=status,
+            plan_error=summary,
+        )
+    return ProblemError(
+        409,
+        "plan-not-done",
+        f"the plan is {status}; it has {wanted} once done: poll GET /v1/plans/{plan_id} "
+        "until its status is done (or failed)",
+        status_of_plan=status,
+    )
+
+
 class ProblemError(Exception):
     """An error to answer as a problem.
 
@@ -381,6 +429,29 @@ def json_nesting_detail() -> str:
         "its arrays and objects nest deeper than the JSON parser reads "
         f"(about {sys.getrecursionlimit()} levels, Python's recursion limit)"
     )
+
+
+def not_unicode_error(exc: UnicodeDecodeError) -> dict[str, Any]:
+    """The ``errors`` item for a JSON body whose bytes are not text in its encoding.
+
+    ``json.loads`` decodes the body (UTF-8, or UTF-16/32 by its first bytes)
+    before parsing. The item is a ``json_invalid`` like any unparsable body:
+    ``position`` is the character offset of the bad byte (the characters
+    decoded before it), ``byte_offset`` its offset in the body, in bytes.
+    """
+    raw = bytes(exc.object)
+    character = len(raw[: exc.start].decode(exc.encoding, errors="replace"))
+    bad = raw[exc.start : exc.end].hex(" ")
+    return {
+        "detail": (
+            f"the body is not valid JSON: it is not {exc.encoding.upper()} text (byte "
+            f"0x{bad} at byte {exc.start}: {exc.reason}) at character {character}"
+        ),
+        "code": "json_invalid",
+        "pointer": "",
+        "position": character,
+        "byte_offset": exc.start,
+    }
 
 
 def _validation_errors(
@@ -524,6 +595,9 @@ def install_problem_handlers(app: FastAPI) -> None:
                 "nesting_limit": sys.getrecursionlimit(),
             }
             return _invalid_response(request, [too_deep])
+        if status == 400 and isinstance(exc.__cause__, UnicodeDecodeError):
+            # json.loads decodes the bytes first; FastAPI answers that error with a bare 400.
+            return _invalid_response(request, [not_unicode_error(exc.__cause__)])
         headers = dict(exc.headers or {})
         if status == 405:  # every method of the path, not only those of one route
             headers = {k: v for k, v in headers.items() if k.lower() != "allow"}

@@ -26,7 +26,7 @@ from api.deps import (
 )
 from api.encoding import trajectory
 from api.encoding.negotiation import choose
-from api.errors import ProblemError, not_found, plan_problem
+from api.errors import ProblemError, not_found, plan_not_done, plan_problem
 from api.planning.service import IdempotencyConflictError, QueueFullError
 from api.planning.states import TRANSITIONS, PlanStatus
 from api.poses import check_path, to_poses
@@ -142,6 +142,27 @@ def create_plan(
             "validation",
             f"at most {settings.max_waypoints} waypoints",
             errors=[{"pointer": "/waypoints", "detail": "too many waypoints"}],
+        )
+    cap = settings.plan_time_budget_s
+    if body.time_budget_s is not None and body.time_budget_s > cap:
+        # Refused, not cut to the cap: a plan that ran for less than it was
+        # given would fail with a budget nobody asked for.
+        raise ProblemError(
+            422,
+            "validation",
+            f"time_budget_s {body.time_budget_s:g} s is above this server's cap of {cap:g} s "
+            f"(setting plan_time_budget_s, PLANAR_PLAN_TIME_BUDGET_S): ask for at most "
+            f"{cap:g} s, or omit it for the cap, or raise the cap",
+            errors=[
+                {
+                    "pointer": "/time_budget_s",
+                    "detail": f"at most {cap:g} s (PLANAR_PLAN_TIME_BUDGET_S)",
+                    "code": "less_than_equal",
+                    "value": body.time_budget_s,
+                    "limit": cap,
+                    "setting": "PLANAR_PLAN_TIME_BUDGET_S",
+                }
+            ],
         )
     if body.limits is not None:
         body.limits.to_limits()  # LimitsError: 422 pointing at the limit
@@ -363,12 +384,7 @@ def _done_plan(store: StoreDep, plan_id: str) -> Plan:
     if row is None:
         raise _not_found(plan_id)
     if row.status is not PlanStatus.DONE:
-        raise ProblemError(
-            409,
-            "plan-not-done",
-            f"the plan is {row.status.value}; it has a trajectory once done",
-            status_of_plan=row.status.value,
-        )
+        raise plan_not_done(plan_id, row.status.value, row.error, "a trajectory")
     blob = store.get_blob(plan_id)
     if blob is None:
         raise _not_found(plan_id)

@@ -119,6 +119,56 @@ def test_forward_degenerate_motors(client):
     assert_problem(r, 422, "invalid-geometry")
 
 
+def test_forward_without_assembly_says_which_links_cannot_close_and_by_how_much(client):
+    """A motor off the table (x = 0.9 m): 200, no poses, and why (it was a bare empty list)."""
+    from planner.model.pose import Pose
+    from planner.robot import Robot
+
+    robot = Robot.paper()
+    home = np.asarray(robot.inverse_kinematics(robot.home_pose()))
+    motors = home.copy()
+    motors[0] = [0.9, 0.0]
+    r = client.post("/v1/kinematics/forward", json={"motors": motors.tolist()}, headers=auth())
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["poses"] == []
+    # By hand: two rods of 0.2 m and the joints 0.06 * sqrt(3) m apart on the platform.
+    reach = 2 * 0.2 + 0.06 * 3**0.5
+    expected = sorted(
+        (
+            (i, j, float(np.hypot(*(motors[i] - motors[j]))))
+            for i, j in ((0, 1), (0, 2), (1, 2))
+            if np.hypot(*(motors[i] - motors[j])) > reach
+        ),
+        key=lambda e: -e[2],
+    )
+    assert [o["links"] for o in body["out_of_reach"]] == [[i, j] for i, j, _ in expected]
+    assert len(expected) == 2  # motor 0 is too far from both others
+    for o, (_, _, d) in zip(body["out_of_reach"], expected, strict=True):
+        assert o["distance_m"] == pytest.approx(d, abs=1e-12)
+        assert o["excess_m"] == pytest.approx(d - reach, abs=1e-12)
+    first = body["out_of_reach"][0]
+    assert body["reason"].startswith("the links cannot close: motors 0 and")
+    assert f"{first['excess_m']:.4g} m more than links" in body["reason"]
+    assert "motor 0 at (0.9, 0) m is off the 0.93 x 0.66 m table" in body["reason"]
+    # The bound is a true necessary condition: no reachable pose puts two motors farther.
+    rng = np.random.default_rng(7)
+    base = robot.home_pose()
+    n = 400
+    poses = Pose.from_rpy(
+        base.position + rng.uniform([-0.15, -0.15, -0.08], [0.15, 0.15, 0.06], (n, 3)),
+        np.radians(rng.uniform(-30, 30, (n, 3))),
+    )
+    solved = robot.solve_inverse(poses)
+    ok = solved.motors[np.atleast_1d(solved.reachable)]
+    assert len(ok) > 50
+    pair = np.linalg.norm(ok[:, [0, 0, 1]] - ok[:, [1, 2, 2]], axis=-1)
+    assert pair.max() < reach
+    # With an assembly, no reason.
+    r = client.post("/v1/kinematics/forward", json={"motors": home.tolist()}, headers=auth())
+    assert r.json()["poses"] and r.json()["reason"] is None and r.json()["out_of_reach"] == []
+
+
 # plan lifecycle ---------------------------------------------------------------
 
 
@@ -317,7 +367,27 @@ def test_time_budget(client):
     assert failed["status"] == "failed"
     assert failed["error"]["type"] == "urn:planar-robot:problem:time-budget-exceeded"
     assert "0.5 s" in failed["error"]["detail"]
+    assert "(its time_budget_s)" in failed["error"]["detail"]
     assert failed["error"]["status"] == 422
+
+
+def test_time_budget_above_the_cap_is_refused_naming_the_cap(client):
+    """Above the server's cap (120 s, settings_for) is a 422 at submission, nothing stored;
+    it used to be accepted, stored as asked, and cut to the cap when planning."""
+    body = assert_problem(create(client, name="over-cap", time_budget_s=121), 422, "validation")
+    for word in ("time_budget_s", "121 s", "120 s", "PLANAR_PLAN_TIME_BUDGET_S"):
+        assert word in body["detail"], body["detail"]
+    (error,) = body["errors"]
+    assert error["pointer"] == "/time_budget_s"
+    assert (error["value"], error["limit"]) == (121, 120)
+    assert error["setting"] == "PLANAR_PLAN_TIME_BUDGET_S"
+    stored = client.get("/v1/plans", params={"name": "over-cap"}, headers=auth()).json()
+    assert stored["total"] == 0
+    # At the cap is accepted and kept as asked.
+    r = create(client, name="at-cap", time_budget_s=120)
+    assert r.status_code == 202, r.text
+    request = client.get(f"/v1/plans/{r.json()['id']}/request", headers=auth()).json()
+    assert request["time_budget_s"] == 120
 
 
 def test_delete_cancels_running_plan(client):
@@ -495,6 +565,27 @@ def test_malformed_json_says_where_the_parser_stopped(client):
     assert (
         error["detail"] == f"the body is not valid JSON: Expecting value at character {len(text)}"
     )
+    assert problem["detail"] == f"body: {error['detail']}"
+
+
+@pytest.mark.parametrize("path", ["/v1/plans", "/v1/kinematics/inverse", "/v1/plans/validate"])
+def test_json_body_that_is_not_utf8_is_a_json_invalid_422_with_its_position(client, path):
+    """A raw Latin-1 byte in the body: FastAPI answered a bare 400 "error parsing the body"."""
+    prefix = '{"name": "caf\u00e9 ok", "method": "path", "x": "caf'.encode()  # 2-byte é
+    raw = prefix + b"\xe9" + b'"}'
+    # Independently: where Python's own UTF-8 decoder stops, in bytes and in characters.
+    with pytest.raises(UnicodeDecodeError) as info:
+        raw.decode("utf-8")
+    assert info.value.start == len(prefix)
+    characters = len(prefix.decode("utf-8"))
+    assert characters == len(prefix) - 1  # the earlier é is two bytes, one character
+    headers = {**auth(), "Content-Type": "application/json"}
+    problem = assert_problem(client.post(path, content=raw, headers=headers), 422, "validation")
+    (error,) = problem["errors"]
+    assert error["code"] == "json_invalid" and error["pointer"] == ""
+    assert error["position"] == characters and error["byte_offset"] == len(prefix)
+    assert error["detail"].startswith("the body is not valid JSON: it is not UTF-8 text")
+    assert "0xe9" in error["detail"] and error["detail"].endswith(f"at character {characters}")
     assert problem["detail"] == f"body: {error['detail']}"
 
 
