@@ -1032,20 +1032,26 @@ def _in_thread(target) -> threading.Thread:
     return thread
 
 
+def _held(monkeypatch, target: object, name: str) -> tuple[threading.Event, threading.Event]:
+    """``target.name()`` waits, once called, until released: (called, release)."""
+    inside, release = threading.Event(), threading.Event()
+    method = getattr(target, name)
+
+    def held() -> None:
+        inside.set()
+        assert release.wait(TIMEOUT), "never released"
+        method()
+
+    monkeypatch.setattr(target, name, held)
+    return inside, release
+
+
 def test_the_history_is_read_while_homing_holds_the_manager(make, monkeypatch) -> None:
     """The telemetry reads the executions' history every period: it must not wait for a
     homing (seconds on real drives; the service then said the adapter was not
     answering)."""
     m, _, _, _ = make()
-    inside, release = threading.Event(), threading.Event()
-    home = m.driver.home
-
-    def held_home() -> None:
-        inside.set()
-        assert release.wait(TIMEOUT), "never released"
-        home()
-
-    monkeypatch.setattr(m.driver, "home", held_home)
+    inside, release = _held(monkeypatch, m.driver, "home")
     homing = _in_thread(m.home)
     try:
         assert inside.wait(TIMEOUT)
@@ -1064,15 +1070,7 @@ def test_the_controller_status_during_a_reconnect_says_so_at_once(make, monkeypa
     m, rack, transports, _ = make()
     transports[0].cut()
     _replug(rack, transports, 0)
-    inside, release = threading.Event(), threading.Event()
-    connect = m.driver.connect
-
-    def held_connect() -> None:
-        inside.set()
-        assert release.wait(TIMEOUT), "never released"
-        connect()
-
-    monkeypatch.setattr(m.driver, "connect", held_connect)
+    inside, release = _held(monkeypatch, m.driver, "connect")
     resetting = _in_thread(m.reset)
     try:
         assert inside.wait(TIMEOUT)
