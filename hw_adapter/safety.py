@@ -13,7 +13,6 @@ Stopping profiles remain ruckig moves of the six motor axes (:func:`stop_track`)
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -307,10 +306,6 @@ class Preflight:
     approach_certificate: Certificate | None = None
 
 
-_RATIO_AXIS = re.compile(r"^(motor [0-2] [xy]|platform) at ")
-"""The axis a limit rejection's detail starts with (``_judged`` in planner.plan.validate)."""
-
-
 def validation_refusal(rejection: Rejection, limits: Limits) -> Refusal:
     """The refusal ``"validate"`` for one of the validator's rejections.
 
@@ -330,13 +325,12 @@ def validation_refusal(rejection: Rejection, limits: Limits) -> Refusal:
     """
     refusal = Refusal("validate", rejection.describe(), rejection.time)
     bound = getattr(limits, rejection.check, None) if rejection.check in LIMIT_NAMES else None
-    match = _RATIO_AXIS.match(rejection.detail)
-    if bound is None or rejection.ratio is None or match is None:
+    if bound is None or rejection.ratio is None or not rejection.axis:
         return refusal
     value = rejection.ratio * float(bound)
     return replace(
         refusal,
-        motor_axis=match.group(1),
+        motor_axis=rejection.axis,
         value=value if np.isfinite(value) else None,
         limit=float(bound),
     )

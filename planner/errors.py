@@ -417,6 +417,9 @@ class Rejection:
         What is wrong there, with the values.
     ratio : float or None
         For a limit check, the largest value over the limit (1.0 = at the limit).
+    axis : str
+        For a limit check, where that value is: ``"motor 2 x"`` or
+        ``"platform"``; ``""`` otherwise.
     """
 
     check: str
@@ -424,6 +427,7 @@ class Rejection:
     sample: int | None
     detail: str
     ratio: float | None = None
+    axis: str = ""
 
     def describe(self) -> str:
         """Sentence with the check, where and what."""

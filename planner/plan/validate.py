@@ -717,6 +717,7 @@ def _judged(
                     f"{(r.bound or r.ratio) * 100:.3f} %, "
                     f"tolerance {TOLERANCES[r.name] * 100:g} %)",
                     r.ratio,
+                    r.axis,
                 )
             )
     extra = search.extra
