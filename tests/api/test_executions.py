@@ -786,11 +786,15 @@ def test_client_errors_are_api_errors_with_the_problem(app_client, client, api) 
         assert not_done.value.problem["status_of_plan"] == "queued"
     finally:
         store.delete(queued)
-    reader = PlanningClient("http://testserver", READER, transport=client._transport)
-    with pytest.raises(ApiError) as forbidden:
-        reader.estop()
-    assert forbidden.value.status == 403
+    stranger = PlanningClient("http://testserver", "not-a-token-" * 2, transport=client._transport)
+    with pytest.raises(ApiError) as refused:
+        stranger.estop()
+    assert refused.value.status == 401
     assert not api.controller().estop_latched  # a refused e-stop latched nothing
+    reader = PlanningClient("http://testserver", READER, transport=client._transport)
+    assert reader.estop().reason  # any valid token may e-stop
+    assert api.controller().estop_latched
+    api.reset()
 
 
 def adapter_gone(settings: Settings, timeout: float = TIMEOUT) -> None:
