@@ -16,6 +16,7 @@ import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from multiprocessing.connection import Client, Connection
 from types import TracebackType
 from typing import Any
@@ -73,8 +74,8 @@ def _open(address: str, authkey: bytes, role: Role) -> Connection:
 class _Line:
     """One request/reply connection, opened on first use and again after it broke."""
 
-    def __init__(self, address: str, authkey: bytes, role: Role) -> None:
-        self.address, self.authkey, self.role = address, authkey, role
+    def __init__(self, address: str, key: Callable[[], bytes], role: Role) -> None:
+        self.address, self.key, self.role = address, key, role
         self.lock = threading.Lock()
         self.conn: Connection | None = None
 
@@ -83,7 +84,7 @@ class _Line:
         with self.lock:
             for attempt in (1, 2):
                 if self.conn is None:
-                    self.conn = _open(self.address, self.authkey, self.role)
+                    self.conn = _open(self.address, self.key(), self.role)
                 try:
                     self.conn.send(command)
                     break
@@ -126,7 +127,11 @@ class AdapterClient:
     ----------
     address : str
         The adapter's Unix socket.
-    authkey : bytes
+    key : bytes or callable
+        The channel's key, or what reads it (its key file) each time a
+        connection is opened: an adapter started again at the address (a
+        worker replaces one that died) has a new key, and a client holding
+        the old one was refused for good (the drain at SIGTERM too).
     command_timeout : float
         Longest wait for the reply to a command, s (homing and resets:
         ``home_timeout``).
@@ -141,7 +146,7 @@ class AdapterClient:
     def __init__(
         self,
         address: str,
-        authkey: bytes,
+        key: bytes | Callable[[], bytes],
         command_timeout: float = 10.0,
         home_timeout: float = 60.0,
         estop_timeout: float = 3.0,
@@ -150,9 +155,9 @@ class AdapterClient:
         self.command_timeout = command_timeout
         self.home_timeout = home_timeout
         self.estop_timeout = estop_timeout
-        self._commands = _Line(address, authkey, "commands")
-        self._estops = _Line(address, authkey, "estop")
-        self._authkey = authkey
+        self._key: Callable[[], bytes] = key if callable(key) else (lambda: key)
+        self._commands = _Line(address, self._key, "commands")
+        self._estops = _Line(address, self._key, "estop")
         self._cond = threading.Condition()
         self._latest: Telemetry | None = None
         self._latest_at = -float("inf")
@@ -170,7 +175,7 @@ class AdapterClient:
         ------
         AdapterUnavailableError
         """
-        conn = _open(self.address, self._authkey, "telemetry")
+        conn = _open(self.address, self._key(), "telemetry")
         if not conn.poll(timeout):
             conn.close()
             raise AdapterUnavailableError(self.address, f"no telemetry within {timeout:.0f} s")
@@ -210,7 +215,7 @@ class AdapterClient:
         while not self._closed.is_set():
             try:
                 if conn is None:
-                    conn = self._telemetry_conn = _open(self.address, self._authkey, "telemetry")
+                    conn = self._telemetry_conn = _open(self.address, self._key(), "telemetry")
                 if not conn.poll(0.2):
                     continue  # look at _closed now and then
                 snap = conn.recv()

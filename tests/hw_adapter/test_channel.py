@@ -28,6 +28,7 @@ import hw_adapter.execution.server
 from hw_adapter.demo import DEMO_LIMITS, demo_plan
 from hw_adapter.errors import (
     AdapterBusyError,
+    AdapterUnavailableError,
     EStopLatchedError,
     ExecutionRefusedError,
     HardwareError,
@@ -460,6 +461,36 @@ def test_an_interrupted_start_terminates_the_adapter_it_started(
         connect_or_spawn(address, ["adapter"], timeout=TIMEOUT)
     assert terminated == [0]
     assert address_files(address) == []  # the spawn lock's file too
+
+
+def test_a_client_follows_an_adapter_started_again_with_a_new_key(rig: Rig) -> None:
+    """The adapter dies and another starts at the address (a worker's crash recovery), with
+    a new key: a client made before reads the key again when it reconnects, so its
+    commands, its telemetry and its drain (serve's SIGTERM) reach the new adapter. With
+    the key it was made with it was refused for good ("digest sent was rejected")."""
+    first = rig.adapter()
+    client = first.client()
+    try:
+        key = Path(first.address + ".key").read_bytes()
+        first.close()
+        second = rig.adapter()
+        try:
+            assert second.ready.wait(TIMEOUT)
+            assert Path(second.address + ".key").read_bytes() != key  # a new key
+            assert client.drain("SIGTERM") is None  # reached the new adapter: nothing moving
+            client.reset()  # the command line too
+            deadline = time.monotonic() + TIMEOUT  # a liveness bound: telemetry reconnects
+            while True:
+                try:
+                    client.telemetry()
+                    break
+                except AdapterUnavailableError:
+                    assert time.monotonic() < deadline, "the telemetry never reconnected"
+                    time.sleep(0.05)
+        finally:
+            second.close()
+    finally:
+        client.close()
 
 
 def test_a_shutdown_stops_a_motion_under_control(rig, adapter, monkeypatch) -> None:
