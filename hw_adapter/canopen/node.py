@@ -22,7 +22,15 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from hw_adapter.canopen.cia402 import State402
 from hw_adapter.canopen.layout import CycleMode, PdoSpec
-from hw_adapter.canopen.objects import CIA402_PROFILE, AxisRef, Comm, Obj, OpMode
+from hw_adapter.canopen.objects import (
+    ABORT_NO_OBJECT,
+    ABORT_NO_SUBINDEX,
+    CIA402_PROFILE,
+    AxisRef,
+    Comm,
+    Obj,
+    OpMode,
+)
 from hw_adapter.errors import CommandRejectedError, ReplyTimeoutError
 from hw_adapter.link import LinkStats
 
@@ -30,8 +38,6 @@ __all__ = ["AxisView", "CanStats", "DriveNode"]
 
 log = logging.getLogger(__name__)
 
-ABORT_NO_OBJECT = 0x06020000
-ABORT_NO_SUBINDEX = 0x06090011
 _ABSENT = (f"0x{ABORT_NO_OBJECT:08X}", f"0x{ABORT_NO_SUBINDEX:08X}", "NO_OBJECT")
 NMT_RESET_COMMUNICATION = 0x82
 NMT_START = 0x01

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from importlib import resources
 
 __all__ = [
+    "ABORT_NO_OBJECT",
+    "ABORT_NO_SUBINDEX",
     "AXIS_OFFSET",
     "CIA402_PROFILE",
     "EDS_PATH",
@@ -22,6 +24,11 @@ __all__ = [
     "Obj",
     "OpMode",
 ]
+
+ABORT_NO_OBJECT = 0x06020000
+"""SDO abort (CiA 301): the object does not exist in the object dictionary."""
+ABORT_NO_SUBINDEX = 0x06090011
+"""SDO abort (CiA 301): the sub-index does not exist."""
 
 AXIS_OFFSET = 0x800
 """Distance between the profile objects of consecutive axes of one node."""

@@ -91,7 +91,14 @@ from hw_adapter.canopen.emcy import (
     EMCY_RPDO_TIMEOUT,
     EMCY_SYNC,
 )
-from hw_adapter.canopen.objects import AXIS_OFFSET, EDS_PATH, Comm, Obj, OpMode
+from hw_adapter.canopen.objects import (
+    ABORT_NO_SUBINDEX,
+    AXIS_OFFSET,
+    EDS_PATH,
+    Comm,
+    Obj,
+    OpMode,
+)
 from hw_adapter.canopen.sim.axes import MotorAxes
 
 __all__ = ["SimulatedDrive"]
@@ -102,8 +109,6 @@ ABORT_VALUE_RANGE = 0x06090030
 """SDO abort: invalid value for the parameter (CiA 301)."""
 ABORT_UNSUPPORTED_ACCESS = 0x06010000
 """SDO abort: unsupported access to an object (a PDO's mapping while the PDO is valid)."""
-ABORT_NO_OBJECT = 0x06020000
-ABORT_NO_SUBINDEX = 0x06090011
 ABORT_NOT_MAPPABLE = 0x06040041
 ABORT_PDO_LENGTH = 0x06040042
 NMT_OPERATIONAL = 5
@@ -547,14 +552,7 @@ class SimulatedDrive:
     def _check_mapping_entry(self, word: int, receive: bool) -> None:
         """``(index << 16) | (sub << 8) | bits`` names an object an RPDO (TPDO) may carry."""
         index, sub, bits = word >> 16, (word >> 8) & 0xFF, word & 0xFF
-        od = self.node.object_dictionary
-        if index not in od:
-            raise SdoAbortedError(ABORT_NO_OBJECT)
-        obj = od[index]
-        if not isinstance(obj, ODVariable):
-            if sub not in obj.subindices:
-                raise SdoAbortedError(ABORT_NO_SUBINDEX)
-            obj = obj[sub]
+        obj = self.node._find_object(index, sub)  # aborts as an SDO access of it would
         allowed = obj.writable if receive else obj.readable
         if not obj.pdo_mappable or not allowed or bits != len(obj):
             raise SdoAbortedError(ABORT_NOT_MAPPABLE)
