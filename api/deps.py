@@ -236,22 +236,17 @@ def require(scope: Scope) -> Callable[..., Awaitable[Principal]]:
     return _check
 
 
-def any_token() -> Callable[..., Awaitable[Principal]]:
+async def require_any_token(
+    services: Annotated[Services, Depends(get_services)],
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)],
+) -> Principal:
     """A dependency admitting every valid token, whatever its scopes (401 without one).
 
     For stopping: an operator who can see the robot (a ``read`` token on the
     page) must be able to stop it. Starting, resetting and homing still need
     ``execute``.
     """
-
-    async def _check(
-        services: Annotated[Services, Depends(get_services)],
-        credentials: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)],
-    ) -> Principal:
-        return authenticate(services, credentials)
-
-    _check.__name__ = "require_any_token"
-    return _check
+    return authenticate(services, credentials)
 
 
 ServicesDep = Annotated[Services, Depends(get_services)]
@@ -265,6 +260,6 @@ MetricsDep = Annotated[Metrics, Depends(get_metrics)]
 ReadAccess = Annotated[Principal, Depends(require(Scope.READ))]
 PlanAccess = Annotated[Principal, Depends(require(Scope.PLAN))]
 ExecuteAccess = Annotated[Principal, Depends(require(Scope.EXECUTE))]
-StopAccess = Annotated[Principal, Depends(any_token())]
+StopAccess = Annotated[Principal, Depends(require_any_token)]
 ExecutionStoreDep = Annotated[ExecutionStore, Depends(get_execution_store)]
 ExecutionServiceDep = Annotated[ExecutionService, Depends(get_executions)]
