@@ -36,6 +36,7 @@ from hw_adapter.execution.channel import AdapterInfo
 from hw_adapter.execution.client import AdapterClient
 from hw_adapter.execution.process import ADAPTER_START_S, connect_or_spawn
 from hw_adapter.execution.status import ControllerSummary
+from hw_adapter.states import ExecutionState
 from planner.model.limits import Limits
 from planner.model.payload import Payload, describe_payload, payload_differences
 from planner.plan.plan import Plan
@@ -45,6 +46,10 @@ __all__ = ["ExecutionService", "PayloadMismatchError", "PlanNotExecutableError"]
 
 logger = logging.getLogger(__name__)
 
+_BEFORE_A_STOP = frozenset(
+    {ExecutionState.PENDING, ExecutionState.APPROACHING, ExecutionState.RUNNING}
+)
+"""The states of an execution whose loop has not taken a stop yet."""
 RECORD_WAIT_S = 2.0
 """Longest wait for the adapter to record the end of an execution that has just ended."""
 
@@ -240,6 +245,14 @@ class ExecutionService:
         if status is not None and status.finished and not status.recorded:
             status = self.client.wait_recorded(execution_id, RECORD_WAIT_S)
         return status
+
+    def wait_stop_taken(self, execution_id: str, timeout: float) -> None:
+        """Wait up to ``timeout`` s until the execution's loop took a stop asked of it.
+
+        Taken: it no longer is pending, approaching or running (it is
+        stopping, or has ended), as the adapter's telemetry shows it.
+        """
+        self.client.wait_execution(execution_id, lambda s: s.state not in _BEFORE_A_STOP, timeout)
 
     # Commands (through the adapter's channel) ---------------------------------
 

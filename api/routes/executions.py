@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import asdict
 from datetime import UTC, datetime
 from typing import Annotated
@@ -33,7 +32,6 @@ from api.schemas import (
 )
 from api.store import ExecutionRow, SetpointSeries
 from hw_adapter import ExecutionRefusedError, ExecutionStatus, UnknownExecutionError
-from hw_adapter.states import ExecutionState
 from planner.model.jsonable import finite_or_none, jsonable
 
 __all__ = ["router"]
@@ -344,28 +342,12 @@ def stop_execution(
                 f"execution {execution_id} is not run by this service's adapter; "
                 "POST /v1/controller/estop on the service that runs it",
             ) from None
-    _wait_taken(service, execution_id)
+    # The answer shows the stop taken (stopping), not the state before it: the loop
+    # takes it in its next cycle; the wait is for the adapter's telemetry. One not
+    # taken within the bound is answered as it is (the stop stays asked).
+    service.wait_stop_taken(execution_id, STOP_TAKEN_S)
     return _get(store, service, execution_id)
 
 
 STOP_TAKEN_S = 1.0
 """Longest the stop's answer waits for the execution's loop to take the stop, s."""
-_BEFORE_A_STOP = frozenset(
-    {ExecutionState.PENDING, ExecutionState.APPROACHING, ExecutionState.RUNNING}
-)
-
-
-def _wait_taken(service: ExecutionServiceDep, execution_id: str) -> None:
-    """Wait until the execution's loop took the stop (at most :data:`STOP_TAKEN_S`).
-
-    The answer then shows ``stopping``, not the state before. The loop takes
-    a stop in its next cycle (a few ms); the wait is for the adapter's
-    telemetry, which the service reads. A loop that does not take it within
-    the bound is answered as it is (the stop stays asked).
-    """
-    deadline = time.monotonic() + STOP_TAKEN_S
-    while time.monotonic() < deadline:
-        live = service.live(execution_id)
-        if live is None or live.state not in _BEFORE_A_STOP:
-            return
-        time.sleep(0.01)

@@ -127,11 +127,11 @@ class AdapterClient:
     ----------
     address : str
         The adapter's Unix socket.
-    key : bytes or callable
-        The channel's key, or what reads it (its key file) each time a
-        connection is opened: an adapter started again at the address (a
-        worker replaces one that died) has a new key, and a client holding
-        the old one was refused for good (the drain at SIGTERM too).
+    key : callable
+        Reads the channel's key (its key file), each time a connection is
+        opened: an adapter started again at the address (a worker replaces
+        one that died) has a new key, and a client holding the old one was
+        refused for good (the drain at SIGTERM too).
     command_timeout : float
         Longest wait for the reply to a command, s (homing and resets:
         ``home_timeout``).
@@ -146,7 +146,7 @@ class AdapterClient:
     def __init__(
         self,
         address: str,
-        key: bytes | Callable[[], bytes],
+        key: Callable[[], bytes],
         command_timeout: float = 10.0,
         home_timeout: float = 60.0,
         estop_timeout: float = 3.0,
@@ -155,7 +155,7 @@ class AdapterClient:
         self.command_timeout = command_timeout
         self.home_timeout = home_timeout
         self.estop_timeout = estop_timeout
-        self._key: Callable[[], bytes] = key if callable(key) else (lambda: key)
+        self._key = key
         self._commands = _Line(address, self._key, "commands")
         self._estops = _Line(address, self._key, "estop")
         self._cond = threading.Condition()
@@ -265,18 +265,28 @@ class AdapterClient:
                 return status
         return launched
 
-    def wait_recorded(self, execution_id: str, timeout: float) -> ExecutionStatus | None:
-        """Wait up to ``timeout`` s until a snapshot shows the execution ended and recorded."""
+    def wait_execution(
+        self, execution_id: str, done: Callable[[ExecutionStatus], bool], timeout: float
+    ) -> ExecutionStatus | None:
+        """Wait up to ``timeout`` s until a snapshot shows ``done(status)``; the status then.
+
+        Returns at once when the adapter has no status of it (None), and with
+        the last status seen when the time is up.
+        """
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
                 status = self.execution(execution_id)
-                if status is None or (status.finished and status.recorded):
+                if status is None or done(status):
                     return status
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return status
                 self._cond.wait(left)
+
+    def wait_recorded(self, execution_id: str, timeout: float) -> ExecutionStatus | None:
+        """Wait up to ``timeout`` s until a snapshot shows the execution ended and recorded."""
+        return self.wait_execution(execution_id, lambda s: s.finished and s.recorded, timeout)
 
     @property
     def running(self) -> str | None:

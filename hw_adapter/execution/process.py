@@ -267,7 +267,6 @@ def connect(address: str, timeout: float = 5.0) -> AdapterClient:
     ------
     AdapterUnavailableError
     """
-    _read_key(address)  # no key: no adapter was ever started here (a clear error now)
     client = AdapterClient(address, lambda: _read_key(address))
     client.connect(timeout)
     return client
