@@ -18,20 +18,10 @@ from tests.support.api import (
     GOAL,
     HOME,
     auth,
-    running_client,
-    settings_for,
-    sqlite_url,
     wait_plan,
 )
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-
-
-@pytest.fixture(scope="module")
-def client(tmp_path_factory):
-    path = tmp_path_factory.mktemp("api") / "plans.sqlite3"
-    with running_client(settings_for(sqlite_url(path))) as (_, c):
-        yield c
 
 
 def create(client, name=None, waypoints=None, headers=None, **body):

@@ -4,16 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from tests.support.api import GOAL, HOME, auth, running_client, settings_for, sqlite_url
+from tests.support.api import GOAL, HOME, auth
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-
-
-@pytest.fixture(scope="module")
-def client(tmp_path_factory):
-    path = tmp_path_factory.mktemp("api") / "plans.sqlite3"
-    with running_client(settings_for(sqlite_url(path))) as (_, c):
-        yield c
 
 
 @pytest.mark.parametrize("com", [[0, 0, 30], [0, 0, 130], [20, 0, 0]])
