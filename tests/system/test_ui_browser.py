@@ -279,19 +279,18 @@ def test_plan_page_renders_plots_3d_view_and_certificate(server, page):
     page.console.check()
 
 
-def test_plan_page_shows_every_limit_with_units_and_dates_in_utc(server, page):
-    """A plan with acceleration, jerk and platform limits set, created at 03:04:05 UTC:
-    the Limits row showed only force and speed, the certificate's line had no units,
-    and the date was the browser's local time without its zone."""
+def _open_altered_plan(server, page, alter) -> dict:
+    """Open the first plan's page with its document as ``alter(plan)`` changed it; the plan.
+
+    The service's answer for the plan is replaced in the browser (``page.route``), so
+    the page shows what the service itself would not store.
+    """
     import json
 
     plan_id = server.plans[0]
     headers = {"Authorization": f"Bearer {ADMIN}"}
     plan = httpx.get(f"{server.url}/v1/plans/{plan_id}", headers=headers).json()
-    plan["limits"].update(
-        {"acceleration": 2.0, "jerk": 500.0, "platform_speed": 0.5, "platform_angular_speed": 3.0}
-    )
-    plan["created_at"] = "2026-12-18T03:04:05.250000Z"
+    alter(plan)
     body = json.dumps(plan)
 
     def fulfil(route) -> None:
@@ -300,6 +299,26 @@ def test_plan_page_shows_every_limit_with_units_and_dates_in_utc(server, page):
     page.route(f"**/v1/plans/{plan_id}", fulfil)
     open_with_token(page, server, f"/ui/plans/{plan_id}")
     page.wait_for_selector("main[data-ready=plan]", state="attached")
+    return plan
+
+
+def test_plan_page_shows_every_limit_with_units_and_dates_in_utc(server, page):
+    """A plan with acceleration, jerk and platform limits set, created at 03:04:05 UTC:
+    the Limits row showed only force and speed, the certificate's line had no units,
+    and the date was the browser's local time without its zone."""
+
+    def alter(plan: dict) -> None:
+        plan["limits"].update(
+            {
+                "acceleration": 2.0,
+                "jerk": 500.0,
+                "platform_speed": 0.5,
+                "platform_angular_speed": 3.0,
+            }
+        )
+        plan["created_at"] = "2026-12-18T03:04:05.250000Z"
+
+    plan = _open_altered_plan(server, page, alter)
     force, velocity = plan["limits"]["force"], plan["limits"]["velocity"]
     wanted = [
         f"force {force:g} N",
@@ -320,22 +339,12 @@ def test_plan_page_shows_every_limit_with_units_and_dates_in_utc(server, page):
 
 def test_certificate_rows_are_red_only_beyond_the_tolerance(server, page):
     """A certificate at 100.05 % force (within 0.1 %) and 100.3 % velocity (beyond)."""
-    import json
 
-    plan_id = server.plans[0]
-    headers = {"Authorization": f"Bearer {ADMIN}"}
-    plan = httpx.get(f"{server.url}/v1/plans/{plan_id}", headers=headers).json()
-    cert = plan["certificate"]
-    for r in cert["ratios"]:
-        r["ratio"] = r["bound"] = {"force": 1.0005, "velocity": 1.003}[r["name"]]
-    body = json.dumps(plan)
+    def alter(plan: dict) -> None:
+        for r in plan["certificate"]["ratios"]:
+            r["ratio"] = r["bound"] = {"force": 1.0005, "velocity": 1.003}[r["name"]]
 
-    def fulfil(route) -> None:
-        route.fulfill(status=200, content_type="application/json", body=body)
-
-    page.route(f"**/v1/plans/{plan_id}", fulfil)
-    open_with_token(page, server, f"/ui/plans/{plan_id}")
-    page.wait_for_selector("main[data-ready=plan]", state="attached")
+    _open_altered_plan(server, page, alter)
     assert page.locator("#certificate tr[data-limit=force].over").count() == 0
     assert page.locator("#certificate tr[data-limit=velocity].over").count() == 1
     assert "100.05 %" in page.inner_text("#certificate tr[data-limit=force]")
