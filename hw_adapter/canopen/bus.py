@@ -19,6 +19,16 @@ burst):
 4. each controller checks its nodes' heartbeats and the previous cycle's
    TPDOs.
 
+A TPDO belongs to the SYNC it answers (:meth:`CanopenBus.cycle_of`): the last
+one sent before the frame's receive time. That time is python-can's
+timestamp (the kernel's on SocketCAN), taken when the frame arrived, not
+when this process's notifier thread got round to it: on a loaded host that
+thread can run after the next SYNC went out, and a TPDO counted by its
+arrival then belongs to a cycle too late (the host's buffered trajectory
+time ran ahead of the drives' by the records handed over in between, a
+following error of speed times those cycles). A frame whose timestamp is not
+on this clock (an interface with its own time base) is counted by arrival.
+
 So the bus carries at most one set-point frame per node per cycle whatever
 the caller's rate, the load is what :mod:`~hw_adapter.canopen.busload`
 judged, and if this thread stalls the drives see both SYNC and the host's
@@ -49,6 +59,9 @@ log = logging.getLogger(__name__)
 
 NMT_OPERATIONAL = 0x05
 
+SYNC_STAMPS = 256
+"""SYNC send times kept for :meth:`CanopenBus.cycle_of` (at 1 kHz, a quarter second)."""
+
 
 class CycleParticipant(Protocol):
     """What the bus calls every cycle (a controller)."""
@@ -77,6 +90,10 @@ class CanopenBus:
         Called with no argument when the bus opens, before the host's bus:
         returns an object with ``close()`` (the simulated drives of
         ``simulate=1``); its result is :attr:`simulator`.
+    frame_clock : callable, optional
+        The clock of python-can's frame timestamps, s since the epoch
+        (``time.time``): each SYNC's send time on it is kept for
+        :meth:`cycle_of`.
 
     Attributes
     ----------
@@ -98,6 +115,7 @@ class CanopenBus:
         clock: Callable[[], float] = time.monotonic,
         thread: bool = True,
         simulator: Callable[[], object] | None = None,
+        frame_clock: Callable[[], float] = time.time,
     ) -> None:
         self.address = address
         self.period = 1.0 / address.cycle_hz
@@ -108,6 +126,8 @@ class CanopenBus:
         self.network: canopen.Network | None = None
         self.cycles = 0
         self.last_sync_at = 0.0
+        self._frame_clock = frame_clock
+        self._sync_stamps = [math.inf] * SYNC_STAMPS  # cycle k's send time at k % SYNC_STAMPS
         self._participants: list[CycleParticipant] = []
         self._lock = threading.Lock()
         self._users = 0
@@ -182,6 +202,7 @@ class CanopenBus:
         self.network = canopen.Network(bus)
         self.network.connect()
         self.cycles = 0
+        self._sync_stamps = [math.inf] * SYNC_STAMPS
         self.error = None
         if self._thread_wanted:
             self._stop.clear()
@@ -237,7 +258,10 @@ class CanopenBus:
             parts = list(self._participants)
             for p in parts:
                 p.before_sync(k)
-            self.cycles = k  # before SYNC: the TPDOs it triggers belong to cycle k
+            # Before SYNC (and its send time before its number): the TPDOs it
+            # triggers belong to cycle k.
+            self._sync_stamps[k % SYNC_STAMPS] = self._frame_clock()
+            self.cycles = k
             self.last_sync_at = self._clock()
             network.send_message(0x80, b"")
             if k % self._hb_every == 1 or self._hb_every == 1:
@@ -245,6 +269,28 @@ class CanopenBus:
             for p in parts:
                 p.after_sync(k, self.last_sync_at)
             return k
+
+    def cycle_of(self, timestamp: float | None) -> int:
+        """The cycle whose SYNC a frame received at ``timestamp`` answers.
+
+        The last SYNC sent before ``timestamp`` (python-can's receive time, s
+        since the epoch). A timestamp before every SYNC kept (another time
+        base, or none) gives the cycle now: the frame is counted by its
+        arrival.
+
+        Parameters
+        ----------
+        timestamp : float or None
+            The frame's ``can.Message.timestamp`` (canopen's ``PdoMap.timestamp``).
+        """
+        now = self.cycles
+        if timestamp is None or not math.isfinite(timestamp):
+            return now
+        stamps = self._sync_stamps
+        for k in range(now, max(0, now - SYNC_STAMPS), -1):
+            if stamps[k % SYNC_STAMPS] <= timestamp:
+                return k
+        return now
 
     def schedule_start(self, delay: float) -> int:
         """The cycle that starts buffered motion ``delay`` s from now, the same for every caller.

@@ -417,7 +417,7 @@ class Cia402Controller(Controller):
     def _on_tpdo(self, node: DriveNode, number: int) -> Callable[[Any], None]:
         def on_tpdo(pdo: canopen.pdo.PdoMap) -> None:
             now = self.bus.now()
-            cycle = self.bus.cycles
+            cycle = self.bus.cycle_of(pdo.timestamp)  # the SYNC it answers, not its arrival
             values = [int(var.od.decode_raw(var.get_data())) for var in pdo.map]
             with self._lock:
                 self._stats.received += 1
@@ -431,9 +431,9 @@ class Cia402Controller(Controller):
 
     def _on_value(self, number: int, ax: AxisView, value: int, now: float, cycle: int) -> None:
         if number == 1:
-            # Cycles since the last position, from the arrival times (a TPDO carries
-            # no SYNC counter; arrival jitter below half a period is absorbed).
-            n = round((now - ax.counts_at) / self.period) if ax.counts is not None else 1
+            # Cycles since the last position: the SYNCs they answer (a TPDO carries
+            # no SYNC counter; CanopenBus.cycle_of).
+            n = cycle - ax.counts_cycle if ax.counts is not None else 1
             if ax is self._axes[0]:
                 if n == 0:
                     self._stats.duplicates += 1
@@ -441,7 +441,7 @@ class Cia402Controller(Controller):
                     self._stats.gaps += n - 1
             if ax.counts is not None and n > 0:
                 ax.velocity = (value - ax.counts) / self.scale.counts_per_m / (n * self.period)
-            ax.counts, ax.counts_at = value, now
+            ax.counts, ax.counts_at, ax.counts_cycle = value, now, cycle
         elif number == 2:
             self._on_statusword(ax, value, now)
         elif number == 3:
@@ -791,6 +791,7 @@ class Cia402Controller(Controller):
                     counts = int(node.read(ax.ref.index(Obj.POSITION_ACTUAL)))
                     with self._lock:
                         ax.counts, ax.counts_at, ax.velocity = counts, self.bus.now(), 0.0
+                        ax.counts_cycle = self.bus.cycles
                     self._read_state(node, ax)
         return StatusReport(
             feedback=self._feedback()[0],
@@ -988,7 +989,8 @@ class Cia402Controller(Controller):
         if self._ip_capacity:
             depth = min(depth, self._ip_capacity)
         x = self._axes[0]
-        room = min(self.ip_burst, depth - self._ipq.in_drive(x.ip_waiting, x.ip_waiting_cycle))
+        held = self._ipq.ahead(x.ip_waiting, x.ip_waiting_cycle, self.bus.cycles)
+        room = min(self.ip_burst, depth - held)
         sends = []
         for rec in self._ipq.take(max(0, room)):
             for node in self._nodes.values():

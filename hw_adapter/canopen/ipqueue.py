@@ -89,6 +89,23 @@ class IpQueue:
             return self.sent  # nothing is taken before the start
         return waiting + self.sent - self._sent_at.get(cycle, self.sent)
 
+    def ahead(self, waiting: int | None, cycle: int, now: int) -> int:
+        """Records the drives will hold once they took SYNC ``now``, from a report at ``cycle``.
+
+        :meth:`in_drive` less one record for each SYNC after ``cycle`` up to
+        ``now`` that takes one (from the start on): a report that answers an
+        older SYNC than the last one sent (a drive, or the host's receive
+        thread, behind the bus) does not count the records those SYNCs take.
+        What the host hands over is kept within the depth by this, not by
+        :meth:`in_drive`, or the buffers ran dry by as many records as
+        the reports were late.
+        """
+        held = self.in_drive(waiting, cycle)
+        if waiting is None or self.start_cycle is None:
+            return held
+        taking = max(0, now - max(cycle, self.start_cycle - 1))
+        return max(0, held - taking)
+
     def take(self, room: int) -> list[Record]:
         """Up to ``room`` records to hand over now."""
         out: list[Record] = []

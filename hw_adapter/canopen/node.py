@@ -86,12 +86,16 @@ class AxisView:
         Last position actual, position units.
     counts_at : float
         When it came (the bus clock), s.
+    counts_cycle : int
+        The cycle whose SYNC it answered (:meth:`CanopenBus.cycle_of
+        <hw_adapter.canopen.bus.CanopenBus.cycle_of>`).
     velocity : float
         From consecutive positions, m/s.
     following : int
         Last following error 0x60F4, position units.
     ip_waiting, ip_waiting_cycle : int or None, int
-        Records waiting in the drive's interpolation buffer, and the cycle of that report.
+        Records waiting in the drive's interpolation buffer, and the cycle whose
+        SYNC that report answered.
     controlword, target, velocity_offset, force_offset : int
         The process image: what the next RPDOs carry (drive units).
     force_per_n : float
@@ -105,6 +109,7 @@ class AxisView:
     state: State402 = State402.NOT_READY_TO_SWITCH_ON
     counts: int | None = None
     counts_at: float = 0.0
+    counts_cycle: int = 0
     velocity: float = 0.0
     following: int = 0
     ip_waiting: int | None = None

@@ -240,6 +240,45 @@ def buffered_run() -> Iterator[tuple[Rig, object]]:
         yield rig, plan
 
 
+LATE_SYNCS = 6
+"""How many SYNCs late the drives answer: one more than the 50 ms of records the host
+hands a drive at 100 Hz, so that a host counting the reports by arrival, or counting
+the records they took, would be out by more than the buffer holds."""
+
+
+def test_drives_answering_late_are_tracked_as_if_on_time():
+    """Drives whose cycle runs SYNCs behind the bus (a loaded process's simulated drives;
+    for the host, a loaded receive thread is the same) are where their reports say.
+
+    Each TPDO answers the SYNC its timestamp follows. Counted by arrival, the trajectory
+    time ran 6 cycles (60 ms) ahead of the drives and the following error tripped
+    (v x 60 ms); handing records over without counting those the late SYNCs take ran
+    the buffers dry. The drives lag from the loop's first cycle to the plan's end, at
+    rest both (enabling and disabling wait for the statusword on the wall clock, and
+    virtual time stands still meanwhile)."""
+    plan = demo_plan()
+    with executing(f"{RATE}&mode=ip", StreamMode.BUFFERED, twin=True) as (rig, m):
+        traj: list[float] = []
+        lags: list[int] = []
+
+        def lagging(k: int) -> None:
+            progress = m.status().progress
+            rig.drives.answer_late(LATE_SYNCS if progress < 1.0 else 0)
+            fb = rig.driver.feedback()
+            if fb is not None and np.isfinite(fb.traj_t).all():
+                traj.append(float(fb.traj_t.min()))
+            x = rig.controllers[0]._axes[0]
+            lags.append(rig.bus.cycles - x.ip_waiting_cycle)
+
+        m.cycle_hook = lagging
+        st = run(m, plan)
+        assert st.state is ExecutionState.COMPLETED, (st.reason, st.detail)
+        assert st.underruns == 0
+        assert st.max_tracking_error < TRACKING, st.max_tracking_error
+        assert len(traj) > 50 and np.all(np.diff(traj) >= 0), "the drives' time never goes back"
+        assert max(lags) >= LATE_SYNCS, "the reports did come late"
+
+
 def test_buffered_records_are_every_set_point_once_in_order(buffered_run):
     rig, plan = buffered_run
     track = plan_track(plan, rig.address.cycle_hz)

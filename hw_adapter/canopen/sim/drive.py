@@ -36,7 +36,9 @@ local node stores objects and answers SDO; the drive logic is here:
   move to the home switch at 0x6099:01, after which the position reads the home offset 0x607C there.
 * Per SYNC: the plant is brought up to time, its position (0x6064), the
   following error (0x60F4) and the IP buffer fill (0x60C4:02) are sampled and
-  the synchronous TPDOs sent. The statusword TPDO goes out on change.
+  the synchronous TPDOs sent, stamped with the SYNC's own time (a real drive
+  answers within its cycle; see :mod:`~hw_adapter.canopen.sim.drives`). The
+  statusword TPDO goes out on change.
 * Monitoring: SYNC loss (none for 3 x 0x1006, or for the set-point
   deadline when longer: the host's jitter budget), the set-point RPDO's deadline (its
   event timer 0x1400:05, armed by the first RPDO after enabling), the host's
@@ -47,7 +49,9 @@ local node stores objects and answers SDO; the drive logic is here:
 
 Fault injection (what a test does to a bus or a drive): :meth:`drop_sync`,
 :meth:`mute_heartbeat`, :meth:`drop_host_heartbeat`, :meth:`drop_rpdo`,
-:meth:`drop_tpdo`, :meth:`inject_fault` (any EMCY code), :attr:`refuse_enable`.
+:meth:`drop_tpdo`, :meth:`inject_fault` (any EMCY code), :attr:`refuse_enable`
+(and, for all the drives of a bus, :meth:`SimulatedDrives.answer_late
+<hw_adapter.canopen.sim.drives.SimulatedDrives.answer_late>`).
 
 The simulator shares a process with the host: when that process stalls (a
 garbage collection, a loaded machine) neither side runs. A real drive would
@@ -71,6 +75,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import can
 import canopen
 from canopen.nmt import NmtSlave
 from canopen.objectdictionary import ODVariable
@@ -786,7 +791,7 @@ class SimulatedDrive:
             self._advance()
             self._step(now)
             if self.operational and now >= self._drop_tpdo_until:
-                self._send_sync_tpdos()
+                self._send_sync_tpdos(timestamp)
             for ax in self.axes:
                 self._latch(ax, now)
 
@@ -903,20 +908,29 @@ class SimulatedDrive:
                 return len(ax.fifo)
         return None
 
-    def _send_sync_tpdos(self) -> None:
+    def _send_sync_tpdos(self, stamp: float) -> None:
+        """The synchronous TPDOs, stamped ``stamp``: the time of the SYNC they answer."""
         for number, tp in _maps(self.node.tpdo).items():
             if not tp.enabled or tp.trans_type is None or not 1 <= tp.trans_type <= 240:
                 continue
             n = self._tpdo_count.get(number, 0) + 1
             self._tpdo_count[number] = n
             if n % tp.trans_type == 0:
-                self._transmit(tp)
+                self._transmit(tp, stamp)
 
-    def _transmit(self, tp: PdoMap) -> None:
+    def _transmit(self, tp: PdoMap, stamp: float = 0.0) -> None:
+        """Send ``tp`` with its objects now; timestamp ``stamp`` (0: when sent)."""
         for var in tp.map:
             var.set_data(self.node.get_data(var.index, var.subindex))
+        network = self.network
         try:
-            tp.transmit()
+            if network is None or network.bus is None or tp.cob_id is None:
+                raise RuntimeError("not on a bus, or no COB-ID")
+            msg = can.Message(
+                arbitration_id=tp.cob_id, data=bytes(tp.data), is_extended_id=False, timestamp=stamp
+            )
+            with network.send_lock:
+                network.bus.send(msg)
         except Exception as exc:  # the bus is gone
             log.debug("%s: TPDO not sent: %s", self.name, exc)
 

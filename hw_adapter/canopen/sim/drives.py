@@ -7,10 +7,20 @@ of their own on the address's channel: the host's bus, and any bus a test
 opens on the same channel, see their frames. A clock thread calls each drive's
 :meth:`~hw_adapter.canopen.sim.drive.SimulatedDrive.watch` every millisecond
 (tests without the thread call :meth:`SimulatedDrives.watch` themselves).
+
+Their bus (:class:`PromptVirtualBus`) keeps the timestamp a drive gives a
+frame: a drive's answer to a SYNC is stamped with that SYNC's time. A real
+drive answers within microseconds of the SYNC; a simulated one is a thread of
+a process that may be loaded, and its answer may go out after the host's next
+SYNC. Stamped, it is still the answer to its own SYNC for the host
+(:meth:`~hw_adapter.canopen.bus.CanopenBus.cycle_of`), as a real drive's
+would be.
 """
 
 from __future__ import annotations
 
+import collections
+import copy
 import logging
 import threading
 import time
@@ -20,6 +30,7 @@ from types import TracebackType
 import can
 import canopen
 import numpy as np
+from can.interfaces.virtual import VirtualBus
 
 from hw_adapter.canopen.config import CanopenAddress
 from hw_adapter.canopen.sim.axes import MotorAxes
@@ -27,7 +38,65 @@ from hw_adapter.canopen.sim.drive import SimulatedDrive
 from hw_adapter.canopen.sim.plant import LoopbackPlant, Plant
 from hw_adapter.sim.twin import LoopGains
 
-__all__ = ["SimulatedDrives", "hold_horizon", "twin_gains"]
+__all__ = ["PromptVirtualBus", "SimulatedDrives", "hold_horizon", "twin_gains"]
+
+SYNC_ID = 0x80
+PDO_IDS = (0x180, 0x580)
+"""The COB-IDs of the predefined connection set's PDOs: ``PDO_IDS[0] <= id < PDO_IDS[1]``."""
+
+
+class PromptVirtualBus(VirtualBus):
+    """A python-can ``virtual`` bus that keeps a frame's timestamp when it has one.
+
+    Frames sent without one (timestamp 0: canopen's own SDO answers,
+    heartbeats, EMCY) are stamped when sent, as on any ``virtual`` bus.
+
+    Attributes
+    ----------
+    lag : int
+        Hand a received SYNC or PDO over only once this many SYNCs came behind
+        it (0: at once): the drives' cycle behind the bus, as a loaded
+        process's threads are, in order (:meth:`SimulatedDrives.answer_late`).
+        SDO, NMT, heartbeats and other frames are handed over at once (a
+        drive's background services).
+    """
+
+    def __init__(self, channel: str) -> None:
+        super().__init__(channel=channel, preserve_timestamps=True)
+        self.lag = 0
+        self._held: collections.deque[can.Message] = collections.deque()
+        self._ready: collections.deque[can.Message] = collections.deque()
+        self._held_syncs = 0
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` to every other bus on the channel (stamped now if it has no time)."""
+        if not msg.timestamp:
+            msg = copy.copy(msg)
+            msg.timestamp = time.time()
+        super().send(msg, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if not self._ready:
+            msg, _ = super()._recv_internal(timeout)
+            if msg is not None:
+                self._hold(msg)
+        if self._ready:
+            return self._ready.popleft(), False
+        return None, False
+
+    def _hold(self, msg: can.Message) -> None:
+        cyclic = msg.arbitration_id == SYNC_ID or PDO_IDS[0] <= msg.arbitration_id < PDO_IDS[1]
+        if not cyclic or not (self.lag or self._held):
+            self._ready.append(msg)
+            return
+        self._held.append(msg)
+        self._held_syncs += msg.arbitration_id == SYNC_ID
+        # SYNC k goes (after the frames before it) once SYNC k + lag came.
+        while self._held and (not self.lag or self._held_syncs > self.lag):
+            first = self._held.popleft()
+            self._held_syncs -= first.arbitration_id == SYNC_ID
+            self._ready.append(first)
+
 
 HOLD_PERIODS = 1.5
 """A drive extrapolates its last target by its velocity offset for this many SYNC periods."""
@@ -136,7 +205,7 @@ class SimulatedDrives:
         """Power the drives on their bus (boot-up messages go out)."""
         if self.network is not None:
             return self
-        bus = can.Bus(interface="virtual", channel=self.address.channel)
+        bus = PromptVirtualBus(self.address.channel)
         self.network = canopen.Network(bus)
         for d in self.drives.values():
             d.attach(self.network)
@@ -148,6 +217,18 @@ class SimulatedDrives:
             self._thread = threading.Thread(target=self._run, name="sim-drives", daemon=True)
             self._thread.start()
         return self
+
+    def answer_late(self, syncs: int) -> None:
+        """The drives take every frame only once ``syncs`` more SYNCs came (0: at once).
+
+        As the threads of a loaded process would: everything in order, ``syncs``
+        periods behind the bus. Their answers to a SYNC still carry that SYNC's
+        time (:class:`PromptVirtualBus`).
+        """
+        network = self.network
+        if network is None or not isinstance(network.bus, PromptVirtualBus):
+            raise RuntimeError("the drives are not on their bus (start them first)")
+        network.bus.lag = max(0, int(syncs))
 
     def watch(self) -> None:
         """One round of every drive's own monitoring."""
