@@ -1966,7 +1966,11 @@ paths:
 
         ``body`` says what became of it). A running execution ends ``aborted``
 
-        (reason ``estop``); a stop already under way becomes an e-stop
+        (reason ``estop``, its ``detail`` naming the body''s reason: its end is
+
+        recorded once the body was read, at most 2 s after the motion is
+
+        over); a stop already under way becomes an e-stop
 
         (``escalated`` names what it was). New executions are refused until
 

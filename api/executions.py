@@ -312,13 +312,13 @@ class ExecutionService:
         """Controlled stop (see :meth:`hw_adapter.ExecutionManager.stop`)."""
         self.client.stop(execution_id)
 
-    async def estop(self, reason: str) -> EStopOutcome:
+    async def estop(self, reason: str, name_follows: bool = False) -> EStopOutcome:
         """E-stop, on threads of its own: never queued behind other requests' threads."""
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._estops, self.client.estop, reason)
+        return await loop.run_in_executor(self._estops, self.client.estop, reason, name_follows)
 
-    async def name_estop(self, reason: str) -> str:
-        """Give the e-stop just latched its reason; the latch's reason then."""
+    async def name_estop(self, reason: str | None) -> str:
+        """Give the e-stop just latched its reason (None: none came); the latch's reason then."""
         loop = asyncio.get_running_loop()
         return await loop.run_in_executor(self._estops, self.client.name_estop, reason)
 

@@ -132,7 +132,9 @@ async def estop_controller(
     read: no body, any content type, malformed JSON, a body of any size, an
     empty or over-long reason or an extra member all latch (the answer's
     ``body`` says what became of it). A running execution ends ``aborted``
-    (reason ``estop``); a stop already under way becomes an e-stop
+    (reason ``estop``, its ``detail`` naming the body's reason: its end is
+    recorded once the body was read, at most 2 s after the motion is
+    over); a stop already under way becomes an e-stop
     (``escalated`` names what it was). New executions are refused until
     ``POST /v1/controller/reset``. Any valid token may e-stop, whatever its
     scopes (a ``read`` token watching the page too); only a missing or wrong
@@ -141,7 +143,7 @@ async def estop_controller(
     motion whose adapter is gone).
     """
     try:
-        outcome = await service.estop("operator")
+        outcome = await service.estop("operator", name_follows=True)
     except AdapterUnavailableError as exc:
         raise ProblemError(
             503,
@@ -150,10 +152,15 @@ async def estop_controller(
             "motion whose adapter is gone",
             controller="adapter",
         ) from None
-    reason, body = await _reason_of(request)
-    latched = outcome.reason
-    if reason is not None and not outcome.already_latched and reason != latched:
-        latched = await service.name_estop(reason)
+    reason: str | None = None
+    try:
+        reason, body = await _reason_of(request)
+    finally:
+        # The execution it ended is recorded with the body's reason (or, once it is
+        # known that none came, without one): the adapter waits at most 2 s for this.
+        latched = outcome.reason
+        if not outcome.already_latched:
+            latched = await service.name_estop(reason)
     return EStopResult(
         reason=latched,
         already_latched=outcome.already_latched,

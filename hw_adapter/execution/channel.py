@@ -86,16 +86,17 @@ class Stop:
 
 @dataclass(frozen=True)
 class EStop:
-    """E-stop; replies an ``EStopOutcome``."""
+    """E-stop; replies an ``EStopOutcome``. ``name_follows``: a ``NameEStop`` comes next."""
 
     reason: str
+    name_follows: bool = False
 
 
 @dataclass(frozen=True)
 class NameEStop:
-    """The latched e-stop's reason (read after the latch); replies the latch's reason."""
+    """The latched e-stop's reason (read after the latch; None: none came); replies the latch's."""
 
-    reason: str
+    reason: str | None
 
 
 @dataclass(frozen=True)

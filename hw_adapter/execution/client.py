@@ -357,11 +357,11 @@ class AdapterClient:
         """See :meth:`ExecutionManager.stop`."""
         self._call(self._commands, Stop(execution_id))
 
-    def estop(self, reason: str = "operator") -> EStopOutcome:
+    def estop(self, reason: str = "operator", name_follows: bool = False) -> EStopOutcome:
         """See :meth:`ExecutionManager.estop` (over the e-stop connection, never queued)."""
-        return self._call(self._estops, EStop(reason), self.estop_timeout)
+        return self._call(self._estops, EStop(reason, name_follows), self.estop_timeout)
 
-    def name_estop(self, reason: str) -> str:
+    def name_estop(self, reason: str | None) -> str:
         """See :meth:`ExecutionManager.name_estop` (over the e-stop connection)."""
         return self._call(self._estops, NameEStop(reason), self.estop_timeout)
 

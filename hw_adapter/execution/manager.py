@@ -469,13 +469,17 @@ class ExecutionManager:
         if run is not None:
             run.request_stop(StopRequest(EndReason.STOP_REQUESTED, "stop requested"))
 
-    def estop(self, reason: str = "operator") -> EStopOutcome:
+    def estop(self, reason: str = "operator", name_follows: bool = False) -> EStopOutcome:
         """E-stop: latch, send ESTOP to every controller at once, end any execution as e-stopped.
 
         Never refused and never waits for another command: the latch is set
         first, under a lock no other command holds while it waits. The
         controllers stop themselves (controlled) and latch their ESTOP fault;
-        a stop already under way becomes an e-stop.
+        a stop already under way becomes an e-stop. ``name_follows``: the
+        caller sends :meth:`name_estop` next (the service, once it read the
+        request's reason); the execution this e-stop ends is recorded with
+        that name (:meth:`ExecutionRun.estop
+        <hw_adapter.execution.run.ExecutionRun.estop>`).
         """
         with self._estop_lock:
             already = self._estop is not None
@@ -484,7 +488,7 @@ class ExecutionManager:
                 self._estops_latched += 1
             latched = self._estop or reason
         run = self._current
-        escalated = run.estop(reason) if run is not None else None
+        escalated = run.estop(reason, name_follows and not already) if run is not None else None
         if run is not None and run.estop_request is None:
             run = None  # it had ended (not yet cleared): this e-stop stopped no execution
         controllers = self._estop_controllers()
@@ -538,19 +542,20 @@ class ExecutionManager:
         reasons = tuple(self._drains.values())  # one C-level copy: safe beside a release
         return reasons[0] if reasons else None
 
-    def name_estop(self, reason: str) -> str:
+    def name_estop(self, reason: str | None) -> str:
         """Give the latched e-stop its reason, when it arrives after the e-stop; the latch's reason.
 
         The service latches first and reads the request's body after; this
-        records the reason the body gave.
+        records the reason the body gave (None: it gave none, and the
+        execution's end is recorded without waiting any longer).
         """
         with self._estop_lock:
-            if self._estop is not None:
+            if self._estop is not None and reason is not None:
                 self._estop = reason
             latched = self._estop
         run = self._current
-        if run is not None and latched is not None:
-            run.name_estop(reason)
+        if run is not None:
+            run.name_estop(reason if latched is not None else None)
         return latched or ""
 
     def _estop_controllers(self) -> tuple[str, ...]:

@@ -56,6 +56,10 @@ log = logging.getLogger(__name__)
 REST_POLL = 0.005
 """How often a hand-over waiting for rest asks the late controllers for feedback, s."""
 
+ESTOP_NAME_WAIT = 2.0
+"""Longest wait, once an e-stopped motion is over, for the e-stop's reason that was to
+follow it (``estop(..., name_follows=True)``) before the end is recorded without it, s."""
+
 
 class ExecutionRun:
     """One execution of an approved plan, from its own thread.
@@ -131,6 +135,8 @@ class ExecutionRun:
         self._taken: StopRequest | None = None
         self._estop: StopRequest | None = None
         self._estop_during = ""
+        self._estop_named = threading.Event()
+        self._estop_named.set()  # no name awaited
         self._collector = CollectorPause(config.pause_gc)
         self._final: ExecutionStatus | None = None
         self._on_done = on_done
@@ -145,8 +151,14 @@ class ExecutionRun:
             if self._request is None and self._estop is None:
                 self._request = request
 
-    def estop(self, reason: str) -> str | None:
-        """Turn whatever happens into an e-stop; the reason of the stop it escalates, if any."""
+    def estop(self, reason: str, name_follows: bool = False) -> str | None:
+        """Turn whatever happens into an e-stop; the reason of the stop it escalates, if any.
+
+        ``name_follows``: the e-stop's own reason comes after it (:meth:`name_estop`,
+        the service reads it from the request once the latch is set); the end is
+        recorded with it, waiting for it at most :data:`ESTOP_NAME_WAIT` once the
+        motion is over.
+        """
         with self._lock:
             if self.state in TERMINAL:
                 return None
@@ -163,13 +175,21 @@ class ExecutionRun:
                 if stop is not None:
                     self._estop_during = f" (during a stop for {stop.reason.value}: {stop.detail})"
                 self._estop = StopRequest(EndReason.ESTOP, f"e-stop: {reason}{self._estop_during}")
+                if name_follows:
+                    self._estop_named.clear()
             self._request = None
             return None if stop is None else stop.reason.value
 
-    def name_estop(self, reason: str) -> None:
-        """The e-stop's reason, when it arrives after the e-stop itself."""
+    def name_estop(self, reason: str | None) -> None:
+        """The e-stop's reason, when it arrives after the e-stop itself (None: none came)."""
+        try:
+            self._name_estop(reason)
+        finally:
+            self._estop_named.set()
+
+    def _name_estop(self, reason: str | None) -> None:
         with self._lock:
-            if self._estop is None:
+            if self._estop is None or reason is None:
                 return
             old = self._estop.detail
             self._estop = StopRequest(EndReason.ESTOP, f"e-stop: {reason}{self._estop_during}")
@@ -465,6 +485,7 @@ class ExecutionRun:
         if self.state in TERMINAL:
             return
         if self._estop is not None:  # as named now (its reason may come after it)
+            self._estop_named.wait(ESTOP_NAME_WAIT)  # the motion is over: only the record waits
             reason, detail = EndReason.ESTOP, self._estop.detail
         first_reason = self.reason if self.reason is not None else reason
         if reason is EndReason.ESTOP:

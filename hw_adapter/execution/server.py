@@ -252,8 +252,8 @@ class AdapterServer:
         try:
             value: Any
             match command:
-                case EStop(reason):
-                    value = m.estop(reason)
+                case EStop(reason, name_follows):
+                    value = m.estop(reason, name_follows)
                 case NameEStop(reason):
                     value = m.name_estop(reason)
                 case Drain(reason):

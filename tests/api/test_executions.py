@@ -405,6 +405,7 @@ def test_estop_latches_until_reset(app_client, client, plans) -> None:
     assert estop.json()["controller"]["estop_reason"] == "test"
     ended = wait_execution(client, eid)
     assert ended["state"] == "aborted" and ended["reason"] == "estop", ended
+    assert ended["detail"].startswith("e-stop: test"), ended  # the body's reason, recorded
 
     refused = execute(client, plans["short"])
     assert refused.status_code == 422, refused.text

@@ -766,6 +766,40 @@ def test_an_estop_named_after_it_latched_keeps_what_it_escalated() -> None:
     assert run.detail == "e-stop: light curtain (during a stop for following_error: motor 1: 12 mm)"
 
 
+def test_the_end_of_an_estop_whose_name_follows_is_recorded_with_the_name(monkeypatch) -> None:
+    """The service latches first and reads the reason after; a motion over before the
+    reason came waits for it (here up to 60 s: the name decides, not the clock)."""
+    import threading
+
+    import hw_adapter.execution.run as run_module
+
+    monkeypatch.setattr(run_module, "ESTOP_NAME_WAIT", 60.0)
+    run = _run()
+    run.set_state(ExecutionState.RUNNING)
+    run.estop("operator", name_follows=True)
+    ended = threading.Thread(target=run.finish, args=(EndReason.ESTOP, "e-stop: operator"))
+    ended.start()  # the controllers stopped: the end waits for the name
+    run.name_estop("door opened")
+    ended.join(60.0)
+    assert not ended.is_alive()
+    assert run.reason is EndReason.ESTOP and run.detail == "e-stop: door opened"
+
+
+@pytest.mark.parametrize("follows", [False, True], ids=["no-name-follows", "none-came"])
+def test_an_estop_without_a_name_to_come_is_recorded_at_once(monkeypatch, follows) -> None:
+    """No name announced: no wait. Announced, and the body had none (None): no more wait."""
+    import hw_adapter.execution.run as run_module
+
+    monkeypatch.setattr(run_module, "ESTOP_NAME_WAIT", 60.0)
+    run = _run()
+    run.set_state(ExecutionState.RUNNING)
+    run.estop("operator", name_follows=follows)
+    if follows:
+        run.name_estop(None)
+    run.finish(EndReason.ESTOP, "e-stop: operator")  # would hang 60 s if it waited
+    assert run.detail == "e-stop: operator"
+
+
 # The plain-float arithmetic against numpy's formulation ---------------------------
 
 SPECIAL = (0.0, -0.0, np.nan, np.inf, -np.inf, 1e-3, 2e-3)
