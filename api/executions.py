@@ -246,6 +246,10 @@ class ExecutionService:
             status = self.client.wait_recorded(execution_id, RECORD_WAIT_S)
         return status
 
+    def silence(self) -> float | None:
+        """How long the adapter has not answered, s (None while it answers)."""
+        return self.client.silence()
+
     def wait_stop_taken(self, execution_id: str, timeout: float) -> None:
         """Wait up to ``timeout`` s until the execution's loop took a stop asked of it.
 

@@ -287,6 +287,11 @@ class ProtocolController(Controller):
         self.link = Link(transport, codec, name)
         self.info: tuple[str, ...] = ()
 
+    @property
+    def aliases(self) -> tuple[str, ...]:
+        """The names its errors may carry: its own, and its transport's (``tcp://host:port``)."""
+        return (self.name, self.link.transport.name)
+
     def connect(self) -> None:
         """Open the link and say HELLO; see :meth:`Controller.connect`."""
         self.link.open()

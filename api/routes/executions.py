@@ -113,7 +113,15 @@ def _get(store: ExecutionStoreDep, service: ExecutionServiceDep, eid: str) -> Ex
     row = store.get(eid)
     if row is None:
         raise _not_found(eid)
-    return resource(row, live)
+    out = resource(row, live)
+    silence = service.silence() if live is None and row.finished_at is None else None
+    if silence is not None:  # the adapter stopped answering: the row says what it last recorded
+        out.detail = (
+            f"unknown since the adapter stopped answering {silence:.1f} s ago: {out.state} is "
+            "its last record; an execution the adapter did not finish is recorded aborted "
+            "(adapter_crash) when the next adapter starts (GET /v1/controller)"
+        )
+    return out
 
 
 @router.post(

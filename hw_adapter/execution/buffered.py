@@ -316,7 +316,7 @@ class _BufferedLoop:
                 run.hand_over(stall, tell=False)
                 return
             if self.stopping is None:
-                dry = underrun(run.underruns, cfg.lookahead)
+                dry = underrun(run.underruns, cfg.lookahead, run.min_lookahead)
                 if dry is not None:
                     run.hand_over(dry, why="a queue ran dry")
                     return

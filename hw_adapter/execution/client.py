@@ -231,6 +231,16 @@ class AdapterClient:
 
     # Reads (from the newest telemetry, never from the adapter) ----------------
 
+    def silence(self) -> float | None:
+        """How long the adapter has not answered, s; None while it answers.
+
+        Not answering: no telemetry for more than :data:`STALE_AFTER`.
+        """
+        with self._cond:
+            at = self._latest_at
+        age = time.monotonic() - at
+        return age if age > STALE_AFTER else None
+
     def telemetry(self) -> Telemetry:
         """The newest snapshot.
 

@@ -171,7 +171,8 @@ class ExecutionManager:
                 eid,
                 ExecutionState.ABORTED,
                 EndReason.ADAPTER_CRASH,
-                "the adapter stopped during the execution; position unknown, homing required",
+                "the adapter stopped during the execution; the position was unknown after it, "
+                "so homing came before any other motion",
                 {},
             )
             self.recovered.append(eid)

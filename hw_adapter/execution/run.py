@@ -384,9 +384,22 @@ class ExecutionRun:
         return stop
 
     def fail(self, exc: HardwareError) -> None:
-        """A command to the controllers failed: stop, with the reason the error's type names."""
-        self.event("link", f"{type(exc).__name__}: {exc}")
-        self.hand_over(StopRequest(stop_reason_for(exc), f"{type(exc).__name__}: {exc}"))
+        """A command to the controllers failed: stop, with the reason the error's type names.
+
+        The detail names the motor whose controller failed when the controller's
+        own name does not (a TCP controller is named by its address).
+        """
+        detail = f"{type(exc).__name__}: {self._motor_named(exc)}{exc}"
+        self.event("link", detail)
+        self.hand_over(StopRequest(stop_reason_for(exc), detail))
+
+    def _motor_named(self, exc: HardwareError) -> str:
+        """``"motor i: "`` for the controller ``exc`` names, unless that name says it."""
+        name = getattr(exc, "controller", "")
+        for i, c in enumerate(self.driver.controllers):
+            if name and name in getattr(c, "aliases", (c.name,)):
+                return "" if name.startswith(f"motor{i}") else f"motor {i}: "
+        return ""
 
     def wait_controllers_stopped(self) -> tuple[int, ...]:
         """Wait while a controller is still executing its own stop (bounded); the late ones.

@@ -595,19 +595,29 @@ def host_stall(last_send: float | None, now: float, watchdog: float) -> StopRequ
     )
 
 
-def underrun(underruns: int, lookahead: float) -> StopRequest | None:
+def underrun(
+    underruns: int, lookahead: float, min_lookahead: float | None = None
+) -> StopRequest | None:
     """Buffered mode: a controller's queue ran dry during this execution.
 
     That controller holds while trajectory time runs on, and what comes next
-    would be a jump: a stop, named after its cause (the host fell behind).
+    would be a jump: a stop, named after its cause. The host fell behind
+    when what it had queued ahead (``min_lookahead``, s, the least so far)
+    ran out; when it never did, the set-points did not reach the
+    controller's queue in time (the hand-over between them), and the detail
+    says that instead.
     """
     if underruns <= 0:
         return None
-    return StopRequest(
-        EndReason.HOST_STALL,
-        f"{underruns} controller queue(s) ran dry: the host fell more than the "
-        f"look-ahead ({lookahead * 1e3:.0f} ms) behind",
-    )
+    if min_lookahead is not None and min_lookahead > 0:
+        why = (
+            f"the host still had at least {min_lookahead * 1e3:.0f} ms of "
+            f"{lookahead * 1e3:.0f} ms queued ahead: the set-points did not reach the "
+            "controllers' queues in time"
+        )
+    else:
+        why = f"the host fell more than the look-ahead ({lookahead * 1e3:.0f} ms) behind"
+    return StopRequest(EndReason.HOST_STALL, f"{underruns} controller queue(s) ran dry: {why}")
 
 
 def cut_index(tau_host: float, fb: RobotFeedback | None, dt: float) -> int:

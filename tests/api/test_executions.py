@@ -912,6 +912,49 @@ def test_a_motion_and_the_latch_survive_a_restart_of_the_web_server(tmp_path: Pa
         _shut_adapter(tmp_path / "adapter.sock")
 
 
+class _SilentAdapter:
+    """An execution service whose adapter stopped answering 3.2 s ago."""
+
+    def live(self, execution_id: str) -> None:
+        return None
+
+    def silence(self) -> float:
+        return 3.2
+
+
+def _row(finished: bool):
+    from datetime import UTC, datetime
+
+    from api.store.executions import ExecutionRow
+
+    now = datetime.now(UTC)
+    state = "completed" if finished else "running"
+    return ExecutionRow(
+        "e1", None, state, "completed" if finished else None, "at the last set-point" if
+        finished else "", now, now, now if finished else None, 2.0, 0.5, None, 10, 10, {}, None,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("finished", [False, True], ids=["unfinished", "finished"])
+def test_an_execution_whose_adapter_stopped_answering_says_its_state_is_unknown(finished):
+    """While the adapter is silent the store's row is the last record: the detail says so
+    (before, "running" with frozen progress and nothing else for ~5 s after a kill -9).
+    A finished execution's record is final: nothing added."""
+    from api.routes.executions import _get
+
+    class _Store:
+        def get(self, execution_id: str):
+            return _row(finished)
+
+    out = _get(_Store(), _SilentAdapter(), "e1")  # type: ignore[arg-type]
+    if finished:
+        assert out.state == "completed" and out.detail == "at the last set-point"
+    else:
+        assert out.state == "running" and out.progress == 0.25
+        assert out.detail.startswith("unknown since the adapter stopped answering 3.2 s ago")
+        assert "adapter_crash" in out.detail
+
+
 @pytest.mark.slow
 def test_a_killed_adapter_is_replaced_and_its_execution_aborted(tmp_path: Path) -> None:
     """SIGKILL of the adapter mid-move: the controllers stop themselves; the service

@@ -309,6 +309,7 @@ def test_link_vanishing_stops_the_motion_within_one_watchdog_period(make, clock,
     hook = once_at(200, lambda: transports[0].cut())
     _, st = execute(m, plan, hook)
     assert st.state is ExecutionState.ABORTED and st.reason is EndReason.LINK_LOST
+    assert "motor 0" in st.detail or "motor0" in st.detail, st.detail  # not only its address
     watchdog = m.config.safety.watchdog
     for _ in range(2000):  # the unreachable controller is not waited for: let time pass
         if all(

@@ -417,6 +417,16 @@ def test_an_underrun_is_a_host_stall_naming_the_lookahead() -> None:
     dry = underrun(2, 0.3)
     assert dry is not None and dry.reason is EndReason.HOST_STALL
     assert "2 controller queue(s)" in dry.detail and "300 ms" in dry.detail
+    assert "the host fell more than the look-ahead" in dry.detail
+    assert "host fell" in underrun(1, 0.3, 0.0).detail  # type: ignore[union-attr]
+
+
+def test_an_underrun_with_set_points_queued_on_the_host_does_not_blame_the_host() -> None:
+    """The walkthrough's "the host fell behind" with 315 of 350 ms still queued."""
+    dry = underrun(1, 0.35, 0.315)
+    assert dry is not None and dry.reason is EndReason.HOST_STALL
+    assert "host fell" not in dry.detail
+    assert "at least 315 ms of 350 ms queued ahead" in dry.detail
 
 
 def test_a_cut_lands_just_ahead_of_the_furthest_controller() -> None:
@@ -798,6 +808,30 @@ def test_an_estop_without_a_name_to_come_is_recorded_at_once(monkeypatch, follow
         run.name_estop(None)
     run.finish(EndReason.ESTOP, "e-stop: operator")  # would hang 60 s if it waited
     assert run.detail == "e-stop: operator"
+
+
+def test_a_failed_link_names_its_motor_not_only_its_address() -> None:
+    """A TCP controller's transport error names ``tcp://host:port``; the stop's detail
+    says which motor that is (a CANopen controller's own name, ``motor1``, says it)."""
+    from types import SimpleNamespace
+
+    from hw_adapter.controller import ProtocolController
+    from hw_adapter.errors import TransportError
+    from hw_adapter.execution.run import ExecutionRun
+
+    class _Named:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+    controllers = [
+        ProtocolController(_Named(f"tcp://10.0.0.{i}:4001"), f"motor{i}")  # type: ignore[arg-type]
+        for i in range(3)
+    ]
+    run = SimpleNamespace(driver=SimpleNamespace(controllers=controllers))
+    named = ExecutionRun._motor_named
+    assert named(run, TransportError("tcp://10.0.0.2:4001", "closed")) == "motor 2: "  # type: ignore[arg-type]
+    assert named(run, TransportError("motor1", "closed")) == ""  # type: ignore[arg-type]
+    assert named(run, TransportError("", "closed")) == ""  # type: ignore[arg-type]
 
 
 # The plain-float arithmetic against numpy's formulation ---------------------------
