@@ -372,8 +372,11 @@ def preflight(
         When the start is beyond the tolerance, plan an approach
         (:func:`hw_adapter.approach.approach_plan`: from the pose of the
         measured motors to the plan's first pose at rest, certified against
-        ``limits``), sample it at ``rate_hz`` like the plan (force
-        feed-forward included) and check its set-points like the plan's.
+        ``limits`` within the plan's own ``plan.limits``: the tighter of each
+        bound, a plan's jerk limit included, :meth:`Limits.within
+        <planner.model.limits.Limits.within>`), sample it at ``rate_hz`` like
+        the plan (force feed-forward included) and check its set-points like
+        the plan's.
 
     Raises
     ------
@@ -423,7 +426,10 @@ def preflight(
                     ),
                 )
             )
-        approach_motion = approach_plan(robot, limits, m, plan.sample(0.0).pose, rate_hz)
+        # Within the plan's own limits too: a plan made gentler (or jerk-limited)
+        # than the cell's limits is not approached harder than it moves itself.
+        approach_limits = limits.within(plan.limits)
+        approach_motion = approach_plan(robot, approach_limits, m, plan.sample(0.0).pose, rate_hz)
         sampled = plan_track(approach_motion, rate_hz)
         approach = replace(sampled, plan_t=np.full(len(sampled), np.nan))  # not plan time
         join = float(np.abs(approach.positions[-1] - track.positions[0]).max())

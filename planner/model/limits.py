@@ -76,6 +76,29 @@ class Limits:
         """JSON-ready form."""
         return asdict(self)
 
+    def within(self, other: Limits) -> Limits:
+        """The limits that keep a motion within both ``self`` and ``other``.
+
+        Each bound is the tighter of the two (a bound only one of them sets is
+        kept); the margins are the larger.
+        """
+
+        def tighter(a: float | None, b: float | None) -> float | None:
+            return b if a is None else a if b is None else min(a, b)
+
+        return Limits(
+            force=min(self.force, other.force),
+            velocity=min(self.velocity, other.velocity),
+            acceleration=tighter(self.acceleration, other.acceleration),
+            jerk=tighter(self.jerk, other.jerk),
+            platform_speed=tighter(self.platform_speed, other.platform_speed),
+            platform_angular_speed=tighter(
+                self.platform_angular_speed, other.platform_angular_speed
+            ),
+            table_margin=max(self.table_margin, other.table_margin),
+            singularity_margin=max(self.singularity_margin, other.singularity_margin),
+        )
+
     @classmethod
     def from_dict(cls, data: dict[str, object]) -> Limits:
         """Inverse of :meth:`to_dict`; unknown keys are an error."""

@@ -272,6 +272,25 @@ def test_under_a_jerk_limit_the_approach_is_jerk_limited_and_runs(manager, jerky
     assert float(np.abs(steps).max()) > 10 * JERKY.jerk
 
 
+def test_a_jerk_limited_plans_approach_is_jerk_limited_under_cell_limits_without_one(
+    manager, jerky_plan
+) -> None:
+    """The cell's limits set no jerk; the plan was made under one: the approach holds the
+    plan's (before, a jerk-free path plan with acceleration steps, ~10x the limit)."""
+    cell = Limits(force=JERKY.force)  # no jerk
+    m, _ = manager(MODES["buffered"], HOME_MOTORS, cell)
+    admission = m.admit()
+    approved = approve(jerky_plan, m.robot, m.limits, admission, approach=True)
+    assert approved.approach is not None
+    measured = np.asarray(admission.positions)
+    law = approach_plan(m.robot, cell.within(jerky_plan.limits), measured, NEAR_START, RATE)
+    assert law.method == "optimal" and isinstance(law.law, JerkMotion), law.method
+    np.testing.assert_array_equal(plan_track(law, RATE).positions, approved.approach.positions)
+    dense = plan_track(law, DENSE_HZ)
+    jerk = np.diff(dense.positions.reshape(len(dense), 6), n=3, axis=0) / dense.dt**3
+    assert float(np.abs(jerk).max()) <= JERKY.jerk * (1 + TOLERANCES["jerk"])
+
+
 class _SecondAssembly(Robot):
     """THE PAPER'S ROBOT WITH A MADE-UP SECOND ASSEMBLY (the rule under test, not the kinematics).
 
