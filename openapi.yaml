@@ -447,7 +447,8 @@ components:
           anyOf:
           - type: number
           - type: 'null'
-          description: Fraction of the plan streamed, [0, 1].
+          description: Fraction of the plan executed (the controllers' trajectory time over the duration),
+            [0, 1].
           title: Progress
         reason:
           anyOf:
@@ -1368,7 +1369,14 @@ components:
       title: RobotInfo
       type: object
     SetpointsModel:
-      description: Set-points sent (decimated, as stored).
+      description: 'Set-points executed (decimated, as stored).
+
+
+        Buffered, each is recorded once the controllers reached it: what a stop''s cut
+
+        dropped, or a controllers'' own stop left queued, was never executed and is
+
+        not among them.'
       properties:
         plan_time:
           description: Plan time of each, s; null for the approach move and for stops.

@@ -712,7 +712,10 @@ class ExecutionResource(BaseModel):
         description='"request": the execution request named the payload; "cell": the '
         "cell's configured payload; null for executions recorded before payloads.",
     )
-    progress: float | None = Field(description="Fraction of the plan streamed, [0, 1].")
+    progress: float | None = Field(
+        description="Fraction of the plan executed (the controllers' trajectory time over the "
+        "duration), [0, 1]."
+    )
     plan_time: float | None = Field(description="Plan time reached, s.")
     duration: float | None = Field(description="Duration of the plan, s.")
     tracking_error: float | None = Field(
@@ -744,7 +747,12 @@ class ExecutionList(BaseModel):
 
 
 class SetpointsModel(BaseModel):
-    """Set-points sent (decimated, as stored)."""
+    """Set-points executed (decimated, as stored).
+
+    Buffered, each is recorded once the controllers reached it: what a stop's cut
+    dropped, or a controllers' own stop left queued, was never executed and is
+    not among them.
+    """
 
     t: list[float] = Field(description="s since the execution started (when each was due).")
     plan_time: list[float | None] = Field(

@@ -60,7 +60,7 @@ class ExecutionEvent:
 
 @dataclass(frozen=True, eq=False)
 class SetpointBatch:
-    """Set-points sent, in order.
+    """Set-points executed, in order (live: as sent; buffered: once the controllers reached them).
 
     Attributes
     ----------
@@ -106,7 +106,7 @@ class ExecutionRecorder(ABC):
 
     @abstractmethod
     def record_setpoints(self, execution_id: str, batch: SetpointBatch) -> None:
-        """Append set-points sent."""
+        """Append set-points executed (see :class:`SetpointBatch`)."""
 
     @abstractmethod
     def record_feedback(self, execution_id: str, batch: FeedbackBatch) -> None:
@@ -148,7 +148,7 @@ class RecordedExecution:
     summary: dict[str, Any] = field(default_factory=dict)
 
     def setpoint_positions(self) -> np.ndarray:
-        """All set-points sent, shape (N, 3, 2), m."""
+        """All set-points recorded, shape (N, 3, 2), m."""
         if not self.setpoints:
             return np.zeros((0, 3, 2))
         return np.concatenate([b.positions for b in self.setpoints])

@@ -254,9 +254,10 @@ def _phases(sp: SetpointSeries) -> tuple[float | None, IntervalModel | None]:
         head = int(plan[0])
     approach = None
     if head > 0:  # set-points without a plan time before the plan's: the approach
-        approach = IntervalModel(
-            start=float(sp.t[0]), end=float(sp.t[head]) if head < len(sp.t) else float(sp.t[-1])
-        )
+        # It ends when plan time 0 is due (the first plan sample kept may come later:
+        # the series are decimated), or with its last set-point when no plan one came.
+        end = start if start is not None else float(sp.t[-1])
+        approach = IntervalModel(start=float(sp.t[0]), end=max(float(sp.t[0]), end))
     return start, approach
 
 

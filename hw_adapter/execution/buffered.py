@@ -87,6 +87,7 @@ class _BufferedLoop:
         self.plan_t = np.concatenate([p.plan_t for p in parts])
         self.ahead = max(1, round(run.cfg.lookahead / self.dt))
         self.sent = 0
+        self.recorded = 0  # set-points recorded: those the controllers reached
         self.ended = False
         self.stopping: StopRequest | None = None
         self.stop_deadline = math.inf
@@ -110,7 +111,7 @@ class _BufferedLoop:
         part = "approach" if j < self.approach_n else "stop" if j >= self.stop_from else "plan"
         return SentSetpoint(seqs, j * self.dt, float(self.plan_t[j]), part)
 
-    def send_up_to(self, target: int, record: bool = True) -> None:
+    def send_up_to(self, target: int) -> None:
         run = self.run
         while self.sent < target:
             j = self.sent
@@ -120,15 +121,23 @@ class _BufferedLoop:
             )
             del self.log[j:]  # what a cut dropped was replaced
             self.log.append(SentSetpoint(seqs, s.t, s.plan_t, s.part))
-            if record:
-                self.record(j)
             self.sent += 1
             self.last_send = time.monotonic()
 
-    def record(self, j: int) -> None:
-        """Record set-point ``j``, due ``j * dt`` after RUN's trajectory time 0."""
-        due = self.t_run - self.run.started_at + j * self.dt
-        self.run.setpoint(due, float(self.plan_t[j]), self.positions[j])
+    def record_executed(self, upto: int) -> None:
+        """Record the set-points before ``upto`` that the controllers reached.
+
+        A set-point is recorded once the controllers' trajectory time passed
+        it, not when it was queued: what a cut dropped, or a hand-over left
+        in the queues, was never executed and is never recorded (it was shown
+        after an abort, and after a stop beside the stopping profile that
+        replaced it, at the same due times).
+        """
+        while self.recorded < min(upto, self.sent):
+            j = self.recorded
+            due = self.t_run - self.run.started_at + j * self.dt
+            self.run.setpoint(due, float(self.plan_t[j]), self.positions[j])
+            self.recorded += 1
 
     def queue_stop(self, now: float) -> None:
         """Replace what is queued beyond the controllers by a stopping profile."""
@@ -192,6 +201,7 @@ class _BufferedLoop:
                 run.hand_over(request, why=f"cut failed ({exc})")
                 return True
             self.sent = jc
+            self.recorded = min(self.recorded, jc)  # (the cut is ahead of every controller)
         self.queue_stop(now)
         return False
 
@@ -226,6 +236,7 @@ class _BufferedLoop:
         if not all(math.isfinite(t) for t in traj_t):
             return
         j = int(min(traj_t) / self.dt)
+        self.record_executed(j + 1)
         if run.state is ExecutionState.APPROACHING and j >= self.approach_n:
             run.set_state(ExecutionState.RUNNING)
         n_plan = len(run.track)
@@ -238,6 +249,7 @@ class _BufferedLoop:
             return False
         if not all(s is DriveState.ENABLED for s in fb.states):
             return False
+        self.record_executed(self.n)  # every controller executed its whole queue
         sc = run.cfg.safety
         if self.stopping is None:
             if run.settled(self.positions[-1], sc.end_tolerance):
@@ -269,7 +281,7 @@ class _BufferedLoop:
         self.underruns_before = driver.status().underruns
         run.set_state(ExecutionState.APPROACHING if self.approach_n else ExecutionState.RUNNING)
         try:
-            self.send_up_to(min(self.n, self.ahead), record=False)
+            self.send_up_to(min(self.n, self.ahead))
             driver.barrier()  # every reply to the fill is in, refusals too
             refused = run.refusal(self.log)
             if refused is not None:  # a queue with a hole is never started
@@ -285,8 +297,6 @@ class _BufferedLoop:
                 run.hand_over(rejected)
             return
         self.t_run += cfg.start_delay
-        for j in range(self.sent):  # now that trajectory time 0 is known
-            self.record(j)
         run.watch_from(time.monotonic())  # feedback counts from RUN, not from the preparation
         t = run.ticker
         t.start()

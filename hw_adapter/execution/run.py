@@ -236,7 +236,7 @@ class ExecutionRun:
         self.watch = FeedbackWatch(t, t)
 
     def setpoint(self, t: float, plan_t: float, position: np.ndarray) -> None:
-        """Record a set-point sent (``t`` s after trajectory time 0)."""
+        """Record a set-point executed (due ``t`` s after the execution started)."""
         self.recording.setpoint(t, plan_t, position)
 
     def tracked(self, tracking: Tracking) -> None:

@@ -912,6 +912,26 @@ def test_a_motion_and_the_latch_survive_a_restart_of_the_web_server(tmp_path: Pa
         _shut_adapter(tmp_path / "adapter.sock")
 
 
+def test_the_approach_interval_ends_when_plan_time_0_is_due() -> None:
+    """The series are decimated: the first plan sample kept (plan t = 4 ms here) comes
+    after plan time 0; the approach ended at plan time 0 (it overlapped the plan by the
+    gap, 2-9 ms in the walkthrough)."""
+    from api.routes.executions import _phases
+    from api.store.executions import SetpointSeries
+
+    nan = float("nan")
+    t = np.array([0.0, 0.01, 0.02, 0.03, 0.04])
+    plan_t = np.array([nan, nan, nan, 0.004, 0.014])
+    start, approach = _phases(SetpointSeries(t, plan_t, np.zeros((5, 3, 2))))
+    assert start == pytest.approx(0.026)
+    assert approach is not None and approach.start == 0.0 and approach.end == pytest.approx(0.026)
+    # An approach cut short (no plan set-point): it ends with its last set-point.
+    start, approach = _phases(SetpointSeries(t[:3], plan_t[:3], np.zeros((3, 3, 2))))
+    assert start is None and approach is not None and approach.end == 0.02
+    start, approach = _phases(SetpointSeries(t[3:], plan_t[3:], np.zeros((2, 3, 2))))
+    assert approach is None and start == pytest.approx(0.026)
+
+
 class _SilentAdapter:
     """An execution service whose adapter stopped answering 3.2 s ago."""
 

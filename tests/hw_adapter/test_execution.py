@@ -352,6 +352,10 @@ def test_stop_is_controlled_within_the_motor_limits(make, plan, mode) -> None:
     t, plan_t = r.setpoint_times()
     stop = np.flatnonzero(np.isnan(plan_t))
     assert len(stop) > 10 and stop[-1] == len(p) - 1
+    # What was executed, once per due time: no plan set-point the stop's cut dropped (in
+    # buffered mode they were recorded when queued, 0.28 s of them beyond the stop).
+    assert np.all(np.diff(t) > 0), "recorded set-points go back in time"
+    assert np.all(np.isfinite(plan_t[: stop[0]])) and np.all(np.diff(plan_t[: stop[0]]) > 0)
     # Acceleration of the set-points around and along the stop, on their due times.
     s = slice(stop[0] - 3, None)
     v = np.diff(p[s], axis=0) / np.diff(t[s])[:, None, None]
@@ -735,10 +739,20 @@ def test_a_refused_setpoint_stops_the_motion_naming_it(make, clock, plan, mode) 
     r = rec.executions[eid]
     p = r.setpoint_positions()
     _, plan_t = r.setpoint_times()
-    # Every set-point frame sent to every controller is a set-point recorded, in order.
+    # The set-points recorded are those executed, in order: live, every set-point frame
+    # sent to every controller; buffered, the records queued before the cut that it kept,
+    # then the stop's (what the cut dropped was never executed, and is not recorded).
     xy = slice(0, 2) if op == "LSP" else slice(1, 3)
     for i, tr in enumerate(transports):
-        sent = np.array([[float(v) for v in a[xy]] for o, a in setpoint_frames(tr) if o == op])
+        frames = setpoint_frames(tr)
+        if mode == "live":
+            executed = [a for o, a in frames if o == op]
+        else:
+            (at_cut,) = [j for j, (o, _) in enumerate(frames) if o == "CUT"]
+            cut = int(frames[at_cut][1][0])
+            executed = [a for o, a in frames[:at_cut] if o == op and int(a[0]) < cut]
+            executed += [a for o, a in frames[at_cut:] if o == op]
+        sent = np.array([[float(v) for v in a[xy]] for a in executed])
         assert sent.shape == p[:, i].shape, (i, sent.shape, p.shape)
         np.testing.assert_allclose(sent, p[:, i], atol=1e-7)
     if mode == "live":
@@ -746,7 +760,7 @@ def test_a_refused_setpoint_stops_the_motion_naming_it(make, clock, plan, mode) 
         refused_plan_t = plan_t[k]
     else:
         refused_plan_t = int(refused[0]) * 1e-6  # no approach: trajectory time is plan time
-        assert plan_t[k] == pytest.approx(refused_plan_t, abs=1e-6)
+        assert np.nanmax(plan_t) < refused_plan_t  # cut with what came after it: never run
     assert (
         f"motor 1: controller motor1 refused set-point {op} at plan t = {refused_plan_t:.4f} s"
         in st.detail
