@@ -83,6 +83,7 @@ from hw_adapter.link import SetpointRefusal
 from hw_adapter.protocol import DriveState, Event, Fault, Feedback, StatusReport
 from planner.model.limits import Limits
 from planner.model.params import RobotParams
+from planner.planning.motor_profiles import motor_acceleration_limit
 
 __all__ = ["Cia402Controller"]
 
@@ -315,9 +316,12 @@ class Cia402Controller(Controller):
             ax.force_per_n = self._force_per_n(ax, rated)
             node.write(ref.index(Obj.TORQUE_OFFSET), 0, 0)
         node.write(ref.index(Obj.QUICK_STOP_OPTION), 0, 2)  # ramp, then SWITCH ON DISABLED
-        if lim.acceleration is not None:
-            decel = self.scale.unsigned(lim.acceleration, "quick stop deceleration")
-            node.write(ref.index(Obj.QUICK_STOP_DECELERATION), 0, decel)
+        # The host's own stops' bound (the acceleration limit, or what the force
+        # limit gives the motor with the whole moving mass): a stop handed to the
+        # drives is no harder than one the host would queue (an EDS default, 150
+        # m/s^2 in ours, is over ten times what the force limit allows).
+        decel = self.scale.unsigned(motor_acceleration_limit(p, lim), "quick stop deceleration")
+        node.write(ref.index(Obj.QUICK_STOP_DECELERATION), 0, decel)
         if self.address.homing_method is not None:
             node.write(ref.index(Obj.HOMING_METHOD), 0, self.address.homing_method)
         node.write(ref.index(Obj.MODES_OF_OPERATION), 0, int(self._op_mode()))

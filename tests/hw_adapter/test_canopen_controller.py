@@ -22,6 +22,7 @@ from hw_adapter.controller import StreamMode
 from hw_adapter.demo import DEMO_LIMITS
 from hw_adapter.errors import CommandRejectedError, ControllerFaultError, TransportError
 from hw_adapter.protocol import DriveState, Fault
+from planner.model.limits import Limits
 from planner.robot import Robot
 from tests.support.canopen import Rig, controllers_on_virtual_time, wait_for
 
@@ -77,6 +78,20 @@ def test_boot_and_sdo_configuration():
         status = rig.driver.status()
         assert status.states == (DriveState.DISABLED,) * 3
         assert not status.homed
+
+
+def test_without_an_acceleration_limit_the_quick_stop_is_the_force_limits_bound():
+    """0x6085 is the host's own stops' bound: force / (motor + moving mass), 13 N / 1.123 kg
+    = 11.6 m/s^2 for the paper's robot (the EDS default, 150 m/s^2, was left before)."""
+    limits = Limits(force=13.0, velocity=1.0)
+    with Rig("nodes=1,2,3&rate_hz=250", limits=limits) as rig:
+        p = rig.robot.params
+        bound = limits.force / (p.mass_motor + p.total_moving_mass)
+        assert 10.0 < bound < 13.0
+        for motor in range(3):
+            d = rig.drive(motor)
+            for off in (0, 0x800):
+                assert d.value(0x6085 + off) == round(bound * 1e7)
 
 
 def test_single_axis_nodes_and_the_scale():
