@@ -404,7 +404,7 @@ components:
           anyOf:
           - type: number
           - type: 'null'
-          description: Largest tracking error so far, m.
+          description: Largest tracking error so far, m (null while pending).
           title: Max Tracking Error
         min_lookahead:
           anyOf:
@@ -480,8 +480,9 @@ components:
           anyOf:
           - type: number
           - type: 'null'
-          description: Latest largest distance of a measured motor centre from its set-point, m (only
-            while this server process runs the execution or ran it).
+          description: 'Latest largest distance of a measured motor centre from its set-point, m (only
+            while this server process runs the execution or ran it; null while pending: nothing measured
+            yet).'
           title: Tracking Error
         underruns:
           anyOf:

@@ -242,6 +242,8 @@ NEXT_STEPS = {
     "homing": "not homed: POST /v1/controller/home",
     "start_tolerance": 'too far from the start: send "approach": true',
     "shutdown": "the server is stopping: start it again once a server runs",
+    "busy": "wait for it: GET /v1/executions/{running} until it ends (or stop it: "
+    "POST /v1/executions/{running}/stop)",
 }
 """The call that clears a refusal of an execution, by the refusal's ``check``."""
 

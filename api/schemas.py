@@ -720,9 +720,12 @@ class ExecutionResource(BaseModel):
     duration: float | None = Field(description="Duration of the plan, s.")
     tracking_error: float | None = Field(
         description="Latest largest distance of a measured motor centre from its set-point, m "
-        "(only while this server process runs the execution or ran it)."
+        "(only while this server process runs the execution or ran it; null while pending: "
+        "nothing measured yet)."
     )
-    max_tracking_error: float | None = Field(description="Largest tracking error so far, m.")
+    max_tracking_error: float | None = Field(
+        description="Largest tracking error so far, m (null while pending)."
+    )
     underruns: int | None = Field(description="Buffered-mode underruns the controllers reported.")
     min_lookahead: float | None = Field(
         None,

@@ -31,7 +31,12 @@ from api.schemas import (
     TrackingResponse,
 )
 from api.store import ExecutionRow, SetpointSeries
-from hw_adapter import ExecutionRefusedError, ExecutionStatus, UnknownExecutionError
+from hw_adapter import (
+    ExecutionRefusedError,
+    ExecutionState,
+    ExecutionStatus,
+    UnknownExecutionError,
+)
 from planner.model.jsonable import finite_or_none, jsonable
 
 __all__ = ["router"]
@@ -66,6 +71,8 @@ def resource(row: ExecutionRow, live: ExecutionStatus | None = None) -> Executio
         plan_time: float | None = live.plan_time
         tracking: float | None = live.tracking_error
         worst: float | None = live.max_tracking_error
+        if live.state is ExecutionState.PENDING:  # nothing measured yet: not a 0.0 error
+            tracking = worst = None
         underruns: int | None = live.underruns
         min_lookahead: float | None = live.min_lookahead
         timing = live.timing.to_dict()
@@ -184,9 +191,13 @@ def create_execution(
         ) from None
     except ExecutionRefusedError as exc:
         if any(r.check == "busy" for r in exc.refusals):
+            running = service.running
             refusals, _ = with_next_steps([jsonable(asdict(r)) for r in exc.refusals])
+            for r in refusals:  # the call names the execution that runs
+                if r["next"] is not None and running is not None:
+                    r["next"] = r["next"].replace("{running}", running)
             raise ProblemError(
-                409, "execution-running", str(exc), refusals=refusals, running=service.running
+                409, "execution-running", str(exc), refusals=refusals, running=running
             ) from None
         raise  # 422 execution-refused (api.errors)
     response.headers["Location"] = f"/v1/executions/{eid}"

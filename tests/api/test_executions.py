@@ -269,6 +269,9 @@ def test_stop_midway(client, plans) -> None:
     assert busy.status_code == 409, busy.text
     assert busy.headers["content-type"].startswith("application/problem+json")
     assert busy.json()["running"] == eid
+    (refusal,) = busy.json()["refusals"]  # and what to do: wait for it, or stop it
+    assert refusal["check"] == "busy" and f"GET /v1/executions/{eid} " in refusal["next"]
+    assert f"POST /v1/executions/{eid}/stop" in refusal["next"]
 
     # A read token stops it too (whoever can see the robot can stop it); the answer
     # shows the stop taken (it showed "running", the state before the stop).
@@ -910,6 +913,25 @@ def test_a_motion_and_the_latch_survive_a_restart_of_the_web_server(tmp_path: Pa
                 assert refused.status_code == 422 and "estop" in refused.text
     finally:
         _shut_adapter(tmp_path / "adapter.sock")
+
+
+def test_a_pending_execution_has_no_tracking_error_yet() -> None:
+    """Nothing measured while pending: null, not the loop's initial 0.0 (which read as
+    perfect tracking)."""
+    from api.routes.executions import resource
+    from hw_adapter import ExecutionState, ExecutionStatus
+    from hw_adapter.streamer import PeriodStats
+
+    def live(state: ExecutionState, error: float) -> ExecutionStatus:
+        return ExecutionStatus(
+            "e1", None, state, None, "", 0.0, 0.0, 2.0, error, error,
+            PeriodStats(0, 0, 0.0, 0.0, 0.0, 0.0), 0, [],
+        )  # fmt: skip
+
+    pending = resource(_row(False), live(ExecutionState.PENDING, 0.0))
+    assert pending.tracking_error is None and pending.max_tracking_error is None
+    running = resource(_row(False), live(ExecutionState.RUNNING, 1e-4))
+    assert running.tracking_error == 1e-4 and running.max_tracking_error == 1e-4
 
 
 def test_the_approach_interval_ends_when_plan_time_0_is_due() -> None:
