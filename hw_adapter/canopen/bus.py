@@ -287,7 +287,10 @@ class CanopenBus:
         if timestamp is None or not math.isfinite(timestamp):
             return now
         stamps = self._sync_stamps
-        for k in range(now, max(0, now - SYNC_STAMPS), -1):
+        oldest = max(1, now - SYNC_STAMPS + 1)
+        if now < 1 or timestamp < stamps[oldest % SYNC_STAMPS]:
+            return now  # another time base: no search through every stamp, per frame
+        for k in range(now, oldest - 1, -1):
             if stamps[k % SYNC_STAMPS] <= timestamp:
                 return k
         return now
