@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from datetime import UTC, datetime
 from urllib.parse import parse_qs
@@ -160,7 +161,8 @@ async def estop_controller(
         # known that none came, without one): the adapter waits at most 2 s for this.
         latched = outcome.reason
         if not outcome.already_latched:
-            latched = await service.name_estop(reason)
+            with contextlib.suppress(AdapterUnavailableError):  # latched already: say so
+                latched = await service.name_estop(reason)
     return EStopResult(
         reason=latched,
         already_latched=outcome.already_latched,

@@ -219,11 +219,12 @@ class SimulatedDrives:
         return self
 
     def answer_late(self, syncs: int) -> None:
-        """The drives take every frame only once ``syncs`` more SYNCs came (0: at once).
+        """The drives take each SYNC and PDO only once ``syncs`` more SYNCs came (0: at once).
 
-        As the threads of a loaded process would: everything in order, ``syncs``
-        periods behind the bus. Their answers to a SYNC still carry that SYNC's
-        time (:class:`PromptVirtualBus`).
+        As the threads of a loaded process would run their cycle: in order,
+        ``syncs`` periods behind the bus (SDO, NMT and heartbeats at once).
+        Their answers to a SYNC still carry that SYNC's time
+        (:class:`PromptVirtualBus`).
         """
         network = self.network
         if network is None or not isinstance(network.bus, PromptVirtualBus):
