@@ -265,11 +265,11 @@ class AdapterClient:
         (the adapter stopped or died): then the store has the last word, not
         what the adapter last showed.
         """
+        if self.silence() is not None:
+            return None
         with self._cond:
             snap = self._latest
             launched = self._launched.get(execution_id)
-            if time.monotonic() - self._latest_at > STALE_AFTER:
-                return None
         for status in () if snap is None else snap.executions:
             if status.execution_id == execution_id:
                 return status
