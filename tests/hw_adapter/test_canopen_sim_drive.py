@@ -344,8 +344,8 @@ def test_bit_13_in_homing_is_the_homing_error_not_the_following_error(bench):
     axes = bench.drive.motors[0]
     true_measured = axes.measured
 
-    def lagging(axis: int) -> tuple[float, float]:
-        p, v = true_measured(axis)
+    def lagging(axis: int, at: float | None = None) -> tuple[float, float]:
+        p, v = true_measured(axis, at)
         return p - 0.001, v  # 1 mm behind: beyond the window
 
     bench.write(0x6065, 0, 1000)  # 0.1 mm at 1e7 units/m

@@ -244,6 +244,7 @@ class Rig:
             clock=clock,
             thread=not (manual or virtual),
             clocked_heartbeat=virtual,
+            frame_clock=None if virtual else time.time,
         )
         if virtual:
             bus = CanopenBus(address, clock=clock, thread=False, simulator=self.drives.start)

@@ -34,11 +34,21 @@ class MotorAxes:
         The plant's time source, s.
     horizon : float
         Longest extrapolation of a component's target by its slope, s.
+    state_age : callable, optional
+        How long ago the plant's state was (its readings' time before the
+        clock's now), s: 0 for a plant that is always up to the clock.
     """
 
-    def __init__(self, port: MotorPort, clock: Callable[[], float], horizon: float = 0.004):
+    def __init__(
+        self,
+        port: MotorPort,
+        clock: Callable[[], float],
+        horizon: float = 0.004,
+        state_age: Callable[[], float] = lambda: 0.0,
+    ):
         self.port = port
         self._clock = clock
+        self._state_age = state_age
         self.horizon = horizon
         self._lock = threading.RLock()
         self._cmd: list[tuple[float, float, float, float, float] | None] = [None, None]
@@ -60,20 +70,19 @@ class MotorAxes:
         velocity: float,
         force: float = 0.0,
         force_rate: float = 0.0,
+        at: float | None = None,
     ) -> None:
-        """Axis ``axis`` (0 x, 1 y) follows ``position + velocity (t - now)``, m and m/s.
+        """Axis ``axis`` (0 x, 1 y) follows ``position + velocity (t - at)``, m and m/s.
 
-        ``force + force_rate (t - now)`` (N, N/s) is its force feed-forward.
+        ``force + force_rate (t - at)`` (N, N/s) is its force feed-forward.
+        ``at`` is the command's time on the clock, s (now by default; earlier
+        for a drive cycle handled late: the port gets the command as it is
+        now).
         """
         with self._lock:
             now = self._clock()
-            self._cmd[axis] = (
-                float(position),
-                float(velocity),
-                float(force),
-                float(force_rate),
-                now,
-            )
+            t = now if at is None else min(float(at), now)
+            self._cmd[axis] = (float(position), float(velocity), float(force), float(force_rate), t)
             self._push(now)
 
     def hold(self, axis: int) -> None:
@@ -98,17 +107,26 @@ class MotorAxes:
             force_rate=np.array([df0, df1]),
         )
 
-    def reference(self, axis: int) -> tuple[float, float]:
-        """What axis ``axis`` is told to be at now, and its slope (m, m/s)."""
+    def reference(self, axis: int, at: float | None = None) -> tuple[float, float]:
+        """What axis ``axis`` is told to be at ``at`` (now by default), and its slope (m, m/s)."""
         with self._lock:
-            p, v, _, _ = self._component(axis, self._clock())
+            p, v, _, _ = self._component(axis, self._clock() if at is None else at)
             return p, v
 
     def powered(self, axis: int) -> bool:
         """Axis ``axis`` follows a command."""
         return self._cmd[axis] is not None
 
-    def measured(self, axis: int) -> tuple[float, float]:
-        """Measured position and velocity of axis ``axis``, m and m/s."""
+    def measured(self, axis: int, at: float | None = None) -> tuple[float, float]:
+        """Measured position and velocity of axis ``axis``, m and m/s.
+
+        At ``at`` on the clock (s) when given: the plant's state carried there
+        by its velocity (a state a little older or newer than ``at``: the plant
+        integrates in whole steps, and may have been brought past a SYNC that
+        its drive handled late); the plant's state as it is otherwise.
+        """
         r = self.port.read()
-        return float(r.position[axis]), float(r.velocity[axis])
+        p, v = float(r.position[axis]), float(r.velocity[axis])
+        if at is not None:
+            p += v * (at - (self._clock() - self._state_age()))
+        return p, v

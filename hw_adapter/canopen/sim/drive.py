@@ -34,11 +34,15 @@ local node stores objects and answers SDO; the drive logic is here:
   between set-points in BUFFERED). The offset is per mille of the rated force
   0x6076 and is added to the position loop's output; homing (mode 6): a
   move to the home switch at 0x6099:01, after which the position reads the home offset 0x607C there.
-* Per SYNC: the plant is brought up to time, its position (0x6064), the
-  following error (0x60F4) and the IP buffer fill (0x60C4:02) are sampled and
-  the synchronous TPDOs sent, stamped with the SYNC's own time (a real drive
-  answers within its cycle; see :mod:`~hw_adapter.canopen.sim.drives`). The
-  statusword TPDO goes out on change.
+* Per SYNC, at the SYNC's own time (:meth:`SimulatedDrive.sync_time`: when it
+  was sent, however late the drive's thread handles it, as a real drive's
+  cycle starts when the SYNC arrives): the plant is brought up to that time,
+  its position (0x6064), the following error (0x60F4) and the IP buffer fill
+  (0x60C4:02) are sampled as at that time and the synchronous TPDOs sent,
+  stamped with it (a real drive answers within its cycle; see
+  :mod:`~hw_adapter.canopen.sim.drives`); the cycle's target or record is
+  taken, its interpolation starting then. The statusword TPDO goes out on
+  change.
 * Monitoring: SYNC loss (none for 3 x 0x1006, or for the set-point
   deadline when longer: the host's jitter budget), the set-point RPDO's deadline (its
   event timer 0x1400:05, armed by the first RPDO after enabling), the host's
@@ -298,14 +302,20 @@ class SimulatedDrive:
     clock : callable
         s (the plant's clock).
     advance : callable, optional
-        Brings the plant up to its clock (:meth:`Plant.advance`); called before
-        every command and reading.
+        ``advance(behind)`` brings the plant up to its clock less ``behind`` s
+        (:meth:`Plant.advance`); called before every command and reading (with
+        0, or at a SYNC handled late with how late).
     eds : str, optional
         The object dictionary (the shipped generic EDS by default).
     name : str, optional
     clocked_heartbeat : bool
         Send the heartbeat from :meth:`watch` on ``clock`` instead of python-canopen's
         wall-clock timer (for a clock a test moves).
+    frame_clock : callable or None
+        The clock of the frames' timestamps (python-can's, ``time.time``): a
+        SYNC is taken at its own time, as sent, however late it is handled
+        (:meth:`sync_time`). None: at the time it is handled (a test's clock,
+        which frames are not stamped on).
 
     Attributes
     ----------
@@ -328,13 +338,15 @@ class SimulatedDrive:
         motors: list[tuple[MotorAxes, int]],
         home: list[float],
         clock: Callable[[], float],
-        advance: Callable[[], None] = lambda: None,
+        advance: Callable[[float], None] = lambda behind: None,
         eds: str | None = None,
         name: str = "",
         clocked_heartbeat: bool = False,
+        frame_clock: Callable[[], float] | None = None,
     ) -> None:
         self.id = node_id
-        self._advance = advance
+        self._advance_by = advance
+        self._frame_clock = frame_clock
         self.name = name or f"drive{node_id}"
         self._clock = clock
         self.lock = threading.RLock()
@@ -350,6 +362,11 @@ class SimulatedDrive:
         self._rpdo_callbacks = False
         self._sync_count = 0
         self._last_sync: float | None = None
+        """When the last SYNC was handled, s."""
+        self._last_sync_at: float | None = None
+        """The last SYNC's own time (:meth:`sync_time`), s."""
+        self._sampled_at: float | None = None
+        """While the TPDOs of a SYNC are sent: its time; the live objects are sampled then."""
         self._last_rpdo: dict[int, float] = {}
         self._host_hb: float | None = None
         self._host_hb_id = 0
@@ -368,6 +385,9 @@ class SimulatedDrive:
         self._drop_host_hb_until = -math.inf
         self.sync_received = 0
         self.rpdo_received = 0
+
+    def _advance(self, behind: float = 0.0) -> None:
+        self._advance_by(behind)
 
     # Wiring -------------------------------------------------------------------
 
@@ -780,20 +800,51 @@ class SimulatedDrive:
             return math.inf
         return max(self.sync_timeout_periods * period, self._rpdo_deadline())
 
+    def sync_time(self, now: float, timestamp: float) -> float:
+        """When a SYNC handled at ``now`` was sent, on the drive's clock, s.
+
+        A real drive's cycle starts when the SYNC arrives, within microseconds
+        of its sending. A simulated drive is a thread of a process that may be
+        loaded, and handles a SYNC up to tens of milliseconds late (SYNCs queued
+        on the bus, then taken one after the other). Taken at its handling, the
+        drive's reference would stand still while the SYNC waited and then jump
+        through the records that came in the meantime. So the cycle is run at the
+        SYNC's own time: ``now`` less how long ago the frame was sent
+        (``frame_clock() - timestamp``, the bus's timestamp), never before the
+        previous SYNC's. Without a frame clock, a timestamp of another time
+        base, or one more than a second old: ``now``.
+        """
+        at = now
+        if self._frame_clock is not None and timestamp and math.isfinite(timestamp):
+            late = self._frame_clock() - timestamp
+            if 0.0 < late < 1.0:
+                at = now - late
+        if self._last_sync_at is not None:
+            at = max(at, self._last_sync_at)
+        return at
+
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self.lock:
             now = self._clock()
             if now < self._drop_sync_until:
                 return
+            at = self.sync_time(now, timestamp)
             self.sync_received += 1
             self._last_sync = now
+            self._last_sync_at = at
             self._sync_count += 1
-            self._advance()
-            self._step(now)
+            # The plant up to the SYNC's time: the commands in force until then
+            # are those of the previous cycle, and the TPDOs sample it then.
+            self._advance(now - at)
+            self._step(at)
             if self.operational and now >= self._drop_tpdo_until:
-                self._send_sync_tpdos(timestamp)
+                self._sampled_at = at  # the TPDOs sample the plant as at the SYNC
+                try:
+                    self._send_sync_tpdos(timestamp)
+                finally:
+                    self._sampled_at = None
             for ax in self.axes:
-                self._latch(ax, now)
+                self._latch(ax, at)
 
     def _latch(self, ax: _Axis, now: float) -> None:
         if ax.state is not State402.OPERATION_ENABLED:
@@ -810,7 +861,7 @@ class SimulatedDrive:
             else:
                 v = (p - ax.latched) / period if ax.latched is not None else 0.0
             ax.latched = p
-            motors.command(ax.motor_axis, p, v, self._force_offset(ax))
+            motors.command(ax.motor_axis, p, v, self._force_offset(ax), at=now)
         elif ax.mode == OpMode.INTERPOLATED_POSITION and ax.ip_active:
             if not ax.fifo:
                 return  # nothing queued: hold (the host counts the underrun)
@@ -818,11 +869,14 @@ class SimulatedDrive:
             if not self._within_limits(ax, counts, now):
                 return
             p = self._to_metres(ax, counts)
-            start = ax.ip_last if ax.ip_last is not None else motors.reference(ax.motor_axis)[0]
+            if ax.ip_last is not None:
+                start = ax.ip_last
+            else:
+                start = motors.reference(ax.motor_axis, now)[0]
             period = self._sync_period() or 1e-3
             force = self._force_offset(ax)
             slope = (force - ax.ip_force) / period
-            motors.command(ax.motor_axis, start, (p - start) / period, ax.ip_force, slope)
+            motors.command(ax.motor_axis, start, (p - start) / period, ax.ip_force, slope, now)
             ax.ip_last, ax.ip_force = p, force
 
     def _force_offset(self, ax: _Axis) -> float:
@@ -839,12 +893,12 @@ class SimulatedDrive:
         return False
 
     def _step(self, now: float) -> None:
-        """Advance ramps, homing and the following-error watch to ``now``."""
+        """Advance ramps, homing and the following-error watch to ``now`` (s, at most the clock)."""
         for ax in self.axes:
             motors = self.motors[ax.slot]
             if ax.ramp is not None:
                 p, v, done = ax.ramp.at(now)
-                motors.command(ax.motor_axis, p, v)
+                motors.command(ax.motor_axis, p, v, at=now)
                 if done:
                     ax.ramp = None
                     nxt = AUTOMATIC.get(ax.state)
@@ -860,10 +914,11 @@ class SimulatedDrive:
             elif ax.homing is not None:
                 h = ax.homing
                 dist = ax.homing_target - h.p0
-                reached = abs(h.v0) * (now - h.t0) >= abs(dist)
-                p = ax.homing_target if reached else h.p0 + h.v0 * (now - h.t0)
-                motors.command(ax.motor_axis, p, 0.0 if reached else h.v0)
-                if reached and now - h.t0 >= self.homing_time:
+                elapsed = max(0.0, now - h.t0)  # a SYNC sent before the homing began
+                reached = abs(h.v0) * elapsed >= abs(dist)
+                p = ax.homing_target if reached else h.p0 + h.v0 * elapsed
+                motors.command(ax.motor_axis, p, 0.0 if reached else h.v0, at=now)
+                if reached and elapsed >= self.homing_time:
                     ax.homing = None
                     offset = self.value(ax.index(Obj.HOME_OFFSET))
                     ax.zero = ax.homing_target - offset / self._scale(ax)
@@ -876,8 +931,8 @@ class SimulatedDrive:
 
     def _check_following(self, ax: _Axis, now: float) -> None:
         motors = self.motors[ax.slot]
-        ref, _ = motors.reference(ax.motor_axis)
-        meas, _ = motors.measured(ax.motor_axis)
+        ref, _ = motors.reference(ax.motor_axis, now)
+        meas, _ = motors.measured(ax.motor_axis, now)
         window = self.value(ax.index(Obj.FOLLOWING_ERROR_WINDOW)) / self._scale(ax)
         if abs(ref - meas) <= window:
             if ax.over_since is not None:
@@ -896,14 +951,14 @@ class SimulatedDrive:
             off = index - ax.slot * AXIS_OFFSET
             if off not in _LIVE:
                 continue
-            motors = self.motors[ax.slot]
+            motors, at = self.motors[ax.slot], self._sampled_at
             if off == Obj.POSITION_ACTUAL:
-                return self._to_counts(ax, motors.measured(ax.motor_axis)[0])
+                return self._to_counts(ax, motors.measured(ax.motor_axis, at)[0])
             if off == Obj.VELOCITY_ACTUAL:
-                return round(motors.measured(ax.motor_axis)[1] * self._scale(ax))
+                return round(motors.measured(ax.motor_axis, at)[1] * self._scale(ax))
             if off == Obj.FOLLOWING_ERROR_ACTUAL:
-                ref = motors.reference(ax.motor_axis)[0]
-                return round((ref - motors.measured(ax.motor_axis)[0]) * self._scale(ax))
+                ref = motors.reference(ax.motor_axis, at)[0]
+                return round((ref - motors.measured(ax.motor_axis, at)[0]) * self._scale(ax))
             if off == Obj.IP_DATA_CONFIGURATION and subindex == 2:
                 return len(ax.fifo)
         return None

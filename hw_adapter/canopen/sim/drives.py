@@ -144,6 +144,11 @@ class SimulatedDrives:
     clocked_heartbeat : bool
         The drives send their heartbeats from :meth:`watch` on ``clock``, not on
         python-canopen's wall-clock timers (for a clock a test moves).
+    frame_clock : callable or None
+        The clock the bus stamps frames on (``time.time``, python-can's): each
+        drive runs a SYNC's cycle at the SYNC's own time however late its thread
+        handles it (:meth:`SimulatedDrive.sync_time`). None (a test's clock that
+        frames are not stamped on): at the time it is handled.
 
     Attributes
     ----------
@@ -168,6 +173,7 @@ class SimulatedDrives:
         clock: Callable[[], float] = time.monotonic,
         thread: bool = True,
         clocked_heartbeat: bool = False,
+        frame_clock: Callable[[], float] | None = time.time,
     ) -> None:
         if address.interface != "virtual":
             raise ValueError("simulated drives run on python-can's virtual interface only")
@@ -178,7 +184,9 @@ class SimulatedDrives:
         self.plant: Plant = plant if plant is not None else LoopbackPlant(m, clock, horizon)
         self._clock = clock
         self._thread_wanted = thread
-        self.motor_axes = [MotorAxes(self.plant.motor(i), clock, horizon) for i in range(3)]
+        self.motor_axes = [
+            MotorAxes(self.plant.motor(i), clock, horizon, self._state_age) for i in range(3)
+        ]
         self.drives: dict[int, SimulatedDrive] = {}
         for i, layout in enumerate(address.controllers):
             for node in layout.nodes:
@@ -188,14 +196,25 @@ class SimulatedDrives:
                     [(self.motor_axes[i], j) for j in comps],
                     [float(h[i, j]) for j in comps],
                     clock,
-                    self.plant.advance,
+                    self._advance_plant,
                     address.eds,
                     name=f"motor{i} node {node}",
                     clocked_heartbeat=clocked_heartbeat,
+                    frame_clock=frame_clock,
                 )
         self.network: canopen.Network | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+
+    def _state_age(self) -> float:
+        return self.plant.now() - self.plant.time
+
+    def _advance_plant(self, behind: float) -> None:
+        """The plant up to its clock less ``behind`` s (0: now)."""
+        if behind > 0.0:
+            self.plant.advance(self.plant.now() - behind)
+        else:
+            self.plant.advance()
 
     def drive(self, motor: int, axis: int = 0) -> SimulatedDrive:
         """The drive of motor ``motor``'s axis ``axis`` (0 x, 1 y)."""

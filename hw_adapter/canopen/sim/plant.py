@@ -67,8 +67,15 @@ class Plant(Protocol):
     def motor(self, index: int) -> MotorPort:
         """The port of motor ``index`` (0, 1, 2)."""
 
-    def advance(self) -> None:
-        """Bring the plant up to its clock."""
+    def now(self) -> float:
+        """The plant's clock, s."""
+
+    @property
+    def time(self) -> float:
+        """The time the plant's state is at, on :meth:`now`'s clock, s (at most now)."""
+
+    def advance(self, until: float | None = None) -> None:
+        """Bring the plant up to ``until`` on :meth:`now` (the clock's now by default), s."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,11 +168,16 @@ class LoopbackPlant:
         """The clock, s."""
         return self._clock()
 
+    @property
+    def time(self) -> float:
+        """See :attr:`Plant.time`: always now (the position is a function of the clock)."""
+        return self._clock()
+
     def motor(self, index: int) -> _LoopbackPort:
         """See :meth:`Plant.motor`."""
         return self._ports[index]
 
-    def advance(self) -> None:
+    def advance(self, until: float | None = None) -> None:
         """Nothing to integrate: the position is a function of the clock."""
 
     @property
