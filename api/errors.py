@@ -65,6 +65,7 @@ __all__ = [
     "PROBLEM_BASE",
     "PROBLEM_MEDIA_TYPE",
     "ProblemError",
+    "busy_step",
     "install_problem_handlers",
     "json_nesting_detail",
     "plan_not_done",
@@ -242,18 +243,40 @@ NEXT_STEPS = {
     "homing": "not homed: POST /v1/controller/home",
     "start_tolerance": 'too far from the start: send "approach": true',
     "shutdown": "the server is stopping: start it again once a server runs",
-    "busy": "wait for it: GET /v1/executions/{running} until it ends (or stop it: "
-    "POST /v1/executions/{running}/stop)",
 }
-"""The call that clears a refusal of an execution, by the refusal's ``check``."""
+"""The call that clears a refusal of an execution, by the refusal's ``check`` (``busy``:
+:func:`busy_step`)."""
 
 
-def with_next_steps(refusals: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[str]]:
-    """Refusals with a ``next`` member where a call clears them, and those calls in order."""
+def busy_step(running: str | None) -> str:
+    """What clears a ``busy`` refusal: wait for the execution ``running``, or stop it.
+
+    ``running`` None (it ended between the refusal and the answer, or the
+    caller cannot tell): where to find the one running, if any.
+    """
+    if running is None:
+        return (
+            "wait for the running execution to end (GET /v1/controller names it, null once "
+            "none runs), or stop it: POST /v1/executions/<its id>/stop"
+        )
+    return (
+        f"wait for it: GET /v1/executions/{running} until it ends (or stop it: "
+        f"POST /v1/executions/{running}/stop)"
+    )
+
+
+def with_next_steps(
+    refusals: list[dict[str, Any]], running: str | None = None
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """Refusals with a ``next`` member where a call clears them, and those calls in order.
+
+    ``running``: the execution that runs, named in a ``busy`` refusal's step.
+    """
     steps: list[str] = []
     out = []
     for r in refusals:
-        step = NEXT_STEPS.get(str(r.get("check")))
+        check = str(r.get("check"))
+        step = busy_step(running) if check == "busy" else NEXT_STEPS.get(check)
         out.append({**r, "next": step})
         if step is not None and step not in steps:
             steps.append(step)
@@ -511,11 +534,14 @@ def _allowed(app: FastAPI, path: str) -> list[str]:
     return []
 
 
-def problem_from_hardware(exc: HardwareError) -> tuple[int, dict[str, Any], dict[str, str]]:
+def problem_from_hardware(
+    exc: HardwareError, running: str | None = None
+) -> tuple[int, dict[str, Any], dict[str, str]]:
     """The status, problem and headers that answer an error of the hardware adapter.
 
     ``controller`` names who failed (``motor1``, ``adapter``, or ``""``) and
-    ``error`` the error's type, for a 503.
+    ``error`` the error's type, for a 503. ``running`` is the execution that
+    runs, for a ``busy`` refusal's next step.
     """
     headers: dict[str, str] = {}
     extra: dict[str, Any] = {}
@@ -525,7 +551,9 @@ def problem_from_hardware(exc: HardwareError) -> tuple[int, dict[str, Any], dict
             status, slug, title = 404, "not-found", "Not found"
         case ExecutionRefusedError():
             status, slug, title = 422, "execution-refused", "Execution refused"
-            extra["refusals"], steps = with_next_steps([jsonable(asdict(r)) for r in exc.refusals])
+            extra["refusals"], steps = with_next_steps(
+                [jsonable(asdict(r)) for r in exc.refusals], running
+            )
             if any(r.check == "busy" for r in exc.refusals):
                 status, slug, title = 409, "execution-running", "An execution is running"
                 steps = []
@@ -618,7 +646,9 @@ def install_problem_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(HardwareError)
     async def _hardware(request: Request, exc: HardwareError) -> JSONResponse:
-        status, problem, headers = problem_from_hardware(exc)
+        executions = getattr(getattr(request.app.state, "services", None), "executions", None)
+        running = None if executions is None else executions.running
+        status, problem, headers = problem_from_hardware(exc, running)
         if status == 503:
             logger.warning("%s %s: %s", request.method, request.url.path, exc)
         return problem_response(request, status, problem, headers)

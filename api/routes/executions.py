@@ -192,10 +192,7 @@ def create_execution(
     except ExecutionRefusedError as exc:
         if any(r.check == "busy" for r in exc.refusals):
             running = service.running
-            refusals, _ = with_next_steps([jsonable(asdict(r)) for r in exc.refusals])
-            for r in refusals:  # the call names the execution that runs
-                if r["next"] is not None and running is not None:
-                    r["next"] = r["next"].replace("{running}", running)
+            refusals, _ = with_next_steps([jsonable(asdict(r)) for r in exc.refusals], running)
             raise ProblemError(
                 409, "execution-running", str(exc), refusals=refusals, running=running
             ) from None

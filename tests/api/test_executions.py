@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from api.client import ApiError, ExecutionTimeoutError, PlanningClient
+from api.errors import with_next_steps
 from api.schemas import ControllerResource, EStopResult, ExecutionResource
 from api.settings import Settings
 from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
@@ -272,6 +273,12 @@ def test_stop_midway(client, plans) -> None:
     (refusal,) = busy.json()["refusals"]  # and what to do: wait for it, or stop it
     assert refusal["check"] == "busy" and f"GET /v1/executions/{eid} " in refusal["next"]
     assert f"POST /v1/executions/{eid}/stop" in refusal["next"]
+    # Homing meanwhile is refused the same way, through the service's error handler.
+    home = client.post("/v1/controller/home", headers=auth())
+    assert home.status_code == 409, home.text
+    (refusal,) = home.json()["refusals"]
+    assert refusal["check"] == "busy" and f"GET /v1/executions/{eid} " in refusal["next"]
+    assert "{" not in refusal["next"], refusal["next"]
 
     # A read token stops it too (whoever can see the robot can stop it); the answer
     # shows the stop taken (it showed "running", the state before the stop).
@@ -1040,3 +1047,13 @@ def test_decimation_keeps_each_buckets_peak() -> None:
     err[[3, 17, 24, 48]] = [1.0, 2.0, 3.0, np.nan]
     assert list(_decimate(t, 0.01, err)) == [3, 17, 24, 30, 40]
     assert list(_decimate(t, 0.01)) == [0, 10, 20, 30, 40]
+
+
+def test_a_busy_refusal_whose_execution_ended_says_where_to_look() -> None:
+    # The execution ended between the refusal and the answer: no id to name, and no
+    # placeholder left in the text (it used to keep a literal "{running}").
+    (refusal,), steps = with_next_steps([{"check": "busy", "detail": "running"}], None)
+    assert "GET /v1/controller" in refusal["next"] and "{" not in refusal["next"]
+    assert steps == [refusal["next"]]
+    (named,), _ = with_next_steps([{"check": "busy", "detail": "running"}], "e-1")
+    assert "GET /v1/executions/e-1 " in named["next"] and "/v1/executions/e-1/stop" in named["next"]
