@@ -835,8 +835,11 @@ class SimulatedDrive:
             self._sync_count += 1
             # The plant up to the SYNC's time: the commands in force until then
             # are those of the previous cycle, and the TPDOs sample it then.
+            # Ramps, homing and the following-error watch go by the handling, as
+            # the drive's monitoring does (homing done as at the SYNC's time was
+            # reported before the twin had settled: 1 of 8 homings 0.1 mm off).
             self._advance(now - at)
-            self._step(at)
+            self._step(now)
             if self.operational and now >= self._drop_tpdo_until:
                 self._sampled_at = at  # the TPDOs sample the plant as at the SYNC
                 try:
