@@ -896,12 +896,12 @@ class SimulatedDrive:
         return False
 
     def _step(self, now: float) -> None:
-        """Advance ramps, homing and the following-error watch to ``now`` (s, at most the clock)."""
+        """Advance ramps, homing and the following-error watch to ``now``."""
         for ax in self.axes:
             motors = self.motors[ax.slot]
             if ax.ramp is not None:
                 p, v, done = ax.ramp.at(now)
-                motors.command(ax.motor_axis, p, v, at=now)
+                motors.command(ax.motor_axis, p, v)
                 if done:
                     ax.ramp = None
                     nxt = AUTOMATIC.get(ax.state)
@@ -917,11 +917,10 @@ class SimulatedDrive:
             elif ax.homing is not None:
                 h = ax.homing
                 dist = ax.homing_target - h.p0
-                elapsed = max(0.0, now - h.t0)  # a SYNC sent before the homing began
-                reached = abs(h.v0) * elapsed >= abs(dist)
-                p = ax.homing_target if reached else h.p0 + h.v0 * elapsed
-                motors.command(ax.motor_axis, p, 0.0 if reached else h.v0, at=now)
-                if reached and elapsed >= self.homing_time:
+                reached = abs(h.v0) * (now - h.t0) >= abs(dist)
+                p = ax.homing_target if reached else h.p0 + h.v0 * (now - h.t0)
+                motors.command(ax.motor_axis, p, 0.0 if reached else h.v0)
+                if reached and now - h.t0 >= self.homing_time:
                     ax.homing = None
                     offset = self.value(ax.index(Obj.HOME_OFFSET))
                     ax.zero = ax.homing_target - offset / self._scale(ax)
