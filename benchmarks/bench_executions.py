@@ -363,14 +363,24 @@ def failure_report(results: list[dict], log_tail: str) -> str:
 
 
 def run_case(
-    executions: int, priority: int, folder: Path, loaded: bool = True
+    executions: int,
+    priority: int,
+    folder: Path,
+    loaded: bool = True,
+    feedback_timeout_s: float | None = None,
 ) -> tuple[list[dict], Load, str]:
     """One server, its plans, then ``executions`` executions (under load when ``loaded``).
+
+    ``feedback_timeout_s`` sets the host's ``PLANAR_FEEDBACK_TIMEOUT_S`` (None:
+    the service's default, 50 ms).
 
     Returns the executions' final resources, the load, and, when one did not
     complete, the :func:`failure_report` (also printed; empty otherwise).
     """
-    env = server_env(folder, priority)
+    extra = {}
+    if feedback_timeout_s is not None:
+        extra["PLANAR_FEEDBACK_TIMEOUT_S"] = str(feedback_timeout_s)
+    env = server_env(folder, priority, **extra)
     server = Server(folder, env)
     try:
         server.start()
@@ -396,11 +406,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--executions", type=int, default=50)
     ap.add_argument("--priorities", default="0,50", help="comma-separated; 0: no SCHED_FIFO")
+    ap.add_argument(
+        "--feedback-timeout",
+        type=float,
+        default=None,
+        help="the host's feedback timeout, s (default: the service's, 50 ms)",
+    )
     args = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} CPUs, running as uid {os.getuid()}")
     for prio in (int(p) for p in args.priorities.split(",")):
         with tempfile.TemporaryDirectory(prefix="bench-exec-") as tmp:
-            run_case(args.executions, prio, Path(tmp))
+            run_case(args.executions, prio, Path(tmp), feedback_timeout_s=args.feedback_timeout)
     return 0
 
 

@@ -42,7 +42,7 @@ from tests.support.api import (
     settings_for,
     sqlite_url,
 )
-from tests.support.processes import HOST_TIMING_REASONS
+from tests.support.processes import HOST_TIMING_REASONS, WALL_CLOCK_FEEDBACK_TIMEOUT_S
 
 TIMEOUT = 20.0
 GENTLE = Limits(velocity=0.25, acceleration=2.0)
@@ -83,14 +83,13 @@ def loaded_plan() -> Plan:
 
 def exec_settings(url: str, **overrides: Any) -> Settings:
     # Watchdogs wider than the defaults: the machine is shared (as in
-    # tests/hw_adapter/test_execution.py); the feedback watchdog as in
-    # tests/system/test_hw_process.py, since the mock's simulator is a process of
-    # its own (a stall of it beside other real-time work ended a run feedback_lost
-    # at 100 ms). The watchdogs themselves are tested on virtual time.
+    # tests/hw_adapter/test_execution.py), and the mock's simulator is a process of
+    # its own whose clock, unlike a drive's, the hypervisor stops for 50-100 ms
+    # (WALL_CLOCK_FEEDBACK_TIMEOUT_S). The watchdogs themselves are tested on virtual time.
     values: dict[str, Any] = {
         "planning_processes": 1,
         "controller_watchdog_s": 0.035,
-        "feedback_timeout_s": 0.2,
+        "feedback_timeout_s": WALL_CLOCK_FEEDBACK_TIMEOUT_S,
     }
     values.update(overrides)
     return settings_for(url, **values)
@@ -855,7 +854,8 @@ def _live_env(tmp_path: Path, **extra: str) -> dict[str, str]:
     return {
         "PLANAR_PLANNING_PROCESSES": "1",
         "PLANAR_CONTROLLER_WATCHDOG_S": "0.035",
-        "PLANAR_FEEDBACK_TIMEOUT_S": "0.1",
+        # the simulator's clock on this machine is not a drive's (WALL_CLOCK_FEEDBACK_TIMEOUT_S)
+        "PLANAR_FEEDBACK_TIMEOUT_S": str(WALL_CLOCK_FEEDBACK_TIMEOUT_S),
         "PLANAR_ADAPTER_SOCKET": str(tmp_path / "adapter.sock"),
         **extra,
     }

@@ -50,6 +50,29 @@ adapter stopped the motion, as it must (a process test whose subject is not timi
 accept them, by name, for a motion it only needs run)."""
 
 
+WALL_CLOCK_FEEDBACK_TIMEOUT_S = 0.5
+"""The host's feedback timeout (``PLANAR_FEEDBACK_TIMEOUT_S``, ``SafetyConfig.feedback_timeout``;
+the service's default is 50 ms) for motions that run on this machine's wall clock with the
+mock's simulator process, in a test whose subject is not that bound, s.
+
+The hypervisor of this shared two-core machine takes a vCPU away for 50-100 ms at a time (10 %
+of the CPU time in a loaded run of ``tests/system/test_executions_under_load.py``, ``steal`` in
+``/proc/stat``), and whatever thread was on it waits with it: no priority inside the machine
+moves a thread that the machine believes is running. A probe at each ``feedback_lost`` of that
+test and of the web-server restart test (2026-12-18, six aborts at 50 ms) found one of two
+things, never a controller that had stopped answering:
+
+* the host's own receive thread of one motor runnable on the held vCPU, with 5.9 kB of replies
+  (some 50 ms of them) waiting unread in its socket;
+* the simulator's process, which stands for the three drives' own clocks, silent on all three
+  motors, nothing waiting in the host's sockets.
+
+A drive's clock is not stopped by a hypervisor; on this machine the simulator's is. So these
+tests give the host 0.5 s (the 50 ms bound was missed by 0.3-0.6 ms in three CI runs); what
+the bound does is tested on virtual time, exact to one cycle (``tests/hw_adapter``:
+``test_execution.py``, ``test_supervision.py``)."""
+
+
 def adapter_pids(tag: str) -> set[int]:
     """Pids of the running adapter processes (as ``pgrep -f api.adapter``) tagged ``tag``."""
     mark = f"{SESSION_ENV}={tag}".encode()

@@ -49,20 +49,23 @@ from tests.support.api import (
     sqlite_url,
     wait_ready,
 )
-from tests.support.processes import EXIT_SLACK_S, RUN_S, START_S, address_files
+from tests.support.processes import (
+    EXIT_SLACK_S,
+    RUN_S,
+    START_S,
+    WALL_CLOCK_FEEDBACK_TIMEOUT_S,
+    address_files,
+)
 from tests.system.test_hw_process import controller_status, start_sim, stop
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 GRACE_S = 1.0
 """The adapters' idle grace here (``PLANAR_ADAPTER_LINGER_S``; the default is 30 s)."""
-FEEDBACK_TIMEOUT_S = "0.5"
-"""The host watchdog here (``PLANAR_FEEDBACK_TIMEOUT_S``; the default is 50 ms).
-
-The mock's simulator has no real-time priority beside the suite, and a stop
-wakes every process of the server at once: motions were aborted for 50 ms
-(and once 200 ms) without feedback at load 4-7, an abort these tests are not
-about (the watchdogs are tested on virtual time, ``tests/hw_adapter``)."""
+FEEDBACK_TIMEOUT_S = str(WALL_CLOCK_FEEDBACK_TIMEOUT_S)
+"""The host watchdog here: the simulator's clock on this machine is not a drive's (see
+:data:`~tests.support.processes.WALL_CLOCK_FEEDBACK_TIMEOUT_S`); a stop also wakes every
+process of the server at once."""
 
 
 def _stored(url: str, plan=None) -> str:

@@ -35,6 +35,7 @@ from schemathesis.specs.openapi.checks import (  # noqa: E402
 )
 
 from tests.support.api import ADMIN, GOAL, HOME, live_server, sqlite_url  # noqa: E402
+from tests.support.processes import WALL_CLOCK_FEEDBACK_TIMEOUT_S  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = 15
@@ -123,7 +124,7 @@ def server(tmp_path_factory):
         sqlite_url(tmp / "plans.sqlite3"),
         tmp / "server.log",
         PLANAR_CONTROLLER_WATCHDOG_S="0.035",  # a shared machine
-        PLANAR_FEEDBACK_TIMEOUT_S="0.1",
+        PLANAR_FEEDBACK_TIMEOUT_S=str(WALL_CLOCK_FEEDBACK_TIMEOUT_S),  # not a drive's clock
     ) as s:
         headers = {"Authorization": f"Bearer {ADMIN}"}
         with httpx.Client(base_url=s.url, headers=headers, timeout=30) as c:

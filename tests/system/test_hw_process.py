@@ -30,7 +30,7 @@ from hw_adapter.controller import ProtocolController
 from hw_adapter.drivers import transport_for
 from hw_adapter.protocol import DriveState, Fault
 from hw_adapter.recorder import JsonlRecorder
-from tests.support.processes import RUN_S, START_S
+from tests.support.processes import RUN_S, START_S, WALL_CLOCK_FEEDBACK_TIMEOUT_S
 
 pytestmark = pytest.mark.realtime
 
@@ -132,12 +132,13 @@ def controller_status(addr: str):
 
 def start_adapter(addrs: list[str], record: Path, loops: int) -> subprocess.Popen:
     # Watchdogs wider than the defaults: these tests run beside the rest of the
-    # suite on two shared cores (a 50.9 ms feedback gap under CI load tripped the
-    # 50 ms default); the watchdogs themselves are tested in tests/hw_adapter/test_execution.py.
+    # suite on two shared cores, and the simulator's clock is not a drive's
+    # (WALL_CLOCK_FEEDBACK_TIMEOUT_S); the watchdogs themselves are tested in
+    # tests/hw_adapter/test_execution.py.
     return subprocess.Popen(
         [PY, "-m", "hw_adapter.run", "--controllers", ",".join(addrs),
          "--record", str(record), "--loops", str(loops),
-         "--watchdog", "0.05", "--feedback-timeout", "0.2"],
+         "--watchdog", "0.05", "--feedback-timeout", str(WALL_CLOCK_FEEDBACK_TIMEOUT_S)],
         cwd=ROOT, stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
 
@@ -303,7 +304,8 @@ def test_a_plan_at_the_force_limits_tracks_on_the_simulator_process(tcp_sim) -> 
     plan = plan_path(robot, poses, limits)
     # The feedback watchdog as in start_adapter (the suite's load); the following-error
     # supervision is the default's.
-    config = ExecutionConfig(safety=SafetyConfig(feedback_timeout=0.2), realtime_priority=50)
+    safety = SafetyConfig(feedback_timeout=WALL_CLOCK_FEEDBACK_TIMEOUT_S)
+    config = ExecutionConfig(safety=safety, realtime_priority=50)
     driver = connect(",".join(tcp_sim))
     manager = ExecutionManager(driver, robot, limits, InMemoryRecorder(), config)
     with manager:

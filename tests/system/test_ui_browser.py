@@ -24,6 +24,7 @@ import httpx
 import pytest
 
 from tests.support.api import ADMIN, ROOT, live_server, sqlite_url
+from tests.support.processes import WALL_CLOCK_FEEDBACK_TIMEOUT_S
 
 CHROMIUM = os.environ.get("PLANAR_TEST_CHROMIUM", "/usr/bin/chromium")
 FLAGS = [
@@ -85,7 +86,7 @@ def server(playwright_api, tmp_path_factory):
         PLANAR_PLANNER="api.planning.jobs:run_plan",  # the real planner: real plans render
         PLANAR_PLAN_TIME_BUDGET_S="60",
         PLANAR_CONTROLLER_WATCHDOG_S="0.035",  # a shared machine (as in hw_adapter/test_execution)
-        PLANAR_FEEDBACK_TIMEOUT_S="0.1",
+        PLANAR_FEEDBACK_TIMEOUT_S=str(WALL_CLOCK_FEEDBACK_TIMEOUT_S),  # not a drive's clock
     ) as srv:
         with httpx.Client(
             base_url=srv.url, headers={"Authorization": f"Bearer {ADMIN}"}, timeout=30
