@@ -255,6 +255,14 @@ class Controller(ABC):
         """The drive's own tracking figures of its last motion; None if it reports none."""
         return None
 
+    def unread(self) -> int:
+        """Bytes of its replies that came and wait, unread, for the host's receive thread.
+
+        0 where that cannot be told. A reply that waits is the host's delay,
+        not the controller's silence (see :func:`hw_adapter.execution.supervision.judge`).
+        """
+        return 0
+
 
 class ProtocolController(Controller):
     """A :class:`Controller` speaking a codec over a transport (both injected).
@@ -427,6 +435,10 @@ class ProtocolController(Controller):
     def stats(self) -> LinkStats:
         """See :meth:`Controller.stats`."""
         return self.link.stats
+
+    def unread(self) -> int:
+        """See :meth:`Controller.unread` (what waits in its transport)."""
+        return self.link.transport.unread()
 
     def tracking(self) -> TrackingReport | None:
         """See :meth:`Controller.tracking` (``TRACK``; None if the controller refuses it)."""

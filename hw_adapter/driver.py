@@ -216,6 +216,10 @@ class RobotDriver:
         for c in self.controllers:
             c.check()
 
+    def unread(self) -> tuple[int, ...]:
+        """Each controller's bytes that came and wait, unread, for the host's receive thread."""
+        return tuple(c.unread() for c in self.controllers)
+
     # Commands to all three --------------------------------------------------
 
     def _all(self, what: Callable[[Controller], object], best_effort: bool = False) -> None:

@@ -9,8 +9,11 @@ loopback, from the sender's thread); a broken link is reported through
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import socket
+import struct
+import termios
 import threading
 from abc import ABC, abstractmethod
 from typing import Protocol
@@ -79,6 +82,15 @@ class Transport(ABC):
     @abstractmethod
     def close(self) -> None:
         """Disconnect; idempotent. The reader stops without reporting an error."""
+
+    def unread(self) -> int:
+        """Bytes received from the controller that wait for this transport's reader, now.
+
+        What the operating system holds for the reader: replies that came
+        while the reader thread did not run. 0 where that cannot be told, or
+        where nothing waits (a loopback delivers on the sender's thread).
+        """
+        return 0
 
 
 class _ThreadedReader(Transport):
@@ -159,6 +171,17 @@ class TcpTransport(_ThreadedReader):
         assert self._sock is not None
         return self._sock.recv(self.read_size)
 
+    def unread(self) -> int:
+        """Bytes in the socket's receive queue (``FIONREAD``); see :meth:`Transport.unread`."""
+        sock = self._sock
+        if sock is None:
+            return 0
+        try:
+            queued = fcntl.ioctl(sock.fileno(), termios.FIONREAD, b"\0\0\0\0")
+        except (OSError, ValueError):  # closed meanwhile: nothing waits
+            return 0
+        return int(struct.unpack("i", queued)[0])
+
     def write(self, data: bytes) -> None:
         """Send; see :meth:`Transport.write`."""
         sock = self._sock
@@ -224,6 +247,14 @@ class SerialTransport(_ThreadedReader):
 
     def _eof(self) -> bool:
         return False  # a serial read times out with b""; hang-ups raise
+
+    def unread(self) -> int:
+        """Bytes in the port's input buffer; see :meth:`Transport.unread`."""
+        s = self._serial
+        try:
+            return 0 if s is None else int(s.in_waiting)
+        except Exception:  # pyserial raises SerialException or OSError once closed
+            return 0
 
     def write(self, data: bytes) -> None:
         """Send; see :meth:`Transport.write`."""
@@ -335,6 +366,10 @@ class RecordingTransport(Transport):
     def close(self) -> None:
         """Close the inner transport."""
         self.inner.close()
+
+    def unread(self) -> int:
+        """The inner transport's; see :meth:`Transport.unread`."""
+        return self.inner.unread()
 
     def sent_ops(self) -> list[str]:
         """The ``<OP>`` field of every frame written so far."""

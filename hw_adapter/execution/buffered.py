@@ -176,7 +176,10 @@ class _BufferedLoop:
         if request is None:
             request = run.refusal(self.log)
         if request is None:
-            verdict = judge(fb, ref, now, sc, run.watch, stale_after=sc.buffered_watchdog)
+            verdict = judge(
+                fb, ref, now, sc, run.watch, stale_after=sc.buffered_watchdog,
+                unread=run.driver.unread,
+            )  # fmt: skip
             run.watch = verdict.watch
             if verdict.tracking is not None:
                 run.tracked(verdict.tracking)

@@ -50,6 +50,7 @@ __all__ = [
     "moving_motors",
     "reference_samples",
     "settled",
+    "silence_stop",
     "staleness",
     "stop_reason_for",
     "underrun",
@@ -196,6 +197,66 @@ def drive_fault(fb: RobotFeedback) -> StopRequest | None:
     return None
 
 
+def silence_stop(
+    received: Sequence[float],
+    now: float,
+    resumed_at: float,
+    timeout: float,
+    bound: float,
+    unread: Callable[[], Sequence[int]] | None = None,
+) -> StopRequest | None:
+    """The stop for motors silent past ``timeout``, or None when the silence is the host's own.
+
+    A motor is silent when its newest reply arrived more than ``timeout`` ago
+    (counted from ``resumed_at`` when the host's loop itself did not run).
+    Its silence is the host's own when bytes of its replies wait unread in the
+    host's receive queue: they came, and the host's receive thread did not run
+    to read them (on a shared machine, a vCPU the hypervisor held with that
+    thread on it, while the loop ran on the other; docs/hw_adapter.md,
+    "Measured under load"). That is ridden through for up to ``bound``, as a
+    stall of the loop is; past it, or when any silent motor has nothing
+    waiting, the motion stops (``feedback_lost``).
+
+    Parameters
+    ----------
+    received : sequence of 3 float
+        Host arrival time of each motor's newest feedback, s.
+    now, resumed_at : float
+        Host time, and when the loop last ran again after a stall of its own, s.
+    timeout : float
+        ``SafetyConfig.feedback_timeout``, s.
+    bound : float
+        Longest silence of the host's own ridden through, s (the oldest
+        knowledge acted on: :func:`judge`'s ``stale_after``).
+    unread : callable, optional
+        Each motor's bytes waiting unread (asked here only, once); None: every
+        silence is the controllers'.
+
+    Returns
+    -------
+    StopRequest or None
+    """
+    silences = [now - max(r, resumed_at) for r in received]
+    age = max(silences)
+    if age <= timeout:
+        return None
+    waiting = None if unread is None else list(unread())
+    silent = [i for i in MOTORS if silences[i] > timeout]
+    if waiting is None or any(waiting[i] <= 0 for i in silent):
+        return StopRequest(
+            EndReason.FEEDBACK_LOST,
+            f"no feedback for {age * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms)",
+        )
+    i = max(silent, key=lambda k: silences[k])
+    if age <= bound:
+        return None  # the replies came; the host's receive thread is behind
+    return StopRequest(
+        EndReason.FEEDBACK_LOST,
+        f"motor {i}: its replies waited unread in the host for {age * 1e3:.1f} ms "
+        f"({waiting[i]} bytes; bound {bound * 1e3:.0f} ms): the host's receive thread did not run",
+    )
+
+
 def judge(
     fb: RobotFeedback | None,
     reference: np.ndarray | Sequence[Sequence[float]] | Callable[[np.ndarray], np.ndarray] | None,
@@ -203,6 +264,7 @@ def judge(
     config: SafetyConfig,
     watch: FeedbackWatch,
     stale_after: float | None = None,
+    unread: Callable[[], Sequence[int]] | None = None,
 ) -> Verdict:
     """Judge the newest feedback: lost, faulted, stale, or too far from where it should be.
 
@@ -237,6 +299,11 @@ def judge(
         time each controller reports, which a late frame does not change, so
         old knowledge is harmless for as long as the motion rides through a
         host that knows nothing.
+    unread : callable, optional
+        Each controller's bytes that came and wait unread in the host's own
+        receive queue (:meth:`~hw_adapter.driver.RobotDriver.unread`), asked
+        only when a motor has been silent past the timeout: see
+        :func:`silence_stop`. None: every silence is the controller's.
 
     Returns
     -------
@@ -257,14 +324,9 @@ def judge(
         return Verdict(None, None, watch)
     age = float(now - max(_min3(received), watch.resumed_at))  # fb.age(now, watch.resumed_at)
     if age > timeout:
-        return Verdict(
-            StopRequest(
-                EndReason.FEEDBACK_LOST,
-                f"no feedback for {age * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms)",
-            ),
-            None,
-            watch,
-        )
+        lost = silence_stop(received, now, watch.resumed_at, timeout, oldest, unread)
+        if lost is not None:
+            return Verdict(lost, None, watch)
     fault = drive_fault(fb)
     if fault is not None:
         return Verdict(fault, None, watch)

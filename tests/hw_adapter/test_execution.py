@@ -41,6 +41,7 @@ from hw_adapter.recorder import InMemoryRecorder
 from hw_adapter.safety import SafetyConfig
 from hw_adapter.sim.engine import COMMANDS, Command
 from hw_adapter.states import EndReason, ExecutionState, check_transition
+from hw_adapter.transport import Receiver, Transport
 from planner.planning.motor_profiles import motor_acceleration_limit
 from planner.robot import Robot
 from tests.support.hw import RackTime, execute, once_at, sim_manager, virtual_execution
@@ -675,6 +676,92 @@ def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
     timeout, dt = m.config.safety.feedback_timeout, 1.0 / m.config.rate_hz
     assert timeout - 5e-5 <= float(found.group(1)) * 1e-3 <= timeout + dt + 5e-5, st.detail
     assert not rack.controllers[0].snapshot().faults & Fault.WATCHDOG
+
+
+class _HeldReader(Transport):
+    """A host end whose reader can be held: replies then wait unread, as in the socket
+    of a receive thread that does not run (a vCPU the hypervisor holds), until released."""
+
+    def __init__(self, inner: Transport) -> None:
+        self.inner, self.name = inner, inner.name
+        self.held = False
+        self._waiting = bytearray()
+        self._receiver: Receiver | None = None
+
+    def open(self, receiver: Receiver) -> None:
+        self._receiver = receiver
+        self.inner.open(self)
+
+    def notify(self, data: bytes) -> None:
+        assert self._receiver is not None
+        if self.held:
+            self._waiting += data
+        else:
+            self._receiver.notify(data)
+
+    def on_error(self, exc: BaseException) -> None:
+        assert self._receiver is not None
+        self._receiver.on_error(exc)
+
+    def write(self, data: bytes) -> None:
+        self.inner.write(data)
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def unread(self) -> int:
+        return len(self._waiting)
+
+    def release(self) -> None:
+        assert self._receiver is not None
+        self.held = False
+        data = bytes(self._waiting)
+        self._waiting.clear()
+        if data:
+            self._receiver.notify(data)
+
+
+@pytest.mark.parametrize(("held_s", "completes"), [(0.2, True), (0.45, False)])
+def test_replies_the_host_has_not_read_are_its_own_silence_up_to_the_bound(
+    make, held_s, completes
+) -> None:
+    """Motor 0's replies come but wait unread for ``held_s`` mid-plan (buffered).
+
+    Past the feedback timeout (0.1 s) the motion rides through, as through a stall of
+    the loop, up to the buffered watchdog (0.3 s); past that it stops, named. Before,
+    any wait past the timeout ended it ``feedback_lost``, "no feedback".
+    """
+    readers: list[_HeldReader] = []
+
+    def wrap(i: int, tr: Transport) -> Transport:
+        if i:
+            return tr
+        readers.append(_HeldReader(tr))
+        return readers[0]
+
+    m, _, _, _ = make(config=BUFFERED, wrap=wrap)
+    (reader,) = readers
+    held_cycles = round(held_s * m.config.rate_hz)
+    plan = demo_plan(2)  # long enough that END (a request waited for) comes after the hold
+    assert plan.duration > 0.1 + held_s + m.config.lookahead + 0.1
+
+    def hook(k: int) -> None:
+        if k == 100:
+            reader.held = True
+        elif k == 100 + held_cycles:
+            reader.release()
+
+    _, st = execute(m, plan, hook)
+    bound = m.config.safety.buffered_watchdog
+    if completes:
+        assert (st.state, st.reason) == (ExecutionState.COMPLETED, EndReason.COMPLETED), st.detail
+        return
+    assert st.reason is EndReason.FEEDBACK_LOST, st.detail
+    found = re.search(r"motor 0: its replies waited unread in the host for ([0-9.]+) ms", st.detail)
+    assert found is not None, st.detail
+    dt = 1.0 / m.config.rate_hz
+    assert bound - 5e-5 <= float(found.group(1)) * 1e-3 <= bound + 2 * dt + 5e-5, st.detail
+    assert f"bound {bound * 1e3:.0f} ms" in st.detail
 
 
 @pytest.mark.parametrize(

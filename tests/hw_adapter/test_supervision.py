@@ -125,6 +125,57 @@ def test_a_stall_of_the_host_itself_is_not_held_against_the_controllers() -> Non
     assert v.stop is None
 
 
+def _asked(values):
+    """An ``unread`` callable that counts its calls."""
+    calls = []
+
+    def unread():
+        calls.append(1)
+        return values
+
+    return unread, calls
+
+
+def test_a_silence_whose_replies_wait_in_the_hosts_socket_is_the_hosts_own() -> None:
+    """Motor 0's replies came and wait unread (its receive thread did not run): ridden
+    through up to the bound, then stopped naming the motor, the wait and the bytes."""
+    fb = feedback(received=(START + 0.01, START + 0.079, START + 0.079))
+    unread, calls = _asked((5850, 0, 0))
+    now = START + 0.08  # motor 0: 70 ms, past the 50 ms timeout; the others 1 ms
+    assert judge(fb, AT, now, CFG, watch()).stop is not None  # without the probe: lost
+    v = judge(fb, AT, now, CFG, watch(), stale_after=0.3, unread=unread)
+    assert v.stop is None and len(calls) == 1
+    late = START + 0.01 + 0.301
+    fb = feedback(received=(START + 0.01, late - 0.001, late - 0.001))
+    v = judge(fb, AT, late, CFG, watch(), stale_after=0.3, unread=unread)
+    assert v.stop is not None and v.stop.reason is EndReason.FEEDBACK_LOST
+    assert v.stop.detail.startswith("motor 0: its replies waited unread in the host for 301.0 ms")
+    assert "(5850 bytes; bound 300 ms)" in v.stop.detail
+
+
+def test_a_silent_motor_with_nothing_waiting_is_lost_whatever_the_others_wait() -> None:
+    fb = feedback(received=(START + 0.01, START + 0.02, START + 0.079))
+    now = START + 0.08
+    for waiting in ((5850, 0, 0), (0, 120, 0), (0, 0, 0)):
+        unread, _ = _asked(waiting)
+        v = judge(fb, AT, now, CFG, watch(), stale_after=0.3, unread=unread)
+        assert v.stop is not None and v.stop.reason is EndReason.FEEDBACK_LOST, waiting
+        assert v.stop.detail == "no feedback for 70.0 ms (timeout 50 ms)"
+    unread, _ = _asked((5850, 120, 0))  # both silent motors' replies wait: the host's
+    assert judge(fb, AT, now, CFG, watch(), stale_after=0.3, unread=unread).stop is None
+
+
+def test_the_hosts_socket_is_asked_only_past_the_timeout() -> None:
+    fb = feedback(received=(START + 0.01,) * 3)
+    unread, calls = _asked((0, 0, 0))
+    assert judge(fb, AT, START + 0.05, CFG, watch(), stale_after=0.3, unread=unread).stop is None
+    assert calls == []  # 40 ms: within the timeout, no system call per cycle
+    # Live mode's bound is the timeout itself: a silence past it stops, waiting or not.
+    unread, _ = _asked((99, 99, 99))
+    v = judge(fb, AT, START + 0.061, CFG, watch(), unread=unread)
+    assert v.stop is not None and "waited unread in the host for 51.0 ms" in v.stop.detail
+
+
 # Drive states and faults --------------------------------------------------------
 
 

@@ -135,6 +135,7 @@ def sim_manager(
     record_bytes: bool = False,
     limits: Limits = DEMO_LIMITS,
     time: RackTime | None = None,
+    wrap: Callable[[int, Transport], Transport] | None = None,
 ) -> tuple[ExecutionManager, SimRack, list[Transport]]:
     """A manager on an in-process simulator rack whose motors start at ``start`` (3, 2), m.
 
@@ -144,7 +145,9 @@ def sim_manager(
     runs one step below it (where the process may have it): the simulated
     controllers stand for hardware with clocks of its own. With ``time`` the
     rack runs on that virtual time instead and its clock thread is never
-    started (use the manager inside :func:`virtual_execution`).
+    started (use the manager inside :func:`virtual_execution`). ``wrap(i,
+    transport)`` returns the transport controller ``i``'s link uses (a test's
+    fault injection).
     """
     robot = Robot.paper()
     first = demo_plan().motors[0] if start is None else np.asarray(start)
@@ -157,6 +160,8 @@ def sim_manager(
         tr: Transport = rack.loopback(i)
         if record_bytes:
             tr = RecordingTransport(tr)
+        if wrap is not None:
+            tr = wrap(i, tr)
         transports.append(tr)
         controllers.append(ProtocolController(tr, rack.controllers[i].name))
     if time is None:
