@@ -36,7 +36,6 @@ from api.schemas import (
     InverseResponse,
     PlanList,
     PlanResource,
-    PoseOut,
     RobotInfo,
     TrackingResponse,
     ValidateResponse,
@@ -188,11 +187,16 @@ class PlanningClient:
         r = self._request("POST", "/v1/kinematics/inverse", json={"poses": list(poses)})
         return InverseResponse.model_validate(r.json())
 
-    def forward_kinematics(self, motors: np.ndarray | Sequence[Sequence[float]]) -> list[PoseOut]:
-        """Every assembly mode for motor centres, shape (3, 2), m."""
+    def forward_kinematics(self, motors: np.ndarray | Sequence[Sequence[float]]) -> ForwardResponse:
+        """Every assembly mode for motor centres, shape (3, 2), m, and why there is none.
+
+        ``poses`` lists the real assembly modes, the platform above the table
+        first; when it is empty, ``reason`` says why the links cannot close and
+        ``out_of_reach`` names the motor pairs too far apart, by how much.
+        """
         body = {"motors": np.asarray(motors, dtype=float).tolist()}
         r = self._request("POST", "/v1/kinematics/forward", json=body)
-        return ForwardResponse.model_validate(r.json()).poses
+        return ForwardResponse.model_validate(r.json())
 
     # plans ---------------------------------------------------------------------
 

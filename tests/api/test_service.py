@@ -101,7 +101,17 @@ def test_client_against_the_app(tmp_path):
         ik = api.inverse_kinematics([HOME, {"position": [0.0, 0.0, 0.9]}])
         assert ik.unreachable == [1] and ik.poses[0].reachable
         motors = np.asarray(ik.poses[0].motors, dtype=float)
-        assert api.forward_kinematics(motors)[0].position[2] == pytest.approx(0.13)
+        fk = api.forward_kinematics(motors)
+        assert fk.poses[0].position[2] == pytest.approx(0.13) and fk.reason is None
+        # Motors the links cannot join: no pose, and the client keeps why (it dropped it).
+        apart = motors.copy()
+        apart[0] += [0.3, 0.0]
+        none = api.forward_kinematics(apart)
+        assert none.poses == [] and none.reason and none.out_of_reach
+        far = none.out_of_reach[0]
+        i, j = far.links
+        assert 0 in far.links and far.excess_m > 0
+        assert far.distance_m == pytest.approx(float(np.linalg.norm(apart[i] - apart[j])))
         plan = api.wait_for_plan(api.create_plan([HOME, GOAL], name="client").id)
         assert plan.duration == pytest.approx(0.2)
         samples = api.trajectory(plan.id, rate_hz=100)
