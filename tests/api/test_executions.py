@@ -26,6 +26,7 @@ from api.errors import with_next_steps
 from api.schemas import ControllerResource, EStopResult, ExecutionResource
 from api.settings import Settings
 from api.store import ExecutionStore, PlanStore, make_engine, run_migrations
+from hw_adapter.errors import AdapterUnavailableError
 from planner.model.limits import Limits
 from planner.model.payload import Payload
 from planner.model.pose import Pose
@@ -176,22 +177,39 @@ def plans(app_client):
 
 
 def adapter_of(app_client):
-    """The app's handle on its adapter process."""
+    """The app's handle on its adapter process (the current one: see :func:`_telemetry`)."""
     return app_client[0].state.services.executions.client
+
+
+def _telemetry(app_client, end: float):
+    """The adapter's newest telemetry, through the app's current handle.
+
+    The app replaces a handle whose telemetry is a second old by a new
+    connection (its crash watch); a thread of this process starved that long
+    on a loaded machine does that, and the old handle then never updates (a
+    teardown read it, "no telemetry for 2.6 s", 1 loaded run in 12). Asked
+    again through the app until ``end`` (a liveness bound).
+    """
+    while True:
+        try:
+            return adapter_of(app_client).telemetry()
+        except AdapterUnavailableError:
+            if time.monotonic() > end:
+                raise
+            time.sleep(0.05)
 
 
 @pytest.fixture(autouse=True)
 def _controller_free(app_client):
     """Each test starts with nothing running and no e-stop latched."""
-    adapter = adapter_of(app_client)
     yield
     end = time.monotonic() + TIMEOUT
-    while adapter.running is not None and time.monotonic() < end:
+    while (adapter := adapter_of(app_client)).running is not None and time.monotonic() < end:
         adapter.stop(adapter.running)
         time.sleep(0.05)
-    controller = adapter.telemetry().controller
+    controller = _telemetry(app_client, end).controller
     if controller.estop_latched or controller.faults:
-        adapter.reset()
+        adapter_of(app_client).reset()
 
 
 def _queued_plan(store) -> str:
@@ -810,7 +828,6 @@ def test_client_errors_are_api_errors_with_the_problem(app_client, client, api) 
 def adapter_gone(settings: Settings, timeout: float = TIMEOUT) -> None:
     """Wait until the adapter of ``settings`` has exited (its app closed, nothing moving)."""
     from api.adapter import adapter_address
-    from hw_adapter.errors import AdapterUnavailableError
     from hw_adapter.execution.process import connect
 
     end = time.monotonic() + timeout
@@ -879,7 +896,6 @@ def _moving(http, plan_id: str) -> tuple[str, int]:
 
 
 def _shut_adapter(address: Path) -> None:
-    from hw_adapter.errors import AdapterUnavailableError
     from hw_adapter.execution.process import connect
 
     try:
