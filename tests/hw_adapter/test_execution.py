@@ -45,6 +45,7 @@ from hw_adapter.transport import Receiver, Transport
 from planner.planning.motor_profiles import motor_acceleration_limit
 from planner.robot import Robot
 from tests.support.hw import RackTime, execute, once_at, sim_manager, virtual_execution
+from tests.support.processes import WALL_CLOCK_FEEDBACK_TIMEOUT_S
 from tests.support.realtime import TIMEOUT, realtime_threads
 
 # The watchdogs the wall-clock version of these tests had (wider than the defaults);
@@ -150,8 +151,10 @@ def test_full_plan_ends_at_the_last_setpoint(make, plan, mode) -> None:
 @pytest.mark.realtime
 def test_a_buffered_execution_completes_on_the_wall_clock(plan) -> None:
     """The real thing, once: the rack's clock thread and the loop on the wall clock, under
-    SCHED_FIFO where permitted (as in the adapter process). Nothing timed is asserted."""
-    config = ExecutionConfig(mode=StreamMode.BUFFERED, safety=SAFETY, realtime_priority=RT)
+    SCHED_FIFO where permitted (as in the adapter process). Nothing timed is asserted;
+    the feedback timeout is the one for the simulator's clock on this machine."""
+    safety = replace(SAFETY, feedback_timeout=WALL_CLOCK_FEEDBACK_TIMEOUT_S)
+    config = ExecutionConfig(mode=StreamMode.BUFFERED, safety=safety, realtime_priority=RT)
     rec = InMemoryRecorder()
     with realtime_threads():
         m, rack, _ = sim_manager(config=config, recorder=rec)

@@ -53,7 +53,8 @@ accept them, by name, for a motion it only needs run)."""
 WALL_CLOCK_FEEDBACK_TIMEOUT_S = 0.5
 """The host's feedback timeout (``PLANAR_FEEDBACK_TIMEOUT_S``, ``SafetyConfig.feedback_timeout``;
 the service's default is 50 ms) for motions that run on this machine's wall clock with the
-mock's simulator process, in a test whose subject is not that bound, s.
+mock's simulator (its process, or its clock thread in the test's), in a test whose subject is
+not that bound, s.
 
 The hypervisor of this shared two-core machine takes a vCPU away for 50-100 ms at a time (10 %
 of the CPU time in a loaded run of ``tests/system/test_executions_under_load.py``, ``steal`` in
