@@ -9,11 +9,9 @@ loopback, from the sender's thread); a broken link is reported through
 
 from __future__ import annotations
 
-import fcntl
 import logging
 import socket
 import struct
-import termios
 import threading
 from abc import ABC, abstractmethod
 from typing import Protocol
@@ -173,6 +171,9 @@ class TcpTransport(_ThreadedReader):
 
     def unread(self) -> int:
         """Bytes in the socket's receive queue (``FIONREAD``); see :meth:`Transport.unread`."""
+        import fcntl  # POSIX; imported here, so the module imports wherever sockets do
+        import termios
+
         sock = self._sock
         if sock is None:
             return 0
