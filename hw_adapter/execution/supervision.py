@@ -240,12 +240,24 @@ def silence_stop(
     age = max(silences)
     if age <= timeout:
         return None
-    waiting = None if unread is None else list(unread())
+    lost = f"no feedback for {age * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms)"
+    if unread is None:
+        return StopRequest(EndReason.FEEDBACK_LOST, lost)
+    waiting = list(unread())
     silent = [i for i in MOTORS if silences[i] > timeout]
-    if waiting is None or any(waiting[i] <= 0 for i in silent):
+    dead = [i for i in silent if waiting[i] <= 0]
+    if dead:  # named: the motor that did not answer, and any whose replies only waited
+        j = max(dead, key=lambda k: silences[k])
+        behind = "".join(
+            f"; motor {k}'s replies waited unread in the host for {silences[k] * 1e3:.1f} ms "
+            f"({waiting[k]} bytes)"
+            for k in silent
+            if waiting[k] > 0
+        )
         return StopRequest(
             EndReason.FEEDBACK_LOST,
-            f"no feedback for {age * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms)",
+            f"no feedback for {silences[j] * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms) "
+            f"from motor {j}{behind}",
         )
     i = max(silent, key=lambda k: silences[k])
     if age <= bound:

@@ -156,11 +156,30 @@ def test_a_silence_whose_replies_wait_in_the_hosts_socket_is_the_hosts_own() -> 
 def test_a_silent_motor_with_nothing_waiting_is_lost_whatever_the_others_wait() -> None:
     fb = feedback(received=(START + 0.01, START + 0.02, START + 0.079))
     now = START + 0.08
-    for waiting in ((5850, 0, 0), (0, 120, 0), (0, 0, 0)):
+    # Named after the motor that did not answer, with how long; one whose replies only
+    # waited is named beside it (a steal of one vCPU silences the simulator's threads on
+    # it as well as the host's reader: docs/hw_adapter.md, "Measured under load").
+    for waiting, detail in (
+        (
+            (5850, 0, 0),
+            "no feedback for 60.0 ms (timeout 50 ms) from motor 1; motor 0's replies waited "
+            "unread in the host for 70.0 ms (5850 bytes)",
+        ),
+        (
+            (0, 120, 0),
+            "no feedback for 70.0 ms (timeout 50 ms) from motor 0; motor 1's replies waited "
+            "unread in the host for 60.0 ms (120 bytes)",
+        ),
+        ((0, 0, 0), "no feedback for 70.0 ms (timeout 50 ms) from motor 0"),
+        ((0, 0, 7), "no feedback for 70.0 ms (timeout 50 ms) from motor 0"),  # 2 answers
+    ):
         unread, _ = _asked(waiting)
         v = judge(fb, AT, now, CFG, watch(), stale_after=0.3, unread=unread)
         assert v.stop is not None and v.stop.reason is EndReason.FEEDBACK_LOST, waiting
-        assert v.stop.detail == "no feedback for 70.0 ms (timeout 50 ms)"
+        assert v.stop.detail == detail
+    # Without the probe (live mode), the message it always had.
+    v = judge(fb, AT, now, CFG, watch())
+    assert v.stop is not None and v.stop.detail == "no feedback for 70.0 ms (timeout 50 ms)"
     unread, _ = _asked((5850, 120, 0))  # both silent motors' replies wait: the host's
     assert judge(fb, AT, now, CFG, watch(), stale_after=0.3, unread=unread).stop is None
 
