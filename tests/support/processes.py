@@ -60,13 +60,13 @@ The hypervisor of this shared two-core machine takes a vCPU away for 50-100 ms a
 of the CPU time in a loaded run of ``tests/system/test_executions_under_load.py``, ``steal`` in
 ``/proc/stat``), and whatever thread was on it waits with it: no priority inside the machine
 moves a thread that the machine believes is running. A probe at each ``feedback_lost`` of that
-test and of the web-server restart test (2026-12-18, six aborts at 50 ms) found one of two
-things, never a controller that had stopped answering:
+test and of the web-server restart test (2026-12-18, eight aborts at 50 ms) found, never a
+controller that had stopped answering, but:
 
-* the host's own receive thread of one motor runnable on the held vCPU, with 5.9 kB of replies
-  (some 50 ms of them) waiting unread in its socket;
 * the simulator's process, which stands for the three drives' own clocks, silent on all three
-  motors, nothing waiting in the host's sockets.
+  motors, nothing waiting in the host's sockets (four aborts);
+* or silent on some, while the host's own receive thread of another motor sat runnable on the
+  held vCPU with 5.9 kB of replies (some 50 ms of them) waiting unread in its socket (four).
 
 A drive's clock is not stopped by a hypervisor; on this machine the simulator's is. So these
 tests give the host 0.5 s (the 50 ms bound was missed by 0.3-0.6 ms in three CI runs); what
