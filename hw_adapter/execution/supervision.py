@@ -240,9 +240,12 @@ def silence_stop(
     age = max(silences)
     if age <= timeout:
         return None
-    lost = f"no feedback for {age * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms)"
+
+    def no_feedback(silence: float) -> str:
+        return f"no feedback for {silence * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms)"
+
     if unread is None:
-        return StopRequest(EndReason.FEEDBACK_LOST, lost)
+        return StopRequest(EndReason.FEEDBACK_LOST, no_feedback(age))
     waiting = list(unread())
     silent = [i for i in MOTORS if silences[i] > timeout]
     dead = [i for i in silent if waiting[i] <= 0]
@@ -255,13 +258,11 @@ def silence_stop(
             if waiting[k] > 0
         )
         return StopRequest(
-            EndReason.FEEDBACK_LOST,
-            f"no feedback for {silences[j] * 1e3:.1f} ms (timeout {timeout * 1e3:.0f} ms) "
-            f"from motor {j}{behind}",
+            EndReason.FEEDBACK_LOST, f"{no_feedback(silences[j])} from motor {j}{behind}"
         )
-    i = max(silent, key=lambda k: silences[k])
     if age <= bound:
         return None  # the replies came; the host's receive thread is behind
+    i = silences.index(age)
     return StopRequest(
         EndReason.FEEDBACK_LOST,
         f"motor {i}: its replies waited unread in the host for {age * 1e3:.1f} ms "

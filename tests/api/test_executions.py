@@ -187,7 +187,7 @@ def _telemetry(app_client, end: float):
     The app replaces a handle whose telemetry is a second old by a new
     connection (its crash watch); a thread of this process starved that long
     on a loaded machine does that, and the old handle then never updates (a
-    teardown read it, "no telemetry for 2.6 s", 1 loaded run in 12). Asked
+    teardown read it, "no telemetry for 2.6 s", 1 loaded run in 20). Asked
     again through the app until ``end`` (a liveness bound).
     """
     while True:

@@ -41,7 +41,7 @@ from hw_adapter.recorder import InMemoryRecorder
 from hw_adapter.safety import SafetyConfig
 from hw_adapter.sim.engine import COMMANDS, Command
 from hw_adapter.states import EndReason, ExecutionState, check_transition
-from hw_adapter.transport import Receiver, Transport
+from hw_adapter.transport import RecordingTransport, Transport
 from planner.planning.motor_profiles import motor_acceleration_limit
 from planner.robot import Robot
 from tests.support.hw import RackTime, execute, once_at, sim_manager, virtual_execution
@@ -681,47 +681,30 @@ def test_feedback_loss_stops_the_motion(make, plan, mode) -> None:
     assert not rack.controllers[0].snapshot().faults & Fault.WATCHDOG
 
 
-class _HeldReader(Transport):
+class _HeldReader(RecordingTransport):
     """A host end whose reader can be held: replies then wait unread, as in the socket
     of a receive thread that does not run (a vCPU the hypervisor holds), until released."""
 
     def __init__(self, inner: Transport) -> None:
-        self.inner, self.name = inner, inner.name
+        super().__init__(inner)
         self.held = False
         self._waiting = bytearray()
-        self._receiver: Receiver | None = None
-
-    def open(self, receiver: Receiver) -> None:
-        self._receiver = receiver
-        self.inner.open(self)
 
     def notify(self, data: bytes) -> None:
-        assert self._receiver is not None
         if self.held:
             self._waiting += data
         else:
-            self._receiver.notify(data)
-
-    def on_error(self, exc: BaseException) -> None:
-        assert self._receiver is not None
-        self._receiver.on_error(exc)
-
-    def write(self, data: bytes) -> None:
-        self.inner.write(data)
-
-    def close(self) -> None:
-        self.inner.close()
+            super().notify(data)
 
     def unread(self) -> int:
         return len(self._waiting)
 
     def release(self) -> None:
-        assert self._receiver is not None
         self.held = False
         data = bytes(self._waiting)
         self._waiting.clear()
         if data:
-            self._receiver.notify(data)
+            super().notify(data)
 
 
 @pytest.mark.parametrize(("held_s", "completes"), [(0.2, True), (0.45, False)])
