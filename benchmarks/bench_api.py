@@ -209,6 +209,9 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=5.0, help="length of each load phase")
     parser.add_argument("--workers", type=int, default=1, help="uvicorn worker processes")
     args = parser.parse_args()
+    # SIGTERM unwinds as Ctrl-C does: the finally blocks stop the server, which runs in a
+    # session of its own and would otherwise outlive this script (with its adapter)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     print(f"planar-robot serve --workers {args.workers}; load average {os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory() as tmp:
         proc, url = start_server(Path(tmp), args.workers)

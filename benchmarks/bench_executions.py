@@ -413,6 +413,9 @@ def main(argv: list[str] | None = None) -> int:
         help="the host's feedback timeout, s (default: the service's, 50 ms)",
     )
     args = ap.parse_args(argv)
+    # SIGTERM unwinds as Ctrl-C does: the finally blocks stop the server, which runs in a
+    # session of its own and would otherwise outlive this script (with its adapter)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     print(f"machine: {os.cpu_count()} CPUs, running as uid {os.getuid()}")
     for prio in (int(p) for p in args.priorities.split(",")):
         with tempfile.TemporaryDirectory(prefix="bench-exec-") as tmp:

@@ -1,7 +1,9 @@
 """Shared fixtures: the paper's robot in both joint orders; each test's environment its own.
 
 The session fails when a test leaves an adapter process running (the pids and
-the tests that started them are named): see :mod:`tests.support.processes`.
+the tests that started them are named): see :mod:`tests.support.processes`. A
+SIGTERM to the run ends it as Ctrl-C does, so the teardowns still stop what the
+tests started (:func:`tests.support.processes.sigterm_as_ctrl_c`).
 """
 
 from __future__ import annotations
@@ -18,10 +20,17 @@ from hw_adapter.execution.process import wait_gone
 from planner import Robot
 from planner.planning.optimal.compiled import CODEGEN_ENV
 from tests.support.poses import VARIANTS
-from tests.support.processes import EXIT_SLACK_S, SESSION_ENV, adapter_pids, process_alive
+from tests.support.processes import (
+    EXIT_SLACK_S,
+    SESSION_ENV,
+    adapter_pids,
+    process_alive,
+    sigterm_as_ctrl_c,
+)
 
 SESSION_TAG = pytest.StashKey[str]()
 ADAPTERS_SEEN = pytest.StashKey[dict[int, str]]()
+SIGTERM_BEFORE = pytest.StashKey[object]()
 
 # No background C compiles of optimal-control problems during the suite (minutes of CPU
 # each, and every size it plans would start one); test_compiled.py sets its own.
@@ -47,6 +56,17 @@ def _environment_restored() -> Iterator[None]:
     if os.environ != saved:
         os.environ.clear()
         os.environ.update(saved)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # A run ended by SIGTERM (``timeout``, a cancelled CI job, ``kill``) unwinds as Ctrl-C
+    # does: the teardowns stop the servers the tests started in sessions of their own.
+    config.stash[SIGTERM_BEFORE] = sigterm_as_ctrl_c()
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if SIGTERM_BEFORE in config.stash:
+        signal.signal(signal.SIGTERM, config.stash[SIGTERM_BEFORE])  # type: ignore[arg-type]
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

@@ -18,7 +18,9 @@ of another test run on the same machine.
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
+from types import FrameType
 
 from hw_adapter.execution.process import ADAPTER_START_S, process_alive
 
@@ -72,6 +74,29 @@ A drive's clock is not stopped by a hypervisor; on this machine the simulator's 
 tests give the host 0.5 s (the 50 ms bound was missed by 0.3-0.6 ms in three CI runs); what
 the bound does is tested on virtual time, exact to one cycle (``tests/hw_adapter``:
 ``test_execution.py``, ``test_supervision.py``)."""
+
+
+def sigterm_as_ctrl_c() -> object:
+    """From now on SIGTERM raises ``KeyboardInterrupt`` in the main thread, as Ctrl-C does.
+
+    A test or a benchmark starts its servers in sessions of their own (a signal to the
+    harness's group must not reach them mid-test), so SIGTERM's default action, which ends
+    the harness on the spot, left them running: ``timeout -s TERM 45 pytest
+    tests/system/test_executions_under_load.py`` left its ``planar-robot serve``, and with it
+    the adapter it is connected to (a connected service keeps an adapter from lingering out),
+    running until killed (measured 2026-12-18; one such adapter ran idle for two hours). As an
+    interrupt, the harness's ``finally`` blocks and fixture teardowns run and stop them.
+    Call it from the main thread.
+
+    Returns
+    -------
+    The handler it replaced, for :func:`signal.signal`.
+    """
+
+    def interrupt(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt(f"signal {signum} (SIGTERM)")
+
+    return signal.signal(signal.SIGTERM, interrupt)
 
 
 def adapter_pids(tag: str) -> set[int]:
