@@ -12,6 +12,14 @@
    BUFFERED (IP, the URL's default; with and without the force offsets): how
    many completed, the host cycle thread's wake-up lateness (the SYNC jitter
    as produced), set-points the cycle replaced, the largest tracking error.
+4. With ``--fresh N``: the first executions of fresh processes, the service
+   adapter's setup (``api.adapter.build_driver`` and its ``execution_config``
+   for ``canopen://virtual/...?nodes=1,2,3&simulate=1``, the drives' twin at
+   the default 13 N, homed, then an approach to the plan's start): ``N`` child
+   processes, each running ``--per-process`` executions of a loop through
+   three poses planned at ``--force`` N; each execution's outcome and largest
+   tracking error, the first of each process apart from the later ones.
+   Only this part runs when it is given.
 
 The simulated drives share this process (python-can's virtual bus works within
 one process only), so the figures include their cost. Prints figures; asserts
@@ -21,9 +29,18 @@ nothing.
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import resource
+import subprocess
+import sys
 import time
 import uuid
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script
 
 from hw_adapter import ExecutionConfig, ExecutionManager, InMemoryRecorder, SafetyConfig
 from hw_adapter.addresses import CanopenAddress, parse_controller_url
@@ -36,6 +53,9 @@ from hw_adapter.driver import RobotDriver
 from hw_adapter.errors import HardwareError
 from hw_adapter.mock import mock_driver
 from hw_adapter.states import ExecutionState
+from planner import Pose, plan_path
+from planner.model.limits import Limits
+from planner.plan.plan import Plan
 from planner.robot import Robot
 
 
@@ -149,11 +169,87 @@ def executions(runs: int) -> None:
             print(f"    not completed: {r}")
 
 
+def loop_plan(force: float) -> Plan:
+    """A loop through three poses at 0.14 m, planned at the default limits but for the force."""
+    a = Pose(np.array([-0.05, 0.0, 0.14]), np.eye(3))
+    b = Pose(np.array([0.05, 0.02, 0.14]), np.eye(3))
+    c = Pose(np.array([0.0, -0.03, 0.14]), np.eye(3))
+    return plan_path(Robot.paper(), [a, b, c, a], Limits(force=force))
+
+
+def fresh_process_executions(force: float, per_process: int) -> None:
+    """One fresh process's executions, as the service's adapter makes them (``--child``).
+
+    Prints one JSON line per execution: its index, state, reason and largest tracking error.
+    """
+    from api.adapter import AdapterConfig, build_driver
+
+    robot = Robot.paper()
+    plan = loop_plan(force)
+    url = f"canopen://virtual/bench-{uuid.uuid4().hex[:8]}?nodes=1,2,3&simulate=1"
+    config = AdapterConfig(
+        address="unused", controller=url, database_url="sqlite://",
+        robot_variant="revolute_at_motor", sample_rate_hz=100.0,
+    ).execution_config()  # fmt: skip
+    with ExecutionManager(
+        build_driver(url, robot), robot, Limits(), InMemoryRecorder(), config
+    ) as m:
+        m.home()
+        for k in range(per_process):
+            st = m.wait(m.start(plan, approach=True), plan.duration + 60)
+            row = {"k": k, "state": st.state.value, "reason": st.reason, "detail": st.detail,
+                   "track_mm": st.max_tracking_error * 1e3}  # fmt: skip
+            print(json.dumps(row), flush=True)
+            if st.state is not ExecutionState.COMPLETED:
+                m.reset()
+                m.home()
+
+
+def fresh_processes(processes: int, force: float, per_process: int) -> None:
+    """The first executions of ``processes`` fresh processes against their later ones."""
+    plan = loop_plan(force)
+    print(
+        f"executions in fresh processes (service adapter's setup), a {plan.duration:.2f} s loop "
+        f"planned at {force:g} N, {per_process} per process; load average "
+        f"{os.getloadavg()[0]:.2f}"
+    )
+    rows: list[dict] = []
+    for _ in range(processes):
+        out = subprocess.run(
+            [sys.executable, __file__, "--child", "--force", str(force),
+             "--per-process", str(per_process)],
+            capture_output=True, text=True, check=True,
+        ).stdout  # fmt: skip
+        rows += [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    for label, group in (
+        ("first of a process", [r for r in rows if r["k"] == 0]),
+        ("later", [r for r in rows if r["k"] > 0]),
+    ):
+        done = [r for r in group if r["state"] == ExecutionState.COMPLETED.value]
+        track = [r["track_mm"] for r in done]
+        span = f", {min(track):.2f}-{max(track):.2f} mm" if track else ""
+        print(f"  {label}: {len(done)} of {len(group)} completed{span}")
+        for r in group:
+            if r["state"] != ExecutionState.COMPLETED.value:
+                print(f"    {r['state']} {r['reason']}: {r['detail']}")
+    print(f"  load average at the end {os.getloadavg()[0]:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--fresh", type=int, default=0, help="fresh processes (part 4 only)")
+    ap.add_argument("--force", type=float, default=11.7, help="part 4's planning force, N")
+    ap.add_argument("--per-process", type=int, default=3, help="part 4's executions each")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.child:
+        fresh_process_executions(args.force, args.per_process)
+        return
+    if args.fresh:
+        fresh_processes(args.fresh, args.force, args.per_process)
+        return
     load_table()
     cpu_cost(args.seconds)
     executions(args.runs)
