@@ -213,9 +213,12 @@ def silence_stop(
     host's receive queue: they came, and the host's receive thread did not run
     to read them (on a shared machine, a vCPU the hypervisor held with that
     thread on it, while the loop ran on the other; docs/hw_adapter.md,
-    "Measured under load"). That is ridden through for up to ``bound``, as a
-    stall of the loop is; past it, or when any silent motor has nothing
-    waiting, the motion stops (``feedback_lost``).
+    "Measured under load"). That is ridden through while no silent motor's
+    newest reply was read more than ``bound`` ago: counted from the reply
+    itself, never from ``resumed_at``, so stalls of the loop cannot restart
+    it. Past it, when any silent motor has nothing waiting, or when the host's
+    receive queues cannot be asked (``unread`` raises), the motion stops
+    (``feedback_lost``).
 
     Parameters
     ----------
@@ -246,13 +249,20 @@ def silence_stop(
 
     if unread is None:
         return StopRequest(EndReason.FEEDBACK_LOST, no_feedback(age))
-    waiting = list(unread())
+    try:
+        waiting = list(unread())
+    except Exception as exc:  # advisory only: what cannot be asked is the controllers' silence
+        return StopRequest(
+            EndReason.FEEDBACK_LOST,
+            f"{no_feedback(age)} (the host's receive queues could not be asked: {exc!r})",
+        )
     silent = [i for i in MOTORS if silences[i] > timeout]
+    unread_for = [now - r for r in received]  # since each motor's newest reply was read
     dead = [i for i in silent if waiting[i] <= 0]
     if dead:  # named: the motor that did not answer, and any whose replies only waited
         j = max(dead, key=lambda k: silences[k])
         behind = "".join(
-            f"; motor {k}'s replies waited unread in the host for {silences[k] * 1e3:.1f} ms "
+            f"; motor {k}'s replies waited unread in the host for {unread_for[k] * 1e3:.1f} ms "
             f"({waiting[k]} bytes)"
             for k in silent
             if waiting[k] > 0
@@ -260,12 +270,12 @@ def silence_stop(
         return StopRequest(
             EndReason.FEEDBACK_LOST, f"{no_feedback(silences[j])} from motor {j}{behind}"
         )
-    if age <= bound:
+    i = max(silent, key=lambda k: unread_for[k])
+    if unread_for[i] <= bound:
         return None  # the replies came; the host's receive thread is behind
-    i = silences.index(age)
     return StopRequest(
         EndReason.FEEDBACK_LOST,
-        f"motor {i}: its replies waited unread in the host for {age * 1e3:.1f} ms "
+        f"motor {i}: its replies waited unread in the host for {unread_for[i] * 1e3:.1f} ms "
         f"({waiting[i]} bytes; bound {bound * 1e3:.0f} ms): the host's receive thread did not run",
     )
 
@@ -377,7 +387,17 @@ def judge(
         i = _argmin3(known)
         on_the_way = stale[i]
         silence = now - max(received[i], resumed_at)
-        reason = EndReason.FEEDBACK_STALE if on_the_way > silence else EndReason.FEEDBACK_LOST
+        # A motor silent past the timeout is here only as the host's own silence
+        # (silence_stop rode it through: its replies wait unread). Lost, not stale:
+        # a stale stop asks the controllers to cut, and that motor's answer would
+        # wait unread as well.
+        late = on_the_way > silence and silence <= timeout
+        reason = EndReason.FEEDBACK_STALE if late else EndReason.FEEDBACK_LOST
+        waited = (
+            ""
+            if silence <= timeout
+            else f"; its replies waited unread in the host for {(now - received[i]) * 1e3:.1f} ms"
+        )
         watch = FeedbackWatch(
             watch.started_at,
             resumed_at,
@@ -391,7 +411,7 @@ def judge(
             StopRequest(
                 reason,
                 f"motor {i}: newest measurement {(now - known[i]) * 1e3:.1f} ms old, "
-                f"{on_the_way * 1e3:.1f} ms of it on its way (bound {oldest * 1e3:.0f} ms)",
+                f"{on_the_way * 1e3:.1f} ms of it on its way (bound {oldest * 1e3:.0f} ms){waited}",
             ),
             None,
             watch,

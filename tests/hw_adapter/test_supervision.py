@@ -184,6 +184,68 @@ def test_a_silent_motor_with_nothing_waiting_is_lost_whatever_the_others_wait() 
     assert judge(fb, AT, now, CFG, watch(), stale_after=0.3, unread=unread).stop is None
 
 
+def test_stalls_of_the_loop_do_not_restart_the_bound_of_unread_replies() -> None:
+    """Motor 0's reader is held (its replies pile up unread) while the others answer,
+    and the loop itself stalls every 200 ms (``resumed_at``, each time within the bound):
+    the motion stops once motor 0's newest reply was read more than 300 ms ago. Before,
+    each stall restarted the count and the motion went on without motor 0's feedback."""
+    unread, _ = _asked((5850, 0, 0))
+    last = START + 0.01  # motor 0's newest reply read
+    w, stop_at = watch(), None
+    for k in range(1, 1000):
+        now = START + 0.01 + k * 1e-3
+        resumed = START + 0.2 * ((now - START) // 0.2)  # a stall of the loop every 200 ms
+        w = FeedbackWatch(started_at=START, resumed_at=resumed)
+        fb = feedback(received=(last, now, now))
+        v = judge(fb, AT, now, CFG, w, stale_after=0.3, unread=unread)
+        if v.stop is not None:
+            stop_at = now
+            break
+    assert stop_at is not None, "never stopped"
+    assert 0.3 < stop_at - last <= 0.3 + 1.5e-3, stop_at - last
+    assert v.stop.reason is EndReason.FEEDBACK_LOST
+    assert v.stop.detail.startswith("motor 0: its replies waited unread in the host for 301.0 ms")
+
+
+def test_a_late_last_frame_of_a_motor_whose_replies_wait_is_lost_not_stale() -> None:
+    """A motor with a clock of its own: its last frame came 200 ms late, then its replies
+    wait unread. Its knowledge passes the 300 ms bound 101 ms into the silence: a lost
+    feedback (handed over to the controllers' own stops at once), not a stale one (a cut,
+    whose answer from that motor would wait unread too)."""
+    m = LiveMotion()
+    v = judge(m.sample(START + 0.005), AT, START + 0.005, CFG, watch(), stale_after=0.3)
+    t0 = START + 0.3
+    late = m.sample(t0, lag=0.2)  # motor 0's frame of t0 measured 200 ms before
+    unread, _ = _asked((5850, 0, 0))
+    for k in range(1, 200):
+        now = t0 + k * 1e-3
+        fresh = m.sample(now)
+        fb = feedback(
+            received=(t0, now, now),
+            positions=np.vstack([late.positions[:1], fresh.positions[1:]]),
+            measured=(late.measured[0], fresh.measured[1], fresh.measured[2]),
+        )
+        v = judge(fb, fb.positions, now, CFG, v.watch, stale_after=0.3, unread=unread)
+        if v.stop is not None:
+            break
+    assert v.stop is not None and v.stop.reason is EndReason.FEEDBACK_LOST, v.stop
+    assert 0.100 < now - t0 <= 0.1015, (now - t0, v.stop.detail)
+    assert "motor 0: newest measurement" in v.stop.detail
+    assert "its replies waited unread in the host for 101.0 ms" in v.stop.detail
+
+
+def test_a_host_queue_that_cannot_be_asked_is_the_controllers_silence() -> None:
+    fb = feedback(received=(START + 0.01, START + 0.079, START + 0.079))
+
+    def broken():
+        raise OSError(9, "Bad file descriptor")
+
+    v = judge(fb, AT, START + 0.08, CFG, watch(), stale_after=0.3, unread=broken)
+    assert v.stop is not None and v.stop.reason is EndReason.FEEDBACK_LOST
+    assert v.stop.detail.startswith("no feedback for 70.0 ms (timeout 50 ms) (the host's")
+    assert "Bad file descriptor" in v.stop.detail
+
+
 def test_the_hosts_socket_is_asked_only_past_the_timeout() -> None:
     fb = feedback(received=(START + 0.01,) * 3)
     unread, calls = _asked((0, 0, 0))
