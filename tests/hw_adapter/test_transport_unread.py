@@ -7,11 +7,13 @@ did not run (``hw_adapter.execution.supervision.silence_stop``).
 
 from __future__ import annotations
 
+import os
 import socket
 import threading
 import time
+import tty
 
-from hw_adapter.transport import RecordingTransport, TcpTransport, loopback_pair
+from hw_adapter.transport import RecordingTransport, SerialTransport, TcpTransport, loopback_pair
 from tests.support.realtime import TIMEOUT
 
 
@@ -62,6 +64,30 @@ def test_a_held_readers_bytes_are_counted_until_it_reads_them() -> None:
         recording.close()
         conn.close()
         srv.close()
+    assert tr.unread() == 0  # closed: nothing waits
+
+
+def test_a_held_serial_readers_bytes_are_counted_until_it_reads_them() -> None:
+    """The same on a serial port (a pseudo-terminal: pyserial's ``in_waiting``)."""
+    controller_end, host_end = os.openpty()
+    tty.setraw(host_end)  # bytes as sent: no line discipline between them and the count
+    tr = SerialTransport(os.ttyname(host_end))
+    receiver = _HeldReceiver()
+    tr.open(receiver)
+    try:
+        os.write(controller_end, b"FB first\n")
+        assert receiver.first.wait(TIMEOUT)  # the reader now sits in its first delivery
+        os.write(controller_end, b"x" * 3000)
+        # the reader took what was waiting when it read (one byte or more) and sits on it
+        assert _until(lambda: tr.unread() == 3009 - len(receiver.got)), tr.unread()
+        assert tr.unread() >= 3000
+        receiver.gate.set()
+        assert _until(lambda: len(receiver.got) == 3009), len(receiver.got)
+        assert tr.unread() == 0
+    finally:
+        tr.close()
+        os.close(controller_end)
+        os.close(host_end)
     assert tr.unread() == 0  # closed: nothing waits
 
 
