@@ -750,6 +750,43 @@ def test_replies_the_host_has_not_read_are_its_own_silence_up_to_the_bound(
     assert f"bound {bound * 1e3:.0f} ms" in st.detail
 
 
+def test_a_dead_controller_beside_a_held_reader_stops_at_the_timeout(make) -> None:
+    """Motor 0's replies wait unread (ridden through) when motor 2's controller goes
+    silent for real: the motion stops at the feedback timeout counted from motor 2's
+    silence, named after motor 2, with motor 0's wait beside it (buffered)."""
+    readers: list[_HeldReader] = []
+
+    def wrap(i: int, tr: Transport) -> Transport:
+        if i:
+            return tr
+        readers.append(_HeldReader(tr))
+        return readers[0]
+
+    m, rack, _, _ = make(config=BUFFERED, wrap=wrap)
+    (reader,) = readers
+    plan = demo_plan(2)
+
+    def hook(k: int) -> None:
+        if k == 100:
+            reader.held = True
+        elif k == 120:
+            rack.controllers[2].mute(1.0)
+
+    _, st = execute(m, plan, hook)
+    assert st.reason is EndReason.FEEDBACK_LOST, st.detail
+    found = re.search(
+        r"no feedback for ([0-9.]+) ms \(timeout \d+ ms\) from motor 2; motor 0's replies "
+        r"waited unread in the host for ([0-9.]+) ms \((\d+) bytes\)",
+        st.detail,
+    )
+    assert found is not None, st.detail
+    timeout, dt = m.config.safety.feedback_timeout, 1.0 / m.config.rate_hz
+    assert timeout - 5e-5 <= float(found.group(1)) * 1e-3 <= timeout + dt + 5e-5, st.detail
+    waited = float(found.group(2)) * 1e-3  # held 20 cycles before motor 2 fell silent
+    assert timeout + 20 * dt - dt - 5e-5 <= waited <= timeout + 20 * dt + 2 * dt + 5e-5, st.detail
+    assert int(found.group(3)) > 0, st.detail
+
+
 @pytest.mark.parametrize(
     ("error", "reason"),
     [
