@@ -153,6 +153,7 @@ class TcpTransport(_ThreadedReader):
         self.name = f"tcp://{host}:{port}"
         self._sock: socket.socket | None = None
         self._wlock = threading.Lock()
+        self._fd_lock = threading.Lock()  # unread's file number is not closed (and reused) under it
 
     def open(self, receiver: Receiver) -> None:
         """Connect; see :meth:`Transport.open`."""
@@ -174,13 +175,14 @@ class TcpTransport(_ThreadedReader):
         import fcntl  # POSIX; imported here, so the module imports wherever sockets do
         import termios
 
-        sock = self._sock
-        if sock is None:
-            return 0
-        try:
-            queued = fcntl.ioctl(sock.fileno(), termios.FIONREAD, b"\0\0\0\0")
-        except (OSError, ValueError):  # closed meanwhile: nothing waits
-            return 0
+        with self._fd_lock:
+            sock = self._sock
+            if sock is None:
+                return 0
+            try:
+                queued = fcntl.ioctl(sock.fileno(), termios.FIONREAD, b"\0\0\0\0")
+            except (OSError, ValueError):  # closed: nothing waits
+                return 0
         return int(struct.unpack("i", queued)[0])
 
     def write(self, data: bytes) -> None:
@@ -197,13 +199,14 @@ class TcpTransport(_ThreadedReader):
     def close(self) -> None:
         """Disconnect; see :meth:`Transport.close`."""
         self._closing.set()
-        sock, self._sock = self._sock, None
-        if sock is not None:
-            try:
-                sock.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            sock.close()
+        with self._fd_lock:
+            sock, self._sock = self._sock, None
+            if sock is not None:
+                try:
+                    sock.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+                sock.close()
         self._join()
 
 
@@ -228,6 +231,7 @@ class SerialTransport(_ThreadedReader):
         self.name = f"serial://{port}"
         self._serial = None
         self._wlock = threading.Lock()
+        self._fd_lock = threading.Lock()  # as TcpTransport's
 
     def open(self, receiver: Receiver) -> None:
         """Open the port; see :meth:`Transport.open`."""
@@ -251,11 +255,12 @@ class SerialTransport(_ThreadedReader):
 
     def unread(self) -> int:
         """Bytes in the port's input buffer; see :meth:`Transport.unread`."""
-        s = self._serial
-        try:
-            return 0 if s is None else int(s.in_waiting)
-        except Exception:  # pyserial raises SerialException or OSError once closed
-            return 0
+        with self._fd_lock:
+            s = self._serial
+            try:
+                return 0 if s is None else int(s.in_waiting)
+            except Exception:  # pyserial raises SerialException or OSError once closed
+                return 0
 
     def write(self, data: bytes) -> None:
         """Send; see :meth:`Transport.write`."""
@@ -272,9 +277,10 @@ class SerialTransport(_ThreadedReader):
         """Close the port; see :meth:`Transport.close`."""
         self._closing.set()
         self._join()
-        s, self._serial = self._serial, None
-        if s is not None:
-            s.close()
+        with self._fd_lock:
+            s, self._serial = self._serial, None
+            if s is not None:
+                s.close()
 
 
 class LoopbackTransport(Transport):
