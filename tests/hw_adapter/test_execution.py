@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import re
 import threading
+from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import replace
 
@@ -707,6 +708,18 @@ class _HeldReader(RecordingTransport):
             super().notify(data)
 
 
+def _held_motor_0(readers: list[_HeldReader]) -> Callable[[int, Transport], Transport]:
+    """The ``wrap`` that gives motor 0's host end a :class:`_HeldReader` (into ``readers``)."""
+
+    def wrap(i: int, tr: Transport) -> Transport:
+        if i:
+            return tr
+        readers.append(_HeldReader(tr))
+        return readers[0]
+
+    return wrap
+
+
 @pytest.mark.parametrize(("held_s", "completes"), [(0.2, True), (0.45, False)])
 def test_replies_the_host_has_not_read_are_its_own_silence_up_to_the_bound(
     make, held_s, completes
@@ -718,13 +731,7 @@ def test_replies_the_host_has_not_read_are_its_own_silence_up_to_the_bound(
     any wait past the timeout ended it ``feedback_lost``, "no feedback".
     """
     readers: list[_HeldReader] = []
-
-    def wrap(i: int, tr: Transport) -> Transport:
-        if i:
-            return tr
-        readers.append(_HeldReader(tr))
-        return readers[0]
-
+    wrap = _held_motor_0(readers)
     m, _, _, _ = make(config=BUFFERED, wrap=wrap)
     (reader,) = readers
     held_cycles = round(held_s * m.config.rate_hz)
@@ -755,13 +762,7 @@ def test_a_dead_controller_beside_a_held_reader_stops_at_the_timeout(make) -> No
     silent for real: the motion stops at the feedback timeout counted from motor 2's
     silence, named after motor 2, with motor 0's wait beside it (buffered)."""
     readers: list[_HeldReader] = []
-
-    def wrap(i: int, tr: Transport) -> Transport:
-        if i:
-            return tr
-        readers.append(_HeldReader(tr))
-        return readers[0]
-
+    wrap = _held_motor_0(readers)
     m, rack, _, _ = make(config=BUFFERED, wrap=wrap)
     (reader,) = readers
     plan = demo_plan(2)
