@@ -38,8 +38,6 @@ import time
 import uuid
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run as a script
 
 from hw_adapter import ExecutionConfig, ExecutionManager, InMemoryRecorder, SafetyConfig
@@ -48,12 +46,12 @@ from hw_adapter.canopen.busload import bus_load, node_specs
 from hw_adapter.canopen.connect import canopen_driver
 from hw_adapter.canopen.layout import IP_STATUS, ControllerLayout, CycleMode
 from hw_adapter.controller import StreamMode
-from hw_adapter.demo import DEMO_LIMITS, demo_plan
+from hw_adapter.demo import DEMO_LIMITS, demo_plan, demo_waypoints
 from hw_adapter.driver import RobotDriver
 from hw_adapter.errors import HardwareError
 from hw_adapter.mock import mock_driver
 from hw_adapter.states import ExecutionState
-from planner import Pose, plan_path
+from planner import plan_path
 from planner.model.limits import Limits
 from planner.plan.plan import Plan
 from planner.robot import Robot
@@ -170,11 +168,8 @@ def executions(runs: int) -> None:
 
 
 def loop_plan(force: float) -> Plan:
-    """A loop through three poses at 0.14 m, planned at the default limits but for the force."""
-    a = Pose(np.array([-0.05, 0.0, 0.14]), np.eye(3))
-    b = Pose(np.array([0.05, 0.02, 0.14]), np.eye(3))
-    c = Pose(np.array([0.0, -0.03, 0.14]), np.eye(3))
-    return plan_path(Robot.paper(), [a, b, c, a], Limits(force=force))
+    """The demo's loop through three poses, planned at the default limits but for the force."""
+    return plan_path(Robot.paper(), demo_waypoints(1), Limits(force=force))
 
 
 def fresh_process_executions(force: float, per_process: int) -> None:

@@ -391,12 +391,13 @@ def judge(
         # (silence_stop rode it through: its replies wait unread). Lost, not stale:
         # a stale stop asks the controllers to cut, and that motor's answer would
         # wait unread as well.
-        late = on_the_way > silence and silence <= timeout
+        ridden = silence > timeout
+        late = on_the_way > silence and not ridden
         reason = EndReason.FEEDBACK_STALE if late else EndReason.FEEDBACK_LOST
         waited = (
-            ""
-            if silence <= timeout
-            else f"; its replies waited unread in the host for {(now - received[i]) * 1e3:.1f} ms"
+            f"; its replies waited unread in the host for {(now - received[i]) * 1e3:.1f} ms"
+            if ridden
+            else ""
         )
         watch = FeedbackWatch(
             watch.started_at,

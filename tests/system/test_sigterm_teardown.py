@@ -16,7 +16,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -69,7 +68,7 @@ def _wait_for(path: Path, bound: float) -> None:
 
 
 def test_sigterm_to_the_test_run_tears_down_the_servers_it_started(tmp_path: Path) -> None:
-    (tmp_path / "test_child.py").write_text(textwrap.dedent(CHILD_TEST))
+    (tmp_path / "test_child.py").write_text(CHILD_TEST)
     (tmp_path / "pytest.ini").write_text("[pytest]\n")  # not this checkout's settings
     env = {**os.environ, "SIGTERM_TEST_FOLDER": str(tmp_path), "PYTHONPATH": str(ROOT)}
     run = subprocess.Popen(
